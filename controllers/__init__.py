@@ -1,0 +1,1 @@
+"""Value-network policy agents and Bayesian belief-update wrappers."""

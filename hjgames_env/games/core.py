@@ -1,0 +1,246 @@
+"""Pieces shared by every game: array namespace, boxes, the Hamiltonian, the zero-order-hold step.
+
+Conventions (one place, used everywhere):
+- joint state ``x`` has shape ``(..., n)`` with ``x = (x_1, x_2)``, each player owning ``n // 2`` entries;
+- controls ``u`` have shape ``(..., 2, m)``: ``u[..., i, :]`` is player ``i``'s control;
+- costates ``p`` have shape ``(..., 2, n)``: ``p[..., i, :] = dV_i/dx`` over the *joint* state;
+- per-player scalars (costs, values, Hamiltonians) have shape ``(..., 2)``;
+- costs, not utilities: player ``i`` minimises ``J_i = int l_i dt + g_i(x(T))``, ``H_i = l_i + p_i . f``.
+
+Every game method is written once against an array namespace (``numpy`` or ``torch``) chosen from its
+inputs, so the environments (numpy, float64) and training (torch, autograd) run the same equations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from types import ModuleType
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+
+Array = Any  # numpy.ndarray or torch.Tensor
+
+
+def namespace(*arrays: Array) -> ModuleType:
+    """Return ``torch`` if any argument is a torch tensor, else ``numpy`` (both expose NumPy-2 names)."""
+    for array in arrays:
+        if type(array).__module__.startswith("torch"):
+            import torch
+
+            return torch
+    return np
+
+
+def sigmoid(z: Array) -> Array:
+    """Overflow-safe logistic function 1 / (1 + exp(-z)) = (1 + tanh(z / 2)) / 2."""
+    return 0.5 * (1.0 + namespace(z).tanh(0.5 * z))
+
+
+def as_array_like(values: Array, like: Array) -> Array:
+    """Constants ``values`` as an array of ``like``'s namespace, dtype and device."""
+    if namespace(like) is np:
+        dtype = np.asarray(like).dtype
+        return np.asarray(values, dtype=dtype if dtype.kind == "f" else np.float64)
+    import torch
+
+    return torch.as_tensor(values, dtype=like.dtype, device=like.device)
+
+
+@dataclasses.dataclass(frozen=True)
+class Box:
+    """Axis-aligned box ``low <= x <= high`` over a state vector."""
+
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.low) != len(self.high):
+            raise ValueError(f"Box bounds differ in length: {len(self.low)} vs {len(self.high)}")
+        if any(lo > hi for lo, hi in zip(self.low, self.high)):
+            raise ValueError(f"Box has low > high: {self.low} / {self.high}")
+
+    @property
+    def dim(self) -> int:
+        return len(self.low)
+
+    @property
+    def center(self) -> np.ndarray:
+        return 0.5 * (np.asarray(self.low) + np.asarray(self.high))
+
+    @property
+    def half_width(self) -> np.ndarray:
+        """Half-widths; a degenerate side gets 1 so normalisation never divides by zero."""
+        half = 0.5 * (np.asarray(self.high) - np.asarray(self.low))
+        return np.where(half > 0, half, 1.0)
+
+    def contains(self, x: np.ndarray) -> np.ndarray:
+        """Boolean ``(...)``: every coordinate of ``x (..., dim)`` within the box."""
+        x = np.asarray(x)
+        return np.all((x >= np.asarray(self.low)) & (x <= np.asarray(self.high)), axis=-1)
+
+    def normalize(self, x: Array) -> Array:
+        """Affine map of the box onto [-1, 1]^dim: (x - center) / half_width."""
+        return (x - as_array_like(self.center, x)) / as_array_like(self.half_width, x)
+
+    def denormalize(self, y: Array) -> Array:
+        """Inverse of :meth:`normalize`."""
+        return y * as_array_like(self.half_width, y) + as_array_like(self.center, y)
+
+    @staticmethod
+    def product(first: "Box", second: "Box") -> "Box":
+        """Cartesian product of two boxes (player 1's box, then player 2's)."""
+        return Box(first.low + second.low, first.high + second.high)
+
+
+class Game(Protocol):
+    """What every game declares (frozen dataclass of parameters with pure batched methods).
+
+    Games are autonomous: none of the equations depend on time, only the horizon does.
+    """
+
+    name: str
+    horizon: float
+    player_state_names: tuple[str, ...]
+    control_names: tuple[str, ...]
+    control_low: tuple[float, ...]
+    control_high: tuple[float, ...]
+    domains: dict[str, Box]
+    symmetric: bool
+
+    def dynamics(self, x: Array, u: Array) -> Array:
+        """Joint state derivative f(x, u): ``(..., n), (..., 2, m) -> (..., n)``."""
+
+    def control_cost(self, u: Array) -> Array:
+        """Each player's control effort: ``(..., 2, m) -> (..., 2)``."""
+
+    def penalty(self, x: Array) -> Array:
+        """Each player's smooth collision penalty b * sigmoid-shaped term: ``(..., n) -> (..., 2)``."""
+
+    def terminal_cost(self, x: Array) -> Array:
+        """Each player's terminal cost g_i(x(T)): ``(..., n) -> (..., 2)``."""
+
+    def constraint(self, x: Array) -> Array:
+        """Each player's hard state constraint c_i(x); c_i > 0 is a violation: ``(..., n) -> (..., 2)``."""
+
+    def collision_margin(self, x: Array) -> Array:
+        """Signed distance to the physical collision set (negative inside): ``(..., n) -> (...)``."""
+
+    def optimal_control(self, x: Array, costate: Array) -> Array:
+        """Closed-form argmin_u H_i for each player: ``(..., n), (..., 2, n) -> (..., 2, m)``."""
+
+    def swapped(self) -> "Game":
+        """The same game with the players' roles exchanged (so V_2(x) = V_1^swapped(swap_players(x)))."""
+
+
+def state_dim(game: Game) -> int:
+    """Joint state dimension n."""
+    return 2 * len(game.player_state_names)
+
+
+def control_dim(game: Game) -> int:
+    """Per-player control dimension m."""
+    return len(game.control_names)
+
+
+def running_cost(game: Game, x: Array, u: Array) -> Array:
+    """l_i(x, u) = control effort + smooth collision penalty: ``(..., n), (..., 2, m) -> (..., 2)``."""
+    return game.control_cost(u) + game.penalty(x)
+
+
+def hamiltonian(game: Game, x: Array, costate: Array, u: Array) -> Array:
+    """H_i = l_i(x, u) + p_i . f(x, u) for both players: ``(..., n), (..., 2, n), (..., 2, m) -> (..., 2)``."""
+    f = game.dynamics(x, u)
+    return running_cost(game, x, u) + (costate * f[..., None, :]).sum(-1)
+
+
+def collided(game: Game, x: Array) -> Array:
+    """Boolean ``(...)``: x lies in the physical collision set (collision margin < 0)."""
+    return game.collision_margin(x) < 0
+
+
+def split_players(x: Array) -> tuple[Array, Array]:
+    """Joint state ``(..., n)`` -> (player 1's block, player 2's block), each ``(..., n // 2)``."""
+    half = x.shape[-1] // 2
+    return x[..., :half], x[..., half:]
+
+
+def swap_players(x: Array) -> Array:
+    """Exchange the players' blocks of a joint state: (x_1, x_2) -> (x_2, x_1)."""
+    first, second = split_players(x)
+    return namespace(x).concatenate([second, first], axis=-1)
+
+
+def per_player(player_dynamics, x: Array, u: Array) -> Array:
+    """Joint f(x, u) from one player's dynamics ``(..., n/2), (..., m) -> (..., n/2)`` applied to each."""
+    first, second = split_players(x)
+    return namespace(x).concatenate(
+        [player_dynamics(first, u[..., 0, :]), player_dynamics(second, u[..., 1, :])], axis=-1
+    )
+
+
+def clip_control(game: Game, u: Array) -> Array:
+    """Clip controls ``(..., 2, m)`` to the game's bounds."""
+    xp = namespace(u)
+    low = as_array_like(game.control_low, u)
+    high = as_array_like(game.control_high, u)
+    return xp.minimum(xp.maximum(u, low), high)
+
+
+class Step(NamedTuple):
+    """One zero-order-hold step: next state, each player's integrated running cost, least collision margin."""
+
+    state: Array  # (..., n)
+    cost: Array  # (..., 2): int_t^{t+dt} l_i dt
+    margin: Array  # (...): least collision margin over the step's sample points
+
+
+def step(game: Game, x: Array, u: Array, dt: float, samples: int = 8) -> Step:
+    """Advance ``x (..., n)`` by ``dt`` under the held control ``u (..., 2, m)``.
+
+    The state is advanced by one classical RK4 step (exact for the intersection's double integrator,
+    error O((|omega| dt)^5) for the unicycle). The running cost is integrated and the collision set checked at
+    ``samples + 1`` equispaced points of the cubic Hermite interpolant through (x, f(x)) and (x', f(x')),
+    composite Simpson's rule for the cost; so nothing passes through the collision set between steps.
+    ``samples`` must be even.
+    """
+    if samples < 2 or samples % 2:
+        raise ValueError(f"samples must be even and >= 2, got {samples}")
+    xp = namespace(x, u)
+    k1 = game.dynamics(x, u)
+    k2 = game.dynamics(x + 0.5 * dt * k1, u)
+    k3 = game.dynamics(x + 0.5 * dt * k2, u)
+    k4 = game.dynamics(x + dt * k3, u)
+    x_next = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    f_next = game.dynamics(x_next, u)
+    s = as_array_like(np.linspace(0.0, 1.0, samples + 1), x).reshape((samples + 1,) + (1,) * x.ndim)
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    points = h00 * x + h10 * (dt * k1) + h01 * x_next + h11 * (dt * f_next)  # (K, ..., n)
+    weights = np.ones(samples + 1)
+    weights[1:-1:2] = 4.0
+    weights[2:-1:2] = 2.0
+    weights = as_array_like(weights * (dt / (3.0 * samples)), x).reshape((samples + 1,) + (1,) * x.ndim)
+    penalty = game.penalty(points)  # (K, ..., 2)
+    cost = (weights * penalty).sum(0) + dt * game.control_cost(u)
+    margin = game.collision_margin(points).min(0)
+    if xp is not np:
+        margin = margin.values
+    return Step(x_next, cost, margin)
+
+
+def both(value: Array) -> Array:
+    """The same per-state quantity for both players: ``(...) -> (..., 2)``."""
+    return namespace(value).stack([value, value], axis=-1)
+
+
+def separation_penalty(separation: Array, threshold: float, weight: float, slope: float) -> Array:
+    """b * S(gamma (eta - s)) for both players, S the logistic function: ``(...) -> (..., 2)``."""
+    return both(weight * sigmoid(slope * (threshold - separation)))
+
+
+def norm(vector: Array) -> Array:
+    """Euclidean norm over the last axis, with a 1e-12 floor under the root so its gradient is finite at 0."""
+    return namespace(vector).sqrt((vector**2).sum(-1) + 1e-12)

@@ -1,0 +1,123 @@
+"""Case 1: two cars crossing an uncontrolled intersection (paper §IV-A), state (d1, v1, d2, v2)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import ClassVar
+
+from .core import Array, Box, namespace, per_player, sigmoid
+from .vehicles import acceleration_control, acceleration_effort, both_players, double_integrator_dynamics
+
+#: Player types and their collision-box factor theta (paper: aggressive 1, non-aggressive 5).
+TYPE_FACTORS = {"a": 1.0, "na": 5.0}
+
+
+def _check_types(types: tuple[str, str]) -> tuple[str, str]:
+    types = tuple(types)
+    if len(types) != 2 or any(kind not in TYPE_FACTORS for kind in types):
+        raise ValueError(f"types must be two of {sorted(TYPE_FACTORS)}, got {types!r}")
+    return types
+
+
+@dataclasses.dataclass(frozen=True)
+class Intersection:
+    """Uncontrolled intersection: d_i' = v_i, v_i' = u_i, u_i in [-5, 10] m/s^2.
+
+    Running cost l_i = u_i^2 + b sigma(d_i, theta_i) sigma(d_j, 1); terminal cost
+    g_i = -mu d_i(T) + (v_i(T) - v_target)^2; sigma(d, theta) = S(gamma (d - R/2 + theta W/2)) *
+    S(-gamma (d - (R + W)/2 - L)), S the logistic function.
+    """
+
+    types: tuple[str, str] = ("a", "a")
+    road_length: float = 70.0  # R
+    car_length: float = 3.0  # L
+    car_width: float = 1.5  # W
+    penalty_weight: float = 1e4  # b
+    penalty_slope: float = 5.0  # gamma
+    progress_weight: float = 1e-6  # mu
+    target_speed: float = 18.0
+    horizon: float = 3.0
+    control_low: tuple[float, ...] = (-5.0,)
+    control_high: tuple[float, ...] = (10.0,)
+
+    name: ClassVar[str] = "intersection"
+    player_state_names: ClassVar[tuple[str, ...]] = ("d", "v")
+    control_names: ClassVar[tuple[str, ...]] = ("acceleration",)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "types", _check_types(self.types))
+
+    @property
+    def type_factors(self) -> tuple[float, float]:
+        return TYPE_FACTORS[self.types[0]], TYPE_FACTORS[self.types[1]]
+
+    @property
+    def symmetric(self) -> bool:
+        return self.types[0] == self.types[1]
+
+    @property
+    def domains(self) -> dict[str, Box]:
+        box = lambda d, v: Box((d[0], v[0], d[0], v[0]), (d[1], v[1], d[1], v[1]))  # noqa: E731
+        return {"gt": box((15, 20), (18, 25)), "xp": box((15, 30), (18, 25)), "hj": box((15, 105), (15, 32))}
+
+    def box_edges(self, type_factor: float) -> tuple[float, float]:
+        """Collision interval [R/2 - theta W/2, (R + W)/2 + L] of a car's position for factor theta."""
+        return (
+            self.road_length / 2 - type_factor * self.car_width / 2,
+            (self.road_length + self.car_width) / 2 + self.car_length,
+        )
+
+    def _soft_box(self, position: Array, type_factor: float) -> Array:
+        lower, upper = self.box_edges(type_factor)
+        gamma = self.penalty_slope
+        return sigmoid(gamma * (position - lower)) * sigmoid(-gamma * (position - upper))
+
+    def _inside(self, position: Array, type_factor: float) -> Array:
+        """Signed depth inside the interval (positive inside)."""
+        lower, upper = self.box_edges(type_factor)
+        return namespace(position).minimum(position - lower, upper - position)
+
+    def dynamics(self, x: Array, u: Array) -> Array:
+        return per_player(double_integrator_dynamics, x, u)
+
+    def control_cost(self, u: Array) -> Array:
+        return acceleration_effort(u)
+
+    def penalty(self, x: Array) -> Array:
+        first, second = x[..., 0], x[..., 2]
+        theta1, theta2 = self.type_factors
+        b = self.penalty_weight
+        return namespace(x).stack(
+            [
+                b * self._soft_box(first, theta1) * self._soft_box(second, 1.0),
+                b * self._soft_box(second, theta2) * self._soft_box(first, 1.0),
+            ],
+            axis=-1,
+        )
+
+    def terminal_cost(self, x: Array) -> Array:
+        position, speed = x[..., 0::2], x[..., 1::2]
+        return -self.progress_weight * position + (speed - self.target_speed) ** 2
+
+    def constraint(self, x: Array) -> Array:
+        xp = namespace(x)
+        first, second = x[..., 0], x[..., 2]
+        theta1, theta2 = self.type_factors
+        return xp.stack(
+            [
+                xp.minimum(self._inside(first, theta1), self._inside(second, 1.0)),
+                xp.minimum(self._inside(second, theta2), self._inside(first, 1.0)),
+            ],
+            axis=-1,
+        )
+
+    def collision_margin(self, x: Array) -> Array:
+        # Physical collision: both cars inside the aggressive (theta = 1) box at once.
+        return -namespace(x).minimum(self._inside(x[..., 0], 1.0), self._inside(x[..., 2], 1.0))
+
+    def optimal_control(self, x: Array, costate: Array) -> Array:
+        low, high = self.control_low[0], self.control_high[0]
+        return both_players(lambda p: acceleration_control(p, low, high), costate)
+
+    def swapped(self) -> "Intersection":
+        return dataclasses.replace(self, types=(self.types[1], self.types[0]))

@@ -1,0 +1,81 @@
+"""Case 2: two unicycle cars meeting head-on on a narrow road (paper §IV-B), state (px, py, psi, v) each.
+
+Player 2 drives in a frame mirrored along the road: its global position is (R - px2, py2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import ClassVar
+
+from .core import Array, Box, both, namespace, norm, per_player, separation_penalty
+from .vehicles import both_players, unicycle_control, unicycle_dynamics, unicycle_effort
+
+
+@dataclasses.dataclass(frozen=True)
+class NarrowRoad:
+    """Unicycles px' = v cos psi, py' = v sin psi, psi' = omega, v' = a; a in [-5, 10], omega in [-1, 1].
+
+    l_i = a_i^2 + k omega_i^2 + b S(gamma c(x)), c = eta - ||(R - px2 - px1, py2 - py1)||;
+    g_i = -mu px_i + (v_i - v_target)^2 + (py_i - py_target)^2.
+    """
+
+    road_length: float = 70.0  # R
+    threshold: float = 1.5  # eta
+    turn_weight: float = 100.0  # k
+    penalty_weight: float = 1e4
+    penalty_slope: float = 5.0
+    progress_weight: float = 1e-6
+    target_speed: float = 18.0
+    target_lateral: float = 3.0
+    horizon: float = 3.0
+    control_low: tuple[float, ...] = (-5.0, -1.0)
+    control_high: tuple[float, ...] = (10.0, 1.0)
+
+    name: ClassVar[str] = "narrow_road"
+    player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "psi", "v")
+    control_names: ClassVar[tuple[str, ...]] = ("acceleration", "turn_rate")
+    symmetric: ClassVar[bool] = True
+
+    @property
+    def domains(self) -> dict[str, Box]:
+        heading = math.pi / 180
+        gt = Box((15.0, 2.25, -heading, 18.0), (20.0, 3.75, heading, 25.0))
+        hj = Box((15.0, 0.0, -0.15, 18.0), (90.0, 6.0, 0.18, 25.0))
+        return {"gt": Box.product(gt, gt), "hj": Box.product(hj, hj)}
+
+    def separation(self, x: Array) -> Array:
+        """||(R - px2 - px1, py2 - py1)||: ``(..., 8) -> (...)``."""
+        xp = namespace(x)
+        return norm(xp.stack([self.road_length - x[..., 4] - x[..., 0], x[..., 5] - x[..., 1]], axis=-1))
+
+    def dynamics(self, x: Array, u: Array) -> Array:
+        return per_player(unicycle_dynamics, x, u)
+
+    def control_cost(self, u: Array) -> Array:
+        return unicycle_effort(u, self.turn_weight)
+
+    def penalty(self, x: Array) -> Array:
+        return separation_penalty(self.separation(x), self.threshold, self.penalty_weight, self.penalty_slope)
+
+    def terminal_cost(self, x: Array) -> Array:
+        px, py, speed = x[..., 0::4], x[..., 1::4], x[..., 3::4]
+        return (
+            -self.progress_weight * px
+            + (speed - self.target_speed) ** 2
+            + (py - self.target_lateral) ** 2
+        )
+
+    def constraint(self, x: Array) -> Array:
+        return both(self.threshold - self.separation(x))
+
+    def collision_margin(self, x: Array) -> Array:
+        return self.separation(x) - self.threshold
+
+    def optimal_control(self, x: Array, costate: Array) -> Array:
+        law = lambda p: unicycle_control(p, self.turn_weight, self.control_low, self.control_high)  # noqa: E731
+        return both_players(law, costate)
+
+    def swapped(self) -> "NarrowRoad":
+        return self

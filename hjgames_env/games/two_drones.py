@@ -1,0 +1,79 @@
+"""Case 4: two near-hover quadrotors crossing paths (paper §IV-D), state (px, py, pz, vx, vy, vz) each.
+
+Player 2 flies in a frame mirrored in x and y: its global position is (Rx - px2, Ry - py2, pz2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import ClassVar
+
+from .core import Array, Box, both, namespace, norm, per_player, separation_penalty
+from .vehicles import GRAVITY, both_players, drone_control, drone_dynamics, drone_effort
+
+
+@dataclasses.dataclass(frozen=True)
+class TwoDrones:
+    """p' = v, vx' = g tan theta, vy' = -g tan phi, vz' = thrust - g; |theta|, |phi| <= 0.05, thrust in [7.81, 11.81].
+
+    l_i = k tan^2 theta + k tan^2 phi + (thrust - g)^2 + b S(gamma (eta - s)),
+    s = ||(Rx - px2 - px1, Ry - py2 - py1, pz2 - pz1)||; g_i = -mu (px_i + py_i) + pz_i^2 + |v_i|^2.
+    """
+
+    offset_x: float = 5.0  # Rx
+    offset_y: float = 5.0  # Ry
+    threshold: float = 0.9
+    tilt_weight: float = 100.0
+    penalty_weight: float = 1e4
+    penalty_slope: float = 5.0
+    progress_weight: float = 1e-6
+    horizon: float = 4.0
+    control_low: tuple[float, ...] = (-0.05, -0.05, GRAVITY - 2.0)
+    control_high: tuple[float, ...] = (0.05, 0.05, GRAVITY + 2.0)
+
+    name: ClassVar[str] = "two_drones"
+    player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "pz", "vx", "vy", "vz")
+    control_names: ClassVar[tuple[str, ...]] = ("pitch", "roll", "thrust")
+    symmetric: ClassVar[bool] = True
+
+    @property
+    def domains(self) -> dict[str, Box]:
+        gt = Box((0.0, 0.0, -0.1, 2.0, 2.0, 0.0), (1.0, 1.0, 0.1, 4.0, 4.0, 0.1))
+        hj = Box((0.0, 0.0, -1.8, 0.3, 0.3, -1.8), (15.5, 15.5, 2.0, 4.5, 4.5, 1.8))
+        return {"gt": Box.product(gt, gt), "hj": Box.product(hj, hj)}
+
+    def separation(self, x: Array) -> Array:
+        """||(Rx - px2 - px1, Ry - py2 - py1, pz2 - pz1)||: ``(..., 12) -> (...)``."""
+        xp = namespace(x)
+        gap = xp.stack(
+            [self.offset_x - x[..., 6] - x[..., 0], self.offset_y - x[..., 7] - x[..., 1], x[..., 8] - x[..., 2]],
+            axis=-1,
+        )
+        return norm(gap)
+
+    def dynamics(self, x: Array, u: Array) -> Array:
+        return per_player(drone_dynamics, x, u)
+
+    def control_cost(self, u: Array) -> Array:
+        return drone_effort(u, self.tilt_weight)
+
+    def penalty(self, x: Array) -> Array:
+        return separation_penalty(self.separation(x), self.threshold, self.penalty_weight, self.penalty_slope)
+
+    def terminal_cost(self, x: Array) -> Array:
+        px, py, pz = x[..., 0::6], x[..., 1::6], x[..., 2::6]
+        vx, vy, vz = x[..., 3::6], x[..., 4::6], x[..., 5::6]
+        return -self.progress_weight * (px + py) + pz**2 + vx**2 + vy**2 + vz**2
+
+    def constraint(self, x: Array) -> Array:
+        return both(self.threshold - self.separation(x))
+
+    def collision_margin(self, x: Array) -> Array:
+        return self.separation(x) - self.threshold
+
+    def optimal_control(self, x: Array, costate: Array) -> Array:
+        law = lambda p: drone_control(p, self.tilt_weight, self.control_low, self.control_high)  # noqa: E731
+        return both_players(law, costate)
+
+    def swapped(self) -> "TwoDrones":
+        return self

@@ -1,0 +1,176 @@
+"""Facts about the four game definitions: shapes, physics by hand, closed-form controls, symmetry, numpy = torch."""
+
+import itertools
+
+import numpy as np
+import pytest
+import torch
+
+from hjgames_env.games import (
+    GAMES, Intersection, clip_control, collided, control_dim, game_from_parameters, game_parameters, hamiltonian,
+    make_game, running_cost, sample_states, state_dim, step, swap_players,
+)
+
+ALL_GAMES = sorted(GAMES)
+
+
+@pytest.fixture(params=ALL_GAMES)
+def game(request):
+    return make_game(request.param)
+
+
+def test_shapes(game):
+    n, m = state_dim(game), control_dim(game)
+    x = sample_states(game, "gt", 7, 0)
+    u = np.zeros((7, 2, m))
+    p = np.ones((7, 2, n))
+    assert x.shape == (7, n)
+    assert game.dynamics(x, u).shape == (7, n)
+    assert running_cost(game, x, u).shape == (7, 2)
+    assert game.terminal_cost(x).shape == (7, 2)
+    assert game.constraint(x).shape == (7, 2)
+    assert game.collision_margin(x).shape == (7,)
+    assert game.optimal_control(x, p).shape == (7, 2, m)
+    assert hamiltonian(game, x, p, u).shape == (7, 2)
+
+
+def test_samples_lie_in_their_domain(game):
+    for domain, box in game.domains.items():
+        for method in ("uniform", "lhs"):
+            assert box.contains(sample_states(game, domain, 50, 1, method)).all()
+
+
+def test_optimal_control_minimises_hamiltonian_by_brute_force(game):
+    """Closed-form u_i* equals argmin of H_i over a fine control grid (other player's control held fixed)."""
+    rng = np.random.default_rng(0)
+    n, m = state_dim(game), control_dim(game)
+    low, high = np.array(game.control_low), np.array(game.control_high)
+    points = 61 if m <= 2 else 21
+    axes = [np.linspace(lo, hi, points) for lo, hi in zip(low, high)]
+    grid = np.array(list(itertools.product(*axes)))  # (G, m)
+    for _ in range(20):
+        x = sample_states(game, "hj", 1, rng)[0]
+        costate = rng.normal(scale=rng.choice([1.0, 30.0, 300.0]), size=(2, n))
+        optimum = game.optimal_control(x, costate)
+        for player in range(2):
+            candidates = np.repeat(optimum[None], len(grid), axis=0)
+            candidates[:, player] = grid
+            states = np.broadcast_to(x, (len(grid), n))
+            values = hamiltonian(game, states, np.broadcast_to(costate, (len(grid), 2, n)), candidates)[:, player]
+            best = hamiltonian(game, x, costate, optimum)[player]
+            assert best <= values.min() + 1e-9 * max(1.0, abs(values.min()))
+            spacing = (high - low) / (points - 1)
+            assert np.all(np.abs(grid[values.argmin()] - optimum[player]) <= spacing + 1e-12)
+
+
+def test_zero_control_keeps_velocity_constant():
+    game = make_game("intersection")
+    x = np.array([20.0, 18.0, 17.0, 22.0])
+    result = step(game, x, np.zeros((2, 1)), 0.5)
+    np.testing.assert_allclose(result.state, [29.0, 18.0, 28.0, 22.0])
+    for name in ("narrow_road", "lane_change"):
+        car_game = make_game(name)
+        x = np.array([1.0, 2.0, 0.0, 20.0, 3.0, 4.0, 0.0, 19.0])
+        result = step(car_game, x, np.zeros((2, 2)), 0.1)
+        np.testing.assert_allclose(result.state, [3.0, 2.0, 0.0, 20.0, 4.9, 4.0, 0.0, 19.0])
+    drones = make_game("two_drones")
+    hover = np.array([[0.0, 0.0, 9.81]] * 2)
+    x = np.array([0.0, 0.0, 0.0, 1.0, 2.0, 0.5] * 2)
+    np.testing.assert_allclose(step(drones, x, hover, 0.2).state, [0.2, 0.4, 0.1, 1.0, 2.0, 0.5] * 2)
+
+
+def test_constant_acceleration_step_is_exact():
+    game = make_game("intersection")
+    x = np.array([15.0, 20.0, 16.0, 24.0])
+    u = np.array([[4.0], [-5.0]])
+    result = step(game, x, u, 0.3)
+    np.testing.assert_allclose(result.state, [15 + 6 + 0.18, 21.2, 16 + 7.2 - 0.225, 22.5])
+    # running cost: effort u^2 dt, no penalty far from the box
+    np.testing.assert_allclose(result.cost, [16 * 0.3, 25 * 0.3], rtol=1e-6)
+
+
+def test_intersection_collision_box_by_hand():
+    game = make_game("intersection")
+    assert collided(game, np.array([36.0, 18.0, 37.0, 18.0]))
+    assert collided(game, np.array([34.3, 18.0, 38.7, 18.0]))
+    assert not collided(game, np.array([34.0, 18.0, 36.0, 18.0]))
+    assert not collided(game, np.array([36.0, 18.0, 39.0, 18.0]))
+    # non-aggressive player 2 sees a larger box for itself: penalty rises before the physical box
+    mixed = make_game("intersection", types=("a", "na"))
+    x = np.array([36.0, 18.0, 32.0, 18.0])
+    penalty = mixed.penalty(x)
+    assert penalty[1] > 0.5 * mixed.penalty_weight and penalty[0] < 1e-3 * mixed.penalty_weight
+    assert mixed.constraint(x)[1] > 0 > mixed.constraint(x)[0]
+
+
+def test_step_detects_a_collision_between_steps():
+    """Car 1 enters the box at 6 ms while car 2 leaves it at 10 ms: only the in-step samples see the overlap."""
+    game = make_game("intersection")
+    x = np.array([34.1, 25.0, 38.5, 25.0])
+    result = step(game, x, np.zeros((2, 1)), 0.02)
+    assert not collided(game, x) and not collided(game, result.state)
+    assert result.margin < 0
+
+
+@pytest.mark.parametrize("name", ["narrow_road", "two_drones"])
+def test_mirror_symmetry(name):
+    game = make_game(name)
+    x = sample_states(game, "hj", 10, 3)
+    u = np.random.default_rng(3).uniform(game.control_low, game.control_high, size=(10, 2, control_dim(game)))
+    np.testing.assert_allclose(game.penalty(swap_players(x)), game.penalty(x)[:, ::-1])
+    np.testing.assert_allclose(game.terminal_cost(swap_players(x)), game.terminal_cost(x)[:, ::-1])
+    np.testing.assert_allclose(game.dynamics(swap_players(x), u[:, ::-1]), swap_players(game.dynamics(x, u)))
+
+
+@pytest.mark.parametrize("name,parameters", [("intersection", {"types": ("a", "na")}), ("lane_change", {})])
+def test_swapped_game_exchanges_roles(name, parameters):
+    game = make_game(name, **parameters)
+    x = sample_states(game, "hj", 10, 4)
+    u = np.random.default_rng(4).uniform(game.control_low, game.control_high, size=(10, 2, control_dim(game)))
+    other = game.swapped()
+    np.testing.assert_allclose(other.penalty(swap_players(x)), game.penalty(x)[:, ::-1])
+    np.testing.assert_allclose(other.terminal_cost(swap_players(x)), game.terminal_cost(x)[:, ::-1])
+    np.testing.assert_allclose(running_cost(other, swap_players(x), u[:, ::-1]), running_cost(game, x, u)[:, ::-1])
+    assert other.domains["hj"].contains(swap_players(sample_states(game, "hj", 20, 5))).all()
+
+
+def test_numpy_and_torch_agree(game):
+    x = sample_states(game, "hj", 6, 5)
+    rng = np.random.default_rng(5)
+    u = rng.uniform(game.control_low, game.control_high, size=(6, 2, control_dim(game)))
+    p = rng.normal(size=(6, 2, state_dim(game)))
+    xt, ut, pt = (torch.tensor(a) for a in (x, u, p))
+    for method, args, targs in [
+        (game.dynamics, (x, u), (xt, ut)),
+        (game.penalty, (x,), (xt,)),
+        (game.terminal_cost, (x,), (xt,)),
+        (game.constraint, (x,), (xt,)),
+        (game.collision_margin, (x,), (xt,)),
+        (game.optimal_control, (x, p), (xt, pt)),
+    ]:
+        np.testing.assert_allclose(method(*targs).numpy(), method(*args), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(step(game, xt, ut, 0.02).state.numpy(), step(game, x, u, 0.02).state, rtol=1e-12)
+
+
+def test_penalty_gradient_is_finite_under_autograd(game):
+    x = torch.tensor(sample_states(game, "hj", 16, 6), requires_grad=True)
+    game.penalty(x).sum().backward()
+    assert torch.isfinite(x.grad).all()
+
+
+def test_parameters_round_trip(game):
+    assert game_from_parameters(game_parameters(game)) == game
+
+
+def test_bad_parameters_raise():
+    with pytest.raises(ValueError, match="types"):
+        Intersection(types=("a", "aggressive"))
+    with pytest.raises(ValueError, match="unknown game"):
+        make_game("racetrack")
+    with pytest.raises(ValueError, match="bad parameters"):
+        make_game("narrow_road", types=("a", "a"))
+
+
+def test_clip_control(game):
+    u = np.full((3, 2, control_dim(game)), 1e6)
+    np.testing.assert_array_equal(clip_control(game, u), np.broadcast_to(game.control_high, u.shape))

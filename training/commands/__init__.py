@@ -1,0 +1,1 @@
+"""Subcommands of the ``hjgames`` command line (see ``training.cli``)."""
