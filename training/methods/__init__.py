@@ -1,0 +1,66 @@
+"""The paper's five training methods, one readable loop each, and :func:`fit` that runs any of them.
+
+Each method module exposes ``networks(game, settings) -> dict[str, Module]``, ``train(game, settings, trainer,
+dataset)`` and ``NEEDS_DATA``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import pathlib
+import time
+
+from hjgames_env.games import Game, game_parameters
+from training.trainer import Trainer
+
+METHOD_NAMES = ("pinn", "sl", "hl", "vh", "el")
+
+
+def method_module(name: str):
+    """The module of method ``name``."""
+    if name not in METHOD_NAMES:
+        raise ValueError(f"unknown method {name!r}; choose one of {METHOD_NAMES}")
+    return importlib.import_module(f"training.methods.{name}")
+
+
+def exporter(method: str, modules: dict):
+    """A function ``(path, metadata)`` writing the model checkpoint of ``modules``."""
+    if method == "el":
+        from controllers.epigraph import save as save_epigraph
+
+        return lambda path, metadata: save_epigraph(path, modules["a"], modules["b"], metadata)
+    from controllers.checkpoint import save
+
+    return lambda path, metadata: save(path, modules["value"], metadata)
+
+
+def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None, *, seed: int = 0,
+        minutes: float | None = None, resume: bool = False, progress: bool = True,
+        data_seconds: float | None = None, data_path: str | None = None) -> Trainer:
+    """Train ``method`` on ``game`` (BVP ``dataset`` for sl/hl), writing the checkpoint ``out``; return the trainer."""
+    import torch
+
+    module = method_module(method)
+    if module.NEEDS_DATA and dataset is None:
+        raise ValueError(f"method {method!r} needs a BVP dataset (--data)")
+    torch.manual_seed(seed)  # network initialisation
+    modules = module.networks(game, settings)
+    metadata = {"method": method, "seed": seed, "game": game_parameters(game), "data_path": data_path,
+                "data_seconds": data_seconds, "torch_threads": torch.get_num_threads(),
+                "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    if dataset is not None:
+        metadata["data_metadata"] = _data_summary(dataset)
+    trainer = Trainer(modules, settings, pathlib.Path(out), export=exporter(method, modules), metadata=metadata,
+                      seed=seed, minutes=minutes, resume=resume, progress=progress)
+    module.train(game, settings, trainer, dataset)
+    return trainer
+
+
+def _data_summary(dataset) -> dict:
+    meta = dataset["metadata"] if isinstance(dataset, dict) else getattr(dataset, "metadata", {})
+    keep = {}
+    for key, value in dict(meta or {}).items():
+        if isinstance(value, (str, int, float, bool)) or value is None:
+            keep[key] = value
+    return keep

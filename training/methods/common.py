@@ -1,0 +1,73 @@
+"""Pieces the method loops share: building networks, collocation sampling, the tau-window, supervised points."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from controllers.network import ValueNetwork
+from hjgames_env.games import Game
+
+
+def value_network(game: Game, settings) -> ValueNetwork:
+    """The value network the settings describe (architecture fields of :class:`training.settings.Common`)."""
+    return ValueNetwork(game, hidden=settings.hidden, activation=settings.activation, adaptive=settings.adaptive,
+                        terminal_form=settings.terminal_form, value_scale=settings.value_scale)
+
+
+def sample_states(game: Game, count: int, generator: torch.Generator, domain: str = "hj") -> torch.Tensor:
+    """``count`` uniform states ``(count, n)`` in ``game.domains[domain]`` (float32)."""
+    box = game.domains[domain]
+    low = torch.as_tensor(box.low, dtype=torch.float32)
+    high = torch.as_tensor(box.high, dtype=torch.float32)
+    return low + torch.rand(count, box.dim, generator=generator) * (high - low)
+
+
+def sample_collocation(game: Game, count: int, window: float, generator: torch.Generator
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
+    """PINN samples: tau ``(count,)`` uniform in [0, window], states uniform in X_HJ."""
+    time_to_go = torch.rand(count, generator=generator) * window
+    return time_to_go, sample_states(game, count, generator)
+
+
+def window(iteration: int, start: int, length: int, growth_fraction: float, horizon: float) -> float:
+    """DeepReach curriculum: tau_max grows linearly from 0 at ``start`` to T after ``growth_fraction * length``."""
+    growth = max(1.0, growth_fraction * length)
+    return horizon * min(1.0, max(0.0, (iteration - start + 1) / growth))
+
+
+def _field(dataset, name: str):
+    return dataset[name] if isinstance(dataset, dict) else getattr(dataset, name)
+
+
+class SupervisedPoints:
+    """BVP trajectory points flattened to (tau, x, V, lambda) tensors; only converged trajectories are kept."""
+
+    def __init__(self, dataset, game: Game) -> None:
+        converged = np.asarray(_field(dataset, "converged"), dtype=bool)
+        if not converged.any():
+            raise ValueError("the dataset has no converged trajectory to learn from")
+        t = np.asarray(_field(dataset, "t"))[converged]
+        n = np.asarray(_field(dataset, "x")).shape[-1]
+        as_tensor = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+        self.time_to_go = as_tensor(game.horizon - t).reshape(-1)
+        self.state = as_tensor(np.asarray(_field(dataset, "x"))[converged]).reshape(-1, n)
+        self.value = as_tensor(np.asarray(_field(dataset, "value"))[converged]).reshape(-1, 2)
+        self.costate = as_tensor(np.asarray(_field(dataset, "costate"))[converged]).reshape(-1, 2, n)
+        self.trajectories = int(converged.sum())
+
+    def __len__(self) -> int:
+        return self.time_to_go.shape[0]
+
+    def sample(self, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
+        """A minibatch (tau (B,), x (B, n), V (B, 2), lambda (B, 2, n)) drawn with replacement."""
+        index = torch.randint(len(self), (count,), generator=generator)
+        return self.time_to_go[index], self.state[index], self.value[index], self.costate[index]
+
+
+def supervised_weights(settings) -> dict[str, float]:
+    """Loss weights of the supervised terms (costate dropped when the ablation switch is off)."""
+    weights = {"value": settings.value_weight}
+    if settings.costate_loss:
+        weights["costate"] = settings.costate_weight
+    return weights

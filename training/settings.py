@@ -1,0 +1,194 @@
+"""Training settings: one frozen dataclass per method, a preset per game (sized for a 2-core CPU), CLI flags.
+
+>>> settings = HybridSettings.preset("intersection")
+>>> dataclasses.replace(settings, activation="relu")
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import typing
+
+
+@dataclasses.dataclass(frozen=True)
+class Common:
+    """Network and optimiser fields shared by every method."""
+
+    hidden: tuple[int, ...] = (64, 64, 64)  # hidden layer widths
+    activation: str = "tanh"  # tanh, relu, sin or gelu
+    adaptive: bool = False  # Jagtap adaptive activation (learnable slope)
+    value_scale: float = 100.0  # network output multiplier (cost units per unit output)
+    terminal_form: bool = False  # V = g + (tau / T) * scale * N: terminal condition exact (improvement)
+    learning_rate: float = 1e-3  # Adam step size at the start
+    final_learning_rate: float = 1e-5  # cosine decay target ("cosine" schedule)
+    schedule: str = "cosine"  # "cosine" or "constant" (the paper's fixed rate)
+    checkpoint_every: int = 2000  # iterations between atomic checkpoints
+    log_every: int = 100  # iterations between CSV log rows
+
+    def learning_rate_at(self, iteration: int, total: int) -> float:
+        """Learning rate of ``iteration`` out of ``total`` under the schedule."""
+        import math
+
+        if self.schedule == "constant":
+            return self.learning_rate
+        if self.schedule != "cosine":
+            raise ValueError(f"unknown schedule {self.schedule!r}; choose 'cosine' or 'constant'")
+        progress = min(1.0, iteration / max(1, total))
+        return self.final_learning_rate + 0.5 * (self.learning_rate - self.final_learning_rate) * (
+            1 + math.cos(math.pi * progress)
+        )
+
+    @classmethod
+    def preset(cls, game: str):
+        """This method's settings for ``game`` (one of the four game names)."""
+        presets = getattr(cls, "PRESETS", {})
+        if game not in presets:
+            raise ValueError(f"no {cls.__name__} preset for game {game!r}; choose one of {sorted(presets)}")
+        return cls(**presets[game])
+
+    @classmethod
+    def tiny(cls):
+        """A few iterations on small batches (smoke tests)."""
+        sizes = {"iterations": 6, "pretrain_iterations": 3, "batch_size": 16, "collocation_size": 16,
+                 "stages": 2, "checkpoint_every": 4, "log_every": 2, "hidden": (8, 8)}
+        names = {field.name for field in dataclasses.fields(cls)}
+        return cls(**{key: value for key, value in sizes.items() if key in names})
+
+
+GAMES = ("intersection", "narrow_road", "lane_change", "two_drones")
+
+
+@dataclasses.dataclass(frozen=True)
+class SupervisedSettings(Common):
+    """SL: |V_hat - V| + C2 ||dV_hat/dx - lambda|| on BVP trajectory points."""
+
+    iterations: int = 20000
+    batch_size: int = 512  # trajectory points per step
+    value_weight: float = 1.0  # C_value
+    costate_weight: float = 1.0  # C2
+    costate_loss: bool = True  # include the costate term (ablation switch)
+
+    PRESETS: typing.ClassVar[dict] = {name: {} for name in GAMES}
+
+
+@dataclasses.dataclass(frozen=True)
+class PinnSettings(Common):
+    """Vanilla PINN (DeepReach curriculum): boundary pretraining, then the tau-window grows from 0 to T."""
+
+    pretrain_iterations: int = 2000  # boundary-only steps at tau = 0
+    iterations: int = 20000  # residual + boundary steps after pretraining
+    growth_fraction: float = 0.8  # share of ``iterations`` over which the window reaches T
+    collocation_size: int = 1024  # uniform samples of X_HJ x [0, window] per step
+    boundary_weight: float = 1.0  # C1
+    residual_weight: float = 0.01  # weight of the L1 HJI residual
+    boundary_norm: str = "l1"  # l1 or l2
+
+    PRESETS: typing.ClassVar[dict] = {name: {} for name in GAMES}
+
+
+@dataclasses.dataclass(frozen=True)
+class HybridSettings(Common):
+    """HL: SL pretraining, then SL + PINN losses together with the growing tau-window."""
+
+    pretrain_iterations: int = 10000  # supervised-only steps
+    iterations: int = 15000  # supervised + residual + boundary steps
+    growth_fraction: float = 0.5
+    batch_size: int = 512
+    collocation_size: int = 512
+    value_weight: float = 1.0
+    costate_weight: float = 1.0
+    costate_loss: bool = True
+    boundary_weight: float = 1.0
+    residual_weight: float = 0.01
+    boundary_norm: str = "l1"
+
+    PRESETS: typing.ClassVar[dict] = {name: {} for name in GAMES}
+
+
+@dataclasses.dataclass(frozen=True)
+class HardeningSettings(PinnSettings):
+    """VH: PINN whose penalty slope gamma rises in warm-started stages (geometric from ``initial_slope``)."""
+
+    stages: int = 10  # hardening stages, each ``iterations // stages`` steps
+    initial_slope: float = 0.05  # gamma of the first stage; the last stage uses the game's own slope
+
+    PRESETS: typing.ClassVar[dict] = {name: {} for name in GAMES}
+
+
+@dataclasses.dataclass(frozen=True)
+class EpigraphSettings(Common):
+    """EL: A/B networks, V_hat = max(A, B - z) with z sampled in ``level_range``; hard constraint c."""
+
+    pretrain_iterations: int = 2000  # augmented boundary-only steps
+    iterations: int = 20000
+    growth_fraction: float = 0.8
+    collocation_size: int = 1024
+    boundary_weight: float = 1.0
+    residual_weight: float = 0.1
+    boundary_norm: str = "l1"
+    level_low: float = -1.05e-4  # z_min (paper, case 1)
+    level_high: float = 300.0  # z_max
+    costate_loss: bool = False  # add HL-style supervision of B (paper §V-B variant) when data is given
+    costate_weight: float = 1.0
+    value_weight: float = 1.0
+    batch_size: int = 512
+
+    PRESETS: typing.ClassVar[dict] = {
+        "intersection": {}, "narrow_road": {"level_low": -9e-5}, "lane_change": {"level_low": -9.5e-5,
+                                                                                 "level_high": 400.0},
+        "two_drones": {"level_low": -2e-4, "level_high": 300.0},
+    }
+
+
+METHODS: dict[str, type] = {"sl": SupervisedSettings, "pinn": PinnSettings, "hl": HybridSettings,
+                            "vh": HardeningSettings, "el": EpigraphSettings}
+
+
+def settings_for(method: str, game: str):
+    """The preset settings of ``method`` for ``game``."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {sorted(METHODS)}")
+    return METHODS[method].preset(game)
+
+
+# --- command-line flags generated from the fields ------------------------------------------------------------------
+
+
+def _parser_for(annotation):
+    if annotation in ("bool", bool):
+        return lambda text: {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}[
+            text.lower()]
+    if annotation in ("int", int):
+        return int
+    if annotation in ("float", float):
+        return float
+    if "tuple" in str(annotation):
+        return lambda text: tuple(int(item) for item in text.split(","))
+    return str
+
+
+def add_settings_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--field-name`` flags for every field of every method's settings (default: keep the preset)."""
+    seen = {}
+    for cls in METHODS.values():
+        for field in dataclasses.fields(cls):
+            seen.setdefault(field.name, field)
+    group = parser.add_argument_group("settings (override the method's preset for the game)")
+    for name, field in seen.items():
+        group.add_argument("--" + name.replace("_", "-"), dest="setting_" + name, type=_parser_for(field.type),
+                           default=None, metavar=str(field.type).replace("'", ""), help=f"(default: preset)")
+
+
+def settings_from_arguments(method: str, game: str, args: argparse.Namespace):
+    """The preset for (method, game) with the flags that were given applied; an inapplicable flag is an error."""
+    settings = settings_for(method, game)
+    names = {field.name for field in dataclasses.fields(settings)}
+    changes = {}
+    for key, value in vars(args).items():
+        if key.startswith("setting_") and value is not None:
+            name = key[len("setting_"):]
+            if name not in names:
+                raise ValueError(f"--{name.replace('_', '-')} does not apply to method {method!r}")
+            changes[name] = value
+    return dataclasses.replace(settings, **changes)

@@ -1,0 +1,157 @@
+"""Loop infrastructure shared by the methods: optimiser, schedule, progress bar, CSV log, atomic checkpoints, resume.
+
+A method owns its loop and calls the trainer::
+
+    for iteration in trainer.iterations(total):
+        terms = {...}                       # scalar loss tensors
+        trainer.step(terms, weights)        # weighted sum, Adam step, log, periodic checkpoint
+
+Two files are written: ``out`` (the model checkpoint, via the method's ``export``) and ``out.train.pt`` (the full
+training state: modules, optimiser, iteration, RNG, elapsed time) from which ``resume=True`` continues exactly.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+import pathlib
+import time
+from typing import Callable, Iterator
+
+import torch
+from tqdm import tqdm
+
+
+def atomic_save(obj, path: pathlib.Path) -> None:
+    """torch.save to a temporary file, then rename over ``path`` (no half-written checkpoints)."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(path.name + ".tmp")
+    torch.save(obj, temporary)
+    os.replace(temporary, path)
+
+
+def state_path(out: pathlib.Path) -> pathlib.Path:
+    """Where the resumable training state of checkpoint ``out`` lives."""
+    out = pathlib.Path(out)
+    return out.with_name(out.name + ".train.pt")
+
+
+#: Columns of the CSV log (one row per iteration and loss term).
+LOG_COLUMNS = ("iteration", "elapsed_s", "learning_rate", "term", "value")
+
+
+class Trainer:
+    """Adam over ``modules`` with the settings' schedule, a wall-clock budget and resumable state."""
+
+    def __init__(self, modules: dict[str, torch.nn.Module], settings, out: str | os.PathLike, *,
+                 export: Callable[[pathlib.Path, dict], None], metadata: dict | None = None, seed: int = 0,
+                 minutes: float | None = None, resume: bool = False, progress: bool = True) -> None:
+        self.modules = modules
+        self.settings = settings
+        self.out = pathlib.Path(out)
+        self.export = export
+        self.metadata = dict(metadata or {})
+        self.minutes = minutes
+        self.progress = progress
+        parameters = [p for module in modules.values() for p in module.parameters()]
+        self.optimizer = torch.optim.Adam(parameters, lr=settings.learning_rate)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.iteration = 0
+        self.elapsed = 0.0  # training wall seconds over all sessions
+        self.total = 0
+        self.last_terms: dict[str, float] = {}
+        self.stopped_early = False
+        if resume:
+            self._load()
+
+    @property
+    def log_path(self) -> pathlib.Path:
+        return self.out.with_suffix(".csv")
+
+    def _load(self) -> None:
+        path = state_path(self.out)
+        if not path.exists():
+            raise FileNotFoundError(f"cannot resume: no training state at {path}")
+        state = torch.load(path, weights_only=False)
+        for name, module in self.modules.items():
+            module.load_state_dict(state["modules"][name])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        self.iteration = state["iteration"]
+        self.elapsed = state["elapsed"]
+        self.metadata = {**state.get("metadata", {}), **self.metadata}
+
+    def iterations(self, total: int) -> Iterator[int]:
+        """Yield iteration numbers from the current one to ``total`` (stopping early at the time budget)."""
+        self.total = total
+        bar = tqdm(total=total, initial=self.iteration, disable=not self.progress, dynamic_ncols=True,
+                   desc=self.metadata.get("method", "train"))
+        self._started = time.perf_counter()
+        session_start_elapsed = self.elapsed
+        try:
+            while self.iteration < total:
+                if self.minutes is not None and self.elapsed >= 60.0 * self.minutes:
+                    self.stopped_early = True
+                    break
+                yield self.iteration
+                self.elapsed = session_start_elapsed + time.perf_counter() - self._started
+                bar.update(1)
+                if self.iteration % self.settings.log_every == 0:
+                    bar.set_postfix({key: f"{value:.3g}" for key, value in self.last_terms.items()})
+        finally:
+            bar.close()
+        self.save()
+
+    def step(self, terms: dict[str, torch.Tensor], weights: dict[str, float]) -> float:
+        """One Adam step on sum_k w_k * term_k; logs the terms; returns the weighted total."""
+        total = sum(weights.get(name, 1.0) * term for name, term in terms.items())
+        learning_rate = self.settings.learning_rate_at(self.iteration, self.total)
+        for group in self.optimizer.param_groups:
+            group["lr"] = learning_rate
+        self.optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        self.optimizer.step()
+        self.last_terms = {name: float(term.detach()) for name, term in terms.items()}
+        self.last_terms["total"] = float(total.detach())
+        self.iteration += 1
+        if self.iteration % self.settings.log_every == 0 or self.iteration == 1:
+            self._log(learning_rate)
+        if self.iteration % self.settings.checkpoint_every == 0:
+            self.save()
+        return self.last_terms["total"]
+
+    def _log(self, learning_rate: float) -> None:
+        """Append one row per loss term (long format: the terms change between phases)."""
+        path = self.log_path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        new = not path.exists() or path.stat().st_size == 0
+        with path.open("a", newline="") as handle:
+            writer = csv.writer(handle)
+            if new:
+                writer.writerow(LOG_COLUMNS)
+            for term, value in self.last_terms.items():
+                writer.writerow([self.iteration, round(self.elapsed, 3), f"{learning_rate:.3g}", term, f"{value:.6g}"])
+
+    def checkpoint_metadata(self) -> dict:
+        """Metadata stored with the model: the run's metadata plus iteration, time and settings."""
+        return {**self.metadata, "iteration": self.iteration, "training_seconds": round(self.elapsed, 2),
+                "settings": _plain(dataclasses.asdict(self.settings)), "completed": self.iteration >= self.total}
+
+    def save(self) -> None:
+        """Write the training state and export the model checkpoint, both atomically."""
+        metadata = self.checkpoint_metadata()
+        atomic_save({"modules": {name: module.state_dict() for name, module in self.modules.items()},
+                     "optimizer": self.optimizer.state_dict(), "generator": self.generator.get_state(),
+                     "iteration": self.iteration, "elapsed": self.elapsed, "metadata": self.metadata},
+                    state_path(self.out))
+        self.export(self.out, metadata)
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {key: _plain(item) for key, item in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [_plain(item) for item in value]
+    return value
