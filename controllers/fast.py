@@ -1,0 +1,218 @@
+"""A numpy copy of a ValueNetwork with a hand-derived backward pass: values and costates without autograd.
+
+The input normalisation (time-to-go and hj box) and the ego-first player swap are folded into each player's
+first-layer weights, so player i's pre-activation is A_i [tau, x] + c_i on the *physical* inputs and the
+gradient of the network is exact in physical units:
+
+    h_0 = phi(s_0 (A_i [tau, x] + c_i)),  h_k = phi(s_k (W_k h_{k-1} + b_k)),  N_i = w . h_L + b
+    dN_i/d[tau, x] = A_i^T D_0 W_1^T D_1 ... W_L^T D_L w,  D_k = diag(s_k phi'(s_k z_k)).
+
+With ``terminal_form`` the network is V = g(x) + (tau / T) value_scale N; grad g is taken by central
+differences of ``game.terminal_cost`` (exact up to rounding for the four games' quadratic terminal costs;
+tests check it against autograd).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from scipy.special import erf
+
+from hjgames_env.games import namespace, state_dim
+from hjgames_env.games.core import Array
+
+from .network import ValueNetwork
+
+
+def _activation(name: str, scale: float, z: Array) -> tuple[Array, Array]:
+    """(phi(s z), s phi'(s z)) elementwise, numpy or torch."""
+    xp = namespace(z)
+    if scale != 1.0:
+        z = scale * z
+    if name == "tanh":
+        h = xp.tanh(z)
+        derivative = 1.0 - h * h
+    elif name == "relu":
+        positive = z > 0
+        h = z * positive
+        derivative = positive.astype(z.dtype) if xp is np else positive.to(z.dtype)
+    elif name == "sin":
+        h = xp.sin(z)
+        derivative = xp.cos(z)
+    else:
+        cdf = 0.5 * (1.0 + (erf if xp is np else xp.special.erf)(z * (1.0 / math.sqrt(2.0))))
+        h = z * cdf
+        derivative = cdf + z * xp.exp(-0.5 * z * z) * (1.0 / math.sqrt(2.0 * math.pi))
+    if scale != 1.0:
+        derivative = scale * derivative
+    return h, derivative
+
+
+class _Weights:
+    """The folded weights in one array type: first layer (R, H, n + 1), hidden (W, W^T, b), output (o, H), b."""
+
+    def __init__(self, first: np.ndarray, first_bias: np.ndarray, hidden: list, output: tuple, convert) -> None:
+        self.first = convert(first)
+        self.first_stacked_t = convert(first.reshape(-1, first.shape[-1]).T.copy())  # (n + 1, R H)
+        self.first_stacked = convert(first.reshape(-1, first.shape[-1]))
+        self.first_bias = convert(first_bias)
+        self.hidden = [(convert(w), convert(w.T.copy()), convert(b)) for w, b in hidden]
+        self.output = convert(output[0])
+        self.output_bias = convert(output[1])
+
+
+class FastValueFunction:
+    """Value and costate of a :class:`ValueNetwork` without autograd (value-function interface of ValuePolicy).
+
+    Batch-1 calls (:meth:`costate_single`, :meth:`controls_single`) run in numpy float64; batched calls
+    (:meth:`value_and_costate`) run the same formulas in torch (vectorised activations, BLAS, any device) in
+    ``dtype`` (float32 by default, like the network).
+    """
+
+    def __init__(self, network: ValueNetwork, dtype: torch.dtype = torch.float32, device: str = "cpu") -> None:
+        game = network.game
+        self.game = game
+        self.activation = network.architecture["activation"]
+        self.structure = network.structure
+        self.terminal_form = network.terminal_form
+        self.value_scale = network.value_scale
+        self.horizon = float(game.horizon)
+        self.dtype, self.device = dtype, torch.device(device)
+        n = state_dim(game)
+        self.state_dim = n
+        self.scales = [float(a.scale().detach()) if a.adaptive else float(a.scale()) for a in network.mlp.activations]
+        weights = [(layer.weight.detach().double().cpu().numpy(), layer.bias.detach().double().cpu().numpy())
+                   for layer in network.mlp.layers]
+        first_weight, first_bias = weights[0]
+        swap = np.r_[n // 2:n, 0:n // 2]  # z = x[swap] is swap_players(x)
+        self.rows = 1 if self.structure == "joint" else 2
+        matrices, biases = [], []
+        for player in range(self.rows):
+            name = "first" if player == 0 else "second"
+            center = getattr(network, f"center_{name}").double().cpu().numpy()
+            half_width = getattr(network, f"half_width_{name}").double().cpu().numpy()
+            state_weight = first_weight[:, 1:1 + n] / half_width
+            matrix = np.empty((first_weight.shape[0], n + 1))
+            matrix[:, 0] = first_weight[:, 0] * (2.0 / self.horizon)  # tau_hat = 2 tau / T - 1
+            matrix[:, 1 + (swap if player == 1 else np.arange(n))] = state_weight
+            bias = first_bias - first_weight[:, 0] - state_weight @ center
+            if self.structure == "player_input":
+                bias = bias + (1.0 if player == 0 else -1.0) * first_weight[:, 1 + n]
+            matrices.append(matrix)
+            biases.append(bias)
+        parts = (np.stack(matrices), np.stack(biases), weights[1:-1], weights[-1])
+        self.numpy_weights = _Weights(*parts, convert=np.ascontiguousarray)
+        self.torch_weights = _Weights(*parts, convert=lambda a: torch.as_tensor(a, dtype=dtype, device=device))
+        self._one = torch.ones((), dtype=dtype, device=device)
+        self.chunk = 4096  # rows per pass: keeps the (chunk R, H) activations in cache on a CPU
+        low, high = np.asarray(game.domains["hj"].low), np.asarray(game.domains["hj"].high)
+        self.difference_steps = 1e-3 * np.where(high > low, high - low, 1.0)
+
+    def network_and_gradient(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(N (B, 2), dN/d[tau, x] (B, 2, n + 1)) of the raw network outputs, batched in torch, in chunks."""
+        if state.shape[0] > self.chunk:
+            parts = [self.network_and_gradient(time_to_go[i:i + self.chunk], state[i:i + self.chunk])
+                     for i in range(0, state.shape[0], self.chunk)]
+            return torch.cat([part[0] for part in parts]), torch.cat([part[1] for part in parts])
+        weights = self.torch_weights
+        batch, rows = state.shape[0], self.rows
+        inputs = torch.cat([time_to_go[:, None], state], dim=1)
+        # hidden activations as (B R, H): row b R + i is player i's ego pass at state b
+        pre = torch.addmm(weights.first_bias.reshape(-1), inputs, weights.first_stacked_t).reshape(batch * rows, -1)
+        hidden, derivative = self._activate(self.scales[0], pre)
+        derivatives = [derivative]
+        for (_, weight_t, bias), scale in zip(weights.hidden, self.scales[1:]):
+            hidden, derivative = self._activate(scale, torch.addmm(bias, hidden, weight_t))
+            derivatives.append(derivative)
+        output = torch.addmm(weights.output_bias, hidden, weights.output.T)  # (B R, 1 or 2)
+        if self.structure == "joint":
+            values = output
+            seed = (weights.output[None] * derivatives[-1][:, None, :]).reshape(2 * batch, -1)  # (2 B, H)
+        else:
+            values = output.reshape(batch, rows)
+            seed = derivatives[-1].mul_(weights.output[0])
+        for (weight, _, _), derivative in zip(reversed(weights.hidden), reversed(derivatives[:-1])):
+            seed = (seed @ weight).reshape(-1, 2, weight.shape[1]).mul_(derivative.reshape(batch, -1, weight.shape[1]))
+            seed = seed.reshape(-1, weight.shape[1])
+        if self.structure == "joint":
+            gradient = (seed @ weights.first[0]).reshape(batch, 2, -1)
+        else:
+            gradient = torch.bmm(seed.reshape(batch, rows, -1).transpose(0, 1), weights.first).transpose(0, 1)
+        return values, gradient
+
+    def _activate(self, scale: float, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """In-place tanh fast case of :func:`_activation`."""
+        if self.activation == "tanh" and scale == 1.0:
+            hidden = z.tanh_()
+            return hidden, torch.addcmul(self._one, hidden, hidden, value=-1.0)
+        return _activation(self.activation, scale, z)
+
+    def terminal_gradient(self, state: Array) -> Array:
+        """dg_i/dx by central differences of the terminal cost: ``(B, n) -> (B, 2, n)`` (numpy or torch)."""
+        xp = namespace(state)
+        steps = np.diag(self.difference_steps)
+        if xp is not np:
+            steps = torch.as_tensor(steps, dtype=state.dtype, device=state.device)
+        points = xp.concatenate([state[:, None] + steps, state[:, None] - steps], axis=1)  # (B, 2n, n)
+        costs = self.game.terminal_cost(points)  # (B, 2n, 2)
+        n = self.state_dim
+        denominator = (2.0 * self.difference_steps[:, None]).tolist()
+        denominator = np.asarray(denominator) if xp is np else torch.as_tensor(denominator, dtype=state.dtype,
+                                                                                 device=state.device)
+        return xp.swapaxes((costs[:, :n] - costs[:, n:]) / denominator, 1, 2)
+
+    def value_and_costate_torch(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
+        """(V (B, 2), p (B, 2, n)) as torch tensors of ``dtype`` on ``device``."""
+        with torch.inference_mode():
+            time_to_go = torch.as_tensor(time_to_go, dtype=self.dtype, device=self.device)
+            state = torch.as_tensor(state, dtype=self.dtype, device=self.device)
+            values, gradient = self.network_and_gradient(time_to_go, state)
+            values = self.value_scale * values
+            costate = self.value_scale * gradient[..., 1:]
+            if self.terminal_form:
+                weight = (time_to_go / self.horizon)[:, None]
+                values = self.game.terminal_cost(state) + weight * values
+                costate = self.terminal_gradient(state) + weight[..., None] * costate
+        return values, costate
+
+    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(V (B, 2), p (B, 2, n)) in cost units, numpy float64 in and out."""
+        time_to_go = np.asarray(time_to_go, dtype=np.float64).reshape(-1)
+        state = np.asarray(state, dtype=np.float64)
+        if state.ndim != 2 or state.shape[1] != self.state_dim or time_to_go.shape[0] != state.shape[0]:
+            raise ValueError(f"need time_to_go (B,) and state (B, {self.state_dim}); got "
+                             f"{time_to_go.shape} and {state.shape}")
+        values, costate = self.value_and_costate_torch(torch.from_numpy(time_to_go), torch.from_numpy(state))
+        return values.cpu().double().numpy(), costate.cpu().double().numpy()
+
+    def costate_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
+        """p (2, n) for one state ``(n,)`` in numpy float64 (batch-1 fast path; no checks, no value output)."""
+        weights = self.numpy_weights
+        inputs = np.empty(self.state_dim + 1)
+        inputs[0] = time_to_go
+        inputs[1:] = state
+        pre = (weights.first_stacked @ inputs).reshape(self.rows, -1)
+        pre += weights.first_bias
+        hidden, derivative = _activation(self.activation, self.scales[0], pre)
+        derivatives = [derivative]
+        for (_, weight_t, bias), scale in zip(weights.hidden, self.scales[1:]):
+            hidden, derivative = _activation(self.activation, scale, hidden @ weight_t + bias)
+            derivatives.append(derivative)
+        seed = (weights.output if self.structure == "joint" else weights.output[0]) * derivatives[-1]
+        for (weight, _, _), derivative in zip(reversed(weights.hidden), reversed(derivatives[:-1])):
+            seed = (seed @ weight) * derivative
+        if self.structure == "joint":
+            gradient = seed @ weights.first[0]
+        else:
+            gradient = np.matmul(seed[:, None, :], weights.first)[:, 0]
+        costate = self.value_scale * gradient[:, 1:]
+        if self.terminal_form:
+            state = np.asarray(state, dtype=np.float64)[None]
+            costate = self.terminal_gradient(state)[0] + (time_to_go / self.horizon) * costate
+        return costate
+
+    def controls_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
+        """Both players' optimal controls (2, m) at one state through game.optimal_control."""
+        return self.game.optimal_control(state, self.costate_single(time_to_go, state))
