@@ -1,1 +1,9 @@
-"""Value-network policy agents and Bayesian belief-update wrappers."""
+"""Value-network policy agents: networks, checkpoints, the fast costate path and ValuePolicy."""
+
+from .checkpoint import Checkpoint, load, save
+from .fast import FastValueFunction
+from .network import MLP, ValueNetwork
+from .policy import AutogradValueFunction, ValueFunction, ValuePolicy
+
+__all__ = ["MLP", "AutogradValueFunction", "Checkpoint", "FastValueFunction", "ValueFunction", "ValueNetwork",
+           "ValuePolicy", "load", "save"]

@@ -1,0 +1,115 @@
+"""Value policies: both players act by u_i* = argmin_u H_i(x, dV_i/dx, u) (game.optimal_control).
+
+A :class:`ValuePolicy` composes a game with a value function (a :class:`~controllers.network.ValueNetwork`, a
+checkpoint, or anything with ``game`` and ``value_and_costate(time_to_go (B,), state (B, n)) -> (values (B, 2),
+costate (B, 2, n))`` in numpy float64, e.g. a grid DP solution). It is a PettingZoo-loop agent for either player:
+
+>>> policy = ValuePolicy.load("model.pt")
+>>> actions = policy(observations)          # {"player_0": obs, "player_1": obs} -> {"player_0": u, ...}
+>>> controls = policy.controls(tau, states)  # (B,), (B, n) -> (B, 2, m), also a simulator.rollout policy
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from hjgames_env.games import Game, state_dim, swap_players
+
+from .checkpoint import load as load_checkpoint
+from .fast import FastValueFunction
+from .network import ValueNetwork
+
+AGENTS = ("player_0", "player_1")
+
+
+class ValueFunction(Protocol):
+    """What drives a ValuePolicy (numpy float64 in and out, physical units)."""
+
+    game: Game
+
+    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(V (B, 2), p (B, 2, n)) with p[:, i] = dV_i/dx."""
+
+
+class AutogradValueFunction:
+    """A ValueNetwork behind the numpy value-function interface, costates by torch autograd (reference path)."""
+
+    def __init__(self, network: ValueNetwork) -> None:
+        self.network = network.eval()
+        self.game = network.game
+
+    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        values, costate = self.network.value_and_costate(torch.as_tensor(np.asarray(time_to_go).reshape(-1)),
+                                                         torch.as_tensor(np.asarray(state)))
+        return values.double().numpy(), costate.double().numpy()
+
+
+class ValuePolicy:
+    """Both players' feedback controls u*(tau, x) = game.optimal_control(x, dV/dx (tau, x))."""
+
+    def __init__(self, value_function: ValueFunction | ValueNetwork, game: Game | None = None,
+                 fast: bool = True) -> None:
+        if isinstance(value_function, ValueNetwork):
+            value_function = FastValueFunction(value_function) if fast else AutogradValueFunction(value_function)
+        if not callable(getattr(value_function, "value_and_costate", None)):
+            raise ValueError(f"{type(value_function).__name__} has no value_and_costate(time_to_go, state)")
+        self.value_function = value_function
+        self.game = value_function.game if game is None else game
+        if game is not None and getattr(value_function, "game", game) != game:
+            raise ValueError(f"the value function is for {value_function.game}, not {game}")
+        self.state_dim = state_dim(self.game)
+        self.metadata: dict = {}
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, game: Game | None = None, fast: bool = True) -> "ValuePolicy":
+        """The policy of a checkpoint (validated against ``game`` when given)."""
+        network, metadata = load_checkpoint(path, game)
+        policy = cls(network, fast=fast)
+        policy.metadata = metadata
+        return policy
+
+    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The value function's (V (B, 2), p (B, 2, n))."""
+        return self.value_function.value_and_costate(time_to_go, state)
+
+    def controls(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Both players' optimal controls ``(B,), (B, n) -> (B, 2, m)``."""
+        state = np.asarray(state, dtype=np.float64)
+        time_to_go = np.broadcast_to(np.asarray(time_to_go, dtype=np.float64), state.shape[:1])
+        _, costate = self.value_function.value_and_costate(time_to_go, state)
+        return self.game.optimal_control(state, costate)
+
+    def joint_controls(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
+        """Both players' controls (2, m) at one joint state ``(n,)`` (fast path when available)."""
+        if isinstance(self.value_function, FastValueFunction):
+            return self.value_function.controls_single(time_to_go, state)
+        return self.controls(np.array([time_to_go]), np.asarray(state, dtype=np.float64)[None])[0]
+
+    def joint_state(self, agent: str, observation: np.ndarray) -> tuple[float, np.ndarray]:
+        """(time_to_go, joint state x) from one agent's ego-first observation [tau, own, other]."""
+        observation = np.asarray(observation, dtype=np.float64)
+        if observation.shape != (1 + self.state_dim,):
+            raise ValueError(f"observation must have shape ({1 + self.state_dim},), got {observation.shape}")
+        if agent not in AGENTS:
+            raise ValueError(f"unknown agent {agent!r}; agents are {list(AGENTS)}")
+        state = observation[1:] if agent == AGENTS[0] else swap_players(observation[1:])
+        return float(observation[0]), state
+
+    def act(self, agent: str, observation: np.ndarray) -> np.ndarray:
+        """One agent's action (m,) float32 from its own observation."""
+        time_to_go, state = self.joint_state(agent, observation)
+        return self.joint_controls(time_to_go, state)[AGENTS.index(agent)].astype(np.float32)
+
+    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """PettingZoo step: {agent: observation} -> {agent: action}, one decision for all agents present."""
+        if not observations:
+            return {}
+        agent = AGENTS[0] if AGENTS[0] in observations else next(iter(observations))
+        time_to_go, state = self.joint_state(agent, observations[agent])
+        controls = self.joint_controls(time_to_go, state).astype(np.float32)
+        return {name: controls[AGENTS.index(name)] for name in observations}
