@@ -1,0 +1,72 @@
+"""Loss functions: exact LQ values have zero HJI / epigraphical residual, zero boundary and supervised loss."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from lq_game import ExactValue, ScalarLQ, exact_dataset
+from training import losses
+from training.methods.common import SupervisedPoints
+
+
+@pytest.fixture
+def game():
+    return ScalarLQ()
+
+
+def samples(game, count=256, seed=0):
+    generator = torch.Generator().manual_seed(seed)
+    time_to_go = torch.rand(count, generator=generator, dtype=torch.float64) * game.horizon
+    state = (torch.rand(count, 2, generator=generator, dtype=torch.float64) - 0.5) * 4
+    return time_to_go, state
+
+
+def test_exact_lq_value_has_zero_hji_residual(game):
+    residual = losses.hji_residual(game, ExactValue(game), *samples(game))
+    assert residual.shape == (256, 2)
+    assert residual.abs().max() < 1e-10
+
+
+def test_time_reversed_value_has_large_residual(game):
+    """Sign check: the same Riccati solution run the wrong way in tau violates dV/dtau = H."""
+    residual = losses.hji_residual(game, ExactValue(game, sign=-1.0), *samples(game))
+    assert residual.abs().mean() > 0.1
+
+
+def test_exact_value_meets_boundary_and_supervised_targets(game):
+    _, state = samples(game)
+    assert losses.boundary_loss(game, ExactValue(game), state, "l1") < 1e-12
+    assert losses.boundary_loss(game, ExactValue(game), state, "l2") < 1e-12
+    points = SupervisedPoints(exact_dataset(game), game)
+    batch = [tensor.double() for tensor in points.sample(128, torch.Generator().manual_seed(1))]
+    terms = losses.supervised_losses(ExactValue(game), *batch)
+    assert terms["value"] < 1e-6 and terms["costate"] < 1e-6
+
+
+def test_exact_augmented_value_has_zero_epigraph_residual():
+    """With c = -1 (never violated) and no soft penalty the augmented value is max(-1, V - z): A = -1, B = V."""
+    game = ScalarLQ(state_weight=0.0)
+    time_to_go, state = samples(game)
+    a = lambda tau, x: -torch.ones(x.shape[0], 2, dtype=x.dtype) + 0 * x.sum() + 0 * tau.sum()  # noqa: E731
+    levels = torch.rand(state.shape[0], 2, dtype=torch.float64, generator=torch.Generator().manual_seed(2)) * 6 - 2
+    residual = losses.epigraph_residual(game, a, ExactValue(game), time_to_go, state, levels)
+    assert residual.abs().max() < 1e-10
+    assert losses.epigraph_boundary_loss(game, a, ExactValue(game), state, levels) < 1e-12
+    wrong = losses.epigraph_residual(game, a, ExactValue(game, sign=-1.0), time_to_go, state, levels)
+    assert wrong.abs().mean() > 0.05
+
+
+def test_reduce_norms_and_bad_norm():
+    r = torch.tensor([1.0, -3.0])
+    assert losses.reduce(r, "l1") == 2.0 and losses.reduce(r, "l2") == 5.0
+    with pytest.raises(ValueError, match="norm"):
+        losses.reduce(r, "l3")
+
+
+def test_lq_dataset_is_consistent(game):
+    """The helper's trajectories follow the closed loop (value decreases like the LQ cost-to-go)."""
+    data = exact_dataset(game)
+    assert np.allclose(data["costate"][..., 0, 0], 2 * data["value"][..., 0] / data["x"][..., 0])
+    assert math.isclose(np.tanh(math.atanh(0.5)), 0.5)

@@ -1,0 +1,112 @@
+"""The five methods: a few steps on each game, loss falls on a tiny problem, EL value recovery."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from controllers.epigraph import EpigraphValue, least_level
+from hjgames_env.games import GAMES, control_dim, make_game, sample_states, state_dim
+from lq_game import ScalarLQ, exact_dataset
+from training.methods import METHOD_NAMES, fit
+from training.settings import METHODS, HybridSettings, SupervisedSettings, settings_for
+
+
+def random_dataset(game, trajectories=4, points=5, seed=0):
+    """Random arrays in the training.data layout (enough to run the loops, not to learn anything)."""
+    n, m = state_dim(game), control_dim(game)
+    rng = np.random.default_rng(seed)
+    x = sample_states(game, "gt", trajectories * points, rng).reshape(trajectories, points, n)
+    return {"t": np.tile(np.linspace(0, game.horizon, points), (trajectories, 1)), "x": x,
+            "value": rng.normal(size=(trajectories, points, 2)), "costate": rng.normal(size=(trajectories, points, 2, n)),
+            "control": np.zeros((trajectories, points, 2, m)), "collision": np.zeros(trajectories, bool),
+            "converged": np.array([True] * (trajectories - 1) + [False]), "x0": x[:, 0], "metadata": {}}
+
+
+@pytest.mark.parametrize("method", METHOD_NAMES)
+@pytest.mark.parametrize("name", sorted(GAMES))
+def test_each_method_runs_a_few_steps_on_each_game(tmp_path, name, method):
+    game = make_game(name)
+    settings = METHODS[method].tiny()
+    trainer = fit(game, method, settings, tmp_path / "model.pt", random_dataset(game), progress=False)
+    assert trainer.iteration == trainer.total > 0
+    assert np.isfinite(trainer.last_terms["total"])
+    assert (tmp_path / "model.pt").exists() and (tmp_path / "model.pt.train.pt").exists()
+
+
+def test_every_preset_exists_and_sl_needs_data(tmp_path):
+    for method in METHODS:
+        for name in GAMES:
+            assert settings_for(method, name).iterations > 0
+    with pytest.raises(ValueError, match="needs a BVP dataset"):
+        fit(make_game("intersection"), "sl", SupervisedSettings.tiny(), tmp_path / "m.pt", None)
+
+
+@pytest.mark.parametrize("method", ["sl", "hl", "pinn"])
+def test_loss_falls_on_a_tiny_lq_problem(tmp_path, method):
+    game = ScalarLQ()
+    fields = {"batch_size": 64} if method == "sl" else {"collocation_size": 64}
+    settings = dataclasses.replace(METHODS[method].tiny(), **fields, hidden=(16, 16), iterations=300,
+                                   learning_rate=1e-2,
+                                   value_scale=1.0, log_every=10, checkpoint_every=1000)
+    if method == "hl":
+        settings = dataclasses.replace(settings, pretrain_iterations=20)
+    trainer = fit(game, method, settings, tmp_path / "m.pt", exact_dataset(game), progress=False)
+    rows = np.genfromtxt(trainer.log_path, delimiter=",", names=True, dtype=None, encoding=None)
+    totals = rows["value"][rows["term"] == "total"]
+    assert totals[-1] < 0.4 * totals[0]
+
+
+def test_value_hardening_raises_the_slope_geometrically():
+    from training.methods.vh import slope
+
+    settings = dataclasses.replace(METHODS["vh"].tiny(), stages=5, initial_slope=0.05)
+    slopes = [slope(stage, settings, 5.0) for stage in range(5)]
+    assert np.isclose(slopes[0], 0.05) and np.isclose(slopes[-1], 5.0)
+    assert np.all(np.diff(slopes) > 0)
+
+
+def test_least_level_recovers_known_z_by_bisection():
+    """Hand-made monotone augmented values: max(A, B - z) and exp(-z) - exp(-z0); infeasible rows give inf."""
+    b = np.array([[3.0, 120.5], [-0.5, 7.25]])
+    a = np.array([[-1.0, -2.0], [-0.1, 4.0]])  # last entry infeasible (A > 0)
+    found = least_level(lambda z: np.maximum(a, b - z), -1.0, 300.0, b.shape)
+    assert np.allclose(found[a <= 0], np.clip(b, -1.0, 300.0)[a <= 0], atol=1e-9)
+    assert np.isinf(found[1, 1])
+    z0 = np.array([0.3, 42.0])
+    assert np.allclose(least_level(lambda z: np.exp(-z) - np.exp(-z0), -1.0, 100.0, z0.shape), z0, atol=1e-9)
+
+
+class ConstantNetwork(torch.nn.Module):
+    """Stand-in value network returning fixed values (B, 2) and costates (B, 2, n)."""
+
+    def __init__(self, game, values, costate):
+        super().__init__()
+        self.game, self.values, self.costate = game, torch.tensor(values), torch.tensor(costate)
+
+    def forward(self, time_to_go, state):
+        return self.values.expand(len(state), 2)
+
+    def value_and_costate(self, time_to_go, state, create_graph=False):
+        return self.forward(time_to_go, state), self.costate.expand(len(state), *self.costate.shape)
+
+
+def test_epigraph_value_returns_b_where_feasible_and_agrees_with_bisection():
+    game = make_game("intersection")
+    n = state_dim(game)
+    a = ConstantNetwork(game, [-1.0, 2.0], np.ones((2, n)))
+    b = ConstantNetwork(game, [55.0, 10.0], 3 * np.ones((2, n)))
+    value_function = EpigraphValue(a, b, -1e-4, 300.0)
+    state = sample_states(game, "gt", 3, 0)
+    values, costate = value_function.value_and_costate(np.ones(3), state)
+    assert values.shape == (3, 2) and costate.shape == (3, 2, n)
+    assert np.allclose(values[:, 0], 55.0) and np.allclose(values[:, 1], 300.0)  # player 2 infeasible: z_max
+    assert np.allclose(costate[:, 0], 3.0) and np.all(costate[:, 1] > 1e5)  # p~ = dB/dx, else dA/dx / floor
+    bisected = least_level(lambda z: value_function.augmented(np.ones(3), state, z), -1e-4, 300.0, (3, 2))
+    assert np.allclose(bisected[:, 0], values[:, 0], atol=1e-8) and np.isinf(bisected[:, 1]).all()
+
+
+def test_hybrid_preset_has_both_phases():
+    settings = HybridSettings.preset("intersection")
+    assert settings.pretrain_iterations > 0 and settings.iterations > 0
