@@ -14,6 +14,7 @@ inputs, so the environments (numpy, float64) and training (torch, autograd) run 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from types import ModuleType
 from typing import Any, NamedTuple, Protocol
 
@@ -207,28 +208,53 @@ def step(game: Game, x: Array, u: Array, dt: float, samples: int = 8) -> Step:
     if samples < 2 or samples % 2:
         raise ValueError(f"samples must be even and >= 2, got {samples}")
     xp = namespace(x, u)
+    half, sixth = 0.5 * dt, dt / 6.0
     k1 = game.dynamics(x, u)
-    k2 = game.dynamics(x + 0.5 * dt * k1, u)
-    k3 = game.dynamics(x + 0.5 * dt * k2, u)
+    k2 = game.dynamics(x + half * k1, u)
+    k3 = game.dynamics(x + half * k2, u)
     k4 = game.dynamics(x + dt * k3, u)
-    x_next = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    x_next = x + sixth * (k1 + k4 + 2.0 * (k2 + k3))
     f_next = game.dynamics(x_next, u)
-    s = as_array_like(np.linspace(0.0, 1.0, samples + 1), x).reshape((samples + 1,) + (1,) * x.ndim)
-    h00 = 2 * s**3 - 3 * s**2 + 1
-    h10 = s**3 - 2 * s**2 + s
-    h01 = -2 * s**3 + 3 * s**2
-    h11 = s**3 - s**2
-    points = h00 * x + h10 * (dt * k1) + h01 * x_next + h11 * (dt * f_next)  # (K, ..., n)
-    weights = np.ones(samples + 1)
-    weights[1:-1:2] = 4.0
-    weights[2:-1:2] = 2.0
-    weights = as_array_like(weights * (dt / (3.0 * samples)), x).reshape((samples + 1,) + (1,) * x.ndim)
+    hermite, simpson = _step_weights(samples, float(dt), *_array_key(x))
+    # Hermite points = H @ (x, k1, x', f(x')) with dt folded into H's derivative columns: (K, ..., n).
+    nodes = xp.stack([x, k1, x_next, f_next])
+    points = (hermite @ nodes.reshape(4, -1)).reshape((samples + 1,) + tuple(x.shape))
     penalty = game.penalty(points)  # (K, ..., 2)
-    cost = (weights * penalty).sum(0) + dt * game.control_cost(u)
+    cost = (simpson @ penalty.reshape(samples + 1, -1)).reshape(penalty.shape[1:]) + dt * game.control_cost(u)
     margin = game.collision_margin(points).min(0)
     if xp is not np:
         margin = margin.values
     return Step(x_next, cost, margin)
+
+
+def _array_key(x: Array) -> tuple:
+    """Hashable (namespace name, dtype, device) of an array, for the weight cache."""
+    if namespace(x) is np:
+        dtype = np.asarray(x).dtype
+        return ("numpy", str(dtype if dtype.kind == "f" else np.dtype(np.float64)), "")
+    return ("torch", str(x.dtype), str(x.device))
+
+
+@functools.lru_cache(maxsize=64)
+def _step_weights(samples: int, dt: float, library: str, dtype: str, device: str) -> tuple[Array, Array]:
+    """Cached Hermite basis ``(K, 4)`` (derivative columns times dt) and Simpson weights ``(K,)`` for step."""
+    s = np.linspace(0.0, 1.0, samples + 1)
+    hermite = np.stack(
+        [2 * s**3 - 3 * s**2 + 1, dt * (s**3 - 2 * s**2 + s), -2 * s**3 + 3 * s**2, dt * (s**3 - s**2)], axis=-1
+    )
+    simpson = np.ones(samples + 1)
+    simpson[1:-1:2] = 4.0
+    simpson[2:-1:2] = 2.0
+    simpson *= dt / (3.0 * samples)
+    if library == "numpy":
+        hermite, simpson = hermite.astype(dtype), simpson.astype(dtype)
+        hermite.flags.writeable = simpson.flags.writeable = False
+        return hermite, simpson
+    import torch
+
+    dtype_ = getattr(torch, dtype.removeprefix("torch."))
+    return (torch.as_tensor(hermite, dtype=dtype_, device=device),
+            torch.as_tensor(simpson, dtype=dtype_, device=device))
 
 
 def both(value: Array) -> Array:

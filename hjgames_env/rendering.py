@@ -1,0 +1,180 @@
+"""Top-down pictures of a joint state with PIL only (no window): roads, cars with heading, drones with altitude.
+
+World frames drawn (each player's own coordinates as the games define them):
+- intersection: car 1 drives east, car 2 north; d is the front bumper's distance, the crossing at d = R/2;
+- narrow road: player 2's global position is (R - px2, py2), heading pi - psi2;
+- lane change: both cars in one frame;
+- two drones: player 2's global position is (Rx - px2, Ry - py2, pz2); altitude as disc size and label.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from .games import Game
+
+SIZE = 400
+COLOURS = ((40, 110, 220), (230, 140, 20))  # player 1 blue, player 2 orange
+ROAD, GRASS, LINE, ALERT = (90, 90, 90), (200, 220, 190), (245, 245, 245), (220, 30, 30)
+
+
+class _Canvas:
+    """World rectangle [x0, x1] x [y0, y1] (metres) drawn on a SIZE-wide image, y up."""
+
+    def __init__(self, x0: float, x1: float, y0: float, y1: float, width: int = SIZE) -> None:
+        self.x0, self.y1 = x0, y1
+        self.scale = width / (x1 - x0)
+        self.image = Image.new("RGB", (width, max(1, round((y1 - y0) * self.scale))), GRASS)
+        self.draw = ImageDraw.Draw(self.image)
+
+    def point(self, x: float, y: float) -> tuple[float, float]:
+        return ((x - self.x0) * self.scale, (self.y1 - y) * self.scale)
+
+    def rectangle(self, x0: float, y0: float, x1: float, y1: float, fill, outline=None) -> None:
+        (a, b), (c, d) = self.point(x0, y1), self.point(x1, y0)
+        self.draw.rectangle([a, b, c, d], fill=fill, outline=outline)
+
+    def car(self, x: float, y: float, heading: float, length: float, width: float, colour, collided: bool) -> None:
+        """A car whose front bumper midpoint is at (x, y), pointing along heading; a white wedge marks the front."""
+        c, s = math.cos(heading), math.sin(heading)
+        corners = [(0.0, -width / 2), (0.0, width / 2), (-length, width / 2), (-length, -width / 2)]
+        polygon = [self.point(x + c * a - s * b, y + s * a + c * b) for a, b in corners]
+        self.draw.polygon(polygon, fill=colour, outline=ALERT if collided else (0, 0, 0), width=3 if collided else 1)
+        nose = [(0.0, 0.0), (-0.35 * length, width * 0.35), (-0.35 * length, -width * 0.35)]
+        self.draw.polygon([self.point(x + c * a - s * b, y + s * a + c * b) for a, b in nose], fill=LINE)
+
+    def text(self, x: float, y: float, words: str, fill=(0, 0, 0)) -> None:
+        self.draw.text(self.point(x, y), words, fill=fill)
+
+
+def _intersection(game, x: np.ndarray, collided: bool) -> _Canvas:
+    half = game.road_length / 2
+    canvas = _Canvas(-30.0, 20.0, -30.0, 20.0)
+    road = game.car_width
+    canvas.rectangle(-30, -road, 20, road, ROAD)
+    canvas.rectangle(-road, -30, road, 20, ROAD)
+    lower, upper = game.box_edges(1.0)
+    edge = game.car_width / 2  # the square both cars must occupy at once to collide
+    canvas.rectangle(lower - half, -edge, upper - half - game.car_length, edge, None, outline=ALERT if collided else LINE)
+    canvas.car(x[0] - half, 0.0, 0.0, game.car_length, game.car_width, COLOURS[0], collided)
+    canvas.car(0.0, x[2] - half, math.pi / 2, game.car_length, game.car_width, COLOURS[1], collided)
+    return canvas
+
+
+def _road(x0: float, x1: float, y0: float, y1: float, lanes: tuple[float, ...]) -> _Canvas:
+    canvas = _Canvas(x0, x1, y0 - 3.0, y1 + 3.0)
+    canvas.rectangle(x0, y0, x1, y1, ROAD)
+    for lane in lanes:
+        for start in np.arange(math.floor(x0 / 4) * 4, x1, 4.0):
+            canvas.rectangle(start, lane - 0.05, start + 2.0, lane + 0.05, LINE)
+    return canvas
+
+
+def _narrow_road(game, x: np.ndarray, collided: bool) -> _Canvas:
+    first = (x[0], x[1], x[2])
+    second = (game.road_length - x[4], x[5], math.pi - x[6])
+    centre = 0.5 * (first[0] + second[0])
+    canvas = _road(centre - 20.0, centre + 20.0, 0.0, 6.0, (3.0,))
+    for (px, py, heading), colour in zip((first, second), COLOURS):
+        canvas.car(px, py, heading, 3.0, 1.5, colour, collided)
+    return canvas
+
+
+def _lane_change(game, x: np.ndarray, collided: bool) -> _Canvas:
+    centre = 0.5 * (x[0] + x[4])
+    canvas = _road(centre - 20.0, centre + 20.0, 0.0, 8.0, (4.0,))
+    for player, colour in enumerate(COLOURS):
+        px, py, heading = x[4 * player : 4 * player + 3]
+        canvas.car(px, py, heading, 3.0, 1.5, colour, collided)
+    return canvas
+
+
+def _two_drones(game, x: np.ndarray, collided: bool) -> _Canvas:
+    canvas = _Canvas(-2.0, 16.0, -2.0, 16.0)
+    positions = [(x[0], x[1], x[2], x[3], x[4]), (game.offset_x - x[6], game.offset_y - x[7], x[8], -x[9], -x[10])]
+    for (px, py, pz, vx, vy), colour in zip(positions, COLOURS):
+        radius = game.threshold / 2 * (1.0 + 0.5 * math.tanh(pz))  # higher drones look bigger
+        (a, b), (c, d) = canvas.point(px - radius, py + radius), canvas.point(px + radius, py - radius)
+        canvas.draw.ellipse([a, b, c, d], fill=colour, outline=ALERT if collided else (0, 0, 0),
+                            width=3 if collided else 1)
+        canvas.draw.line([canvas.point(px, py), canvas.point(px + 0.5 * vx, py + 0.5 * vy)], fill=(0, 0, 0), width=2)
+        canvas.text(px + radius, py + radius, f"z={pz:+.2f}")
+    return canvas
+
+
+_SCENES = {"intersection": _intersection, "narrow_road": _narrow_road, "lane_change": _lane_change,
+           "two_drones": _two_drones}
+
+
+def render_frame(game: Game, state: np.ndarray, time: float | None = None, collision: bool = False) -> np.ndarray:
+    """H x W x 3 uint8 top-down picture of joint state ``(n,)``; a red frame and label mark a collision."""
+    state = np.asarray(state, dtype=np.float64)
+    if not np.isfinite(state).all():
+        canvas = _Canvas(0.0, 1.0, 0.0, 1.0)
+        canvas.text(0.05, 0.5, "no state (call reset)")
+        return np.asarray(canvas.image, dtype=np.uint8)
+    canvas = _SCENES[game.name](game, state, collision)
+    width, height = canvas.image.size
+    if collision:
+        canvas.draw.rectangle([0, 0, width - 1, height - 1], outline=ALERT, width=6)
+        canvas.draw.text((8, height - 18), "COLLISION", fill=ALERT)
+    if time is not None:
+        canvas.draw.text((8, 6), f"{game.name}  t = {time:.2f} s", fill=(0, 0, 0))
+    return np.asarray(canvas.image, dtype=np.uint8)
+
+
+def save_gif(frames: list[np.ndarray], path, fps: float = 25.0) -> None:
+    """Write uint8 frames (H, W, 3) as an animated GIF."""
+    images = [Image.fromarray(frame) for frame in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+
+
+class HumanViewer:
+    """Shows frames in a window: pygame if it is installed and a display opens, else matplotlib."""
+
+    def __init__(self, title: str = "hjgames", fps: float = 50.0) -> None:
+        self.title, self.fps = title, fps
+        self._pygame = self._screen = self._clock = self._figure = self._axes_image = None
+        try:
+            import pygame
+
+            pygame.display.init()
+            self._pygame = pygame
+        except Exception:  # no pygame or no display: fall back to matplotlib
+            self._pygame = None
+
+    def show(self, frame: np.ndarray) -> None:
+        """Display one H x W x 3 uint8 frame, paced at ``fps``."""
+        if self._pygame is not None:
+            pygame = self._pygame
+            if self._screen is None:
+                self._screen = pygame.display.set_mode(frame.shape[1::-1])
+                pygame.display.set_caption(self.title)
+                self._clock = pygame.time.Clock()
+            pygame.event.pump()
+            self._screen.blit(pygame.surfarray.make_surface(frame.swapaxes(0, 1)), (0, 0))
+            pygame.display.flip()
+            self._clock.tick(self.fps)
+            return
+        import matplotlib.pyplot as plt
+
+        if self._figure is None:
+            self._figure = plt.figure(self.title)
+            self._axes_image = self._figure.add_subplot().imshow(frame)
+            self._figure.axes[0].set_axis_off()
+        else:
+            self._axes_image.set_data(frame)
+        self._figure.canvas.draw_idle()
+        plt.pause(1.0 / self.fps)
+
+    def close(self) -> None:
+        if self._pygame is not None:
+            self._pygame.display.quit()
+        if self._figure is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._figure)
+        self._figure = self._screen = None
