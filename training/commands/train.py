@@ -1,0 +1,66 @@
+"""``hjgames train``: train a value network with one of the five methods (settings flags override the preset).
+
+    hjgames train --game intersection --types a,a --method hl --data data/intersection_a_a_train \\
+        --out runs/hl_a_a.pt --seed 0 --minutes 15 [--resume] [--iterations 20000 --activation relu ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+
+from training.settings import METHODS, add_settings_arguments, settings_from_arguments
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--game", required=True, help="intersection, narrow_road, lane_change or two_drones")
+    parser.add_argument("--types", default=None, help="player types for the intersection, e.g. a,na")
+    parser.add_argument("--method", required=True, choices=sorted(METHODS))
+    parser.add_argument("--data", default=None, help="BVP training dataset (training.data.load); sl/hl need it")
+    parser.add_argument("--out", required=True, help="checkpoint path (state for --resume goes to OUT.train.pt)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--minutes", type=float, default=None, help="training wall-clock budget")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT.train.pt")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_settings_arguments(parser)
+
+
+def make_game_for(name: str, types: str | None):
+    """The game ``name`` with ``types`` ("a,na") when given."""
+    from hjgames_env.games import make_game
+
+    return make_game(name, types=tuple(types.split(","))) if types else make_game(name)
+
+
+def data_seconds(dataset) -> float | None:
+    """Wall time the dataset took to generate, if its metadata records one."""
+    meta = dataset["metadata"] if isinstance(dataset, dict) else getattr(dataset, "metadata", {}) or {}
+    for key in ("wall_seconds", "wall_time_s", "wall_s", "seconds", "solve_seconds", "elapsed_s"):
+        if isinstance(meta.get(key), (int, float)):
+            return float(meta[key])
+    return None
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from training.methods import fit
+
+    torch.set_num_threads(args.threads)
+    game = make_game_for(args.game, args.types)
+    settings = settings_from_arguments(args.method, args.game, args)
+    dataset = None
+    if args.data:
+        from training.data import load
+
+        dataset = load(args.data)
+    trainer = fit(game, args.method, settings, args.out, dataset, seed=args.seed, minutes=args.minutes,
+                  resume=args.resume, progress=not args.quiet, data_seconds=data_seconds(dataset) if dataset else None,
+                  data_path=args.data)
+    summary = {"out": str(args.out), "iteration": trainer.iteration, "total": trainer.total,
+               "training_seconds": round(trainer.elapsed, 1), "stopped_early": trainer.stopped_early,
+               "final_terms": trainer.last_terms, "settings": dataclasses.asdict(settings)}
+    print(json.dumps(summary, indent=1, default=str))
+    return 0
