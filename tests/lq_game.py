@@ -1,101 +1,113 @@
-"""A decoupled scalar LQ game with a known value, satisfying the game protocol (test helper, not a test).
+"""A small two-player linear-quadratic game satisfying the game protocol (for controller and evaluation tests).
 
-Each player i: y_i' = u_i, l_i = q y_i^2 + u_i^2, g_i = s y_i^2. Riccati in time-to-go: dP/dtau = q - P^2,
-P(0) = s, so P(tau) = tanh(tau + atanh(s)) (q = 1) and V_i(tau, x) = P(tau) y_i^2, u_i* = -p_i / 2 = -P y_i.
-The state cost sits in ``penalty`` (the soft-constraint slot), so ``q = 0`` is the hard-constraint form.
+x' = A x + B_1 u_1 + B_2 u_2 with one state per player (B_i = e_i), l_i = x^T Q_i x + u_i^2, g_i = x^T G_i x.
+Feedback Nash: V_i = x^T P_i(tau) x, dP_i/dtau = Q_i + K_i^T K_i + P_i A_cl + A_cl^T P_i, P_i(0) = G_i,
+K_i = B_i^T P_i, A_cl = A - B_1 K_1 - B_2 K_2, u_i = -K_i x.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import ClassVar
 
 import numpy as np
-import torch
+from scipy.integrate import solve_ivp
 
 from hjgames_env.games import Box, namespace
+from hjgames_env.games.core import as_array_like
 
 
 @dataclasses.dataclass(frozen=True)
-class ScalarLQ:
-    terminal_weight: float = 0.5  # s
-    state_weight: float = 1.0  # q: 1 or 0 (0: no running state cost, as EL's hard-constraint form needs)
-    penalty_slope: float = 5.0  # unused by the physics; lets value hardening replace it
-    horizon: float = 1.0
-    control_low: tuple = (-100.0,)
-    control_high: tuple = (100.0,)
-    name: ClassVar[str] = "scalar_lq"
-    player_state_names: ClassVar[tuple] = ("y",)
+class LQGame:
+    """Linear-quadratic game; ``collision_distance``: 'collision' when |x_1 - x_2| < it (for evaluation tests)."""
+
+    drift: tuple = ((0.0, 0.3), (-0.2, 0.1))
+    state_weights: tuple = (((1.0, 0.2), (0.2, 0.5)), ((0.4, -0.1), (-0.1, 1.0)))
+    terminal_weights: tuple = (((2.0, 0.3), (0.3, 0.5)), ((0.6, -0.2), (-0.2, 1.5)))
+    collision_distance: float = 0.0
+    horizon: float = 2.0
+    control_low: tuple = (-np.inf,)
+    control_high: tuple = (np.inf,)
+
+    name: ClassVar[str] = "lq"
+    player_state_names: ClassVar[tuple] = ("s",)
     control_names: ClassVar[tuple] = ("u",)
-    symmetric: ClassVar[bool] = True
+    symmetric: ClassVar[bool] = False
 
     @property
     def domains(self) -> dict:
-        return {"hj": Box((-2.0, -2.0), (2.0, 2.0)), "gt": Box((-1.0, -1.0), (1.0, 1.0))}
+        return {"hj": Box((-2.0, -3.0), (2.0, 1.0)), "gt": Box((-1.0, -1.0), (1.0, 1.0))}
+
+    def _quadratic(self, weights, x):
+        matrices = as_array_like(weights, x)  # (2, n, n)
+        return namespace(x).stack([((x @ matrices[i]) * x).sum(-1) for i in range(2)], axis=-1)
 
     def dynamics(self, x, u):
-        return u[..., 0]
+        return x @ as_array_like(self.drift, x).T + u[..., :, 0]
 
     def control_cost(self, u):
         return u[..., 0] ** 2
 
     def penalty(self, x):
-        return self.state_weight * x**2  # the state cost q y_i^2 (the LQ game has no collision penalty)
+        # the state cost x^T Q_i x rides in the penalty slot, so the shared step integrates l_i exactly
+        return self._quadratic(self.state_weights, x)
+
+    @classmethod
+    def stationary(cls, **parameters) -> "LQGame":
+        """The game whose Riccati solution is constant, P_i(tau) = G_i: Q_i = -(K_i^T K_i + G_i A_cl + A_cl^T G_i)."""
+        game = cls(**parameters)
+        drift, terminal = np.asarray(game.drift), np.asarray(game.terminal_weights)
+        gains = np.stack([terminal[0][0], terminal[1][1]])
+        closed = drift - gains
+        weights = [-(np.outer(gains[i], gains[i]) + terminal[i] @ closed + closed.T @ terminal[i]) for i in range(2)]
+        return dataclasses.replace(game, state_weights=tuple(tuple(map(tuple, w)) for w in weights))
 
     def terminal_cost(self, x):
-        return self.terminal_weight * x**2
+        return self._quadratic(self.terminal_weights, x)
 
     def constraint(self, x):
-        return 0.0 * x - 1.0  # never violated
+        return namespace(x).stack([-self.collision_margin(x)] * 2, axis=-1)
 
     def collision_margin(self, x):
-        return 1.0 + 0.0 * x[..., 0]
+        return namespace(x).abs(x[..., 0] - x[..., 1]) - self.collision_distance
 
     def optimal_control(self, x, costate):
-        xp = namespace(costate)
-        own = xp.stack([costate[..., 0, 0], costate[..., 1, 1]], axis=-1)
-        return xp.clip(-0.5 * own, self.control_low[0], self.control_high[0])[..., None]
+        # argmin_u u^2 + p_i[i] u = -p_i[i] / 2, clipped
+        xp = namespace(x, costate)
+        u = xp.stack([-0.5 * costate[..., 0, 0], -0.5 * costate[..., 1, 1]], axis=-1)[..., None]
+        return xp.clip(u, self.control_low[0], self.control_high[0])
 
     def swapped(self):
-        return self
-
-    def riccati(self, time_to_go):
-        """P(tau) = tanh(tau + atanh(s)) for q = 1; s / (1 + s tau) for q = 0."""
-        if self.state_weight == 0:
-            return self.terminal_weight / (1 + self.terminal_weight * time_to_go)
-        if self.state_weight != 1:
-            raise ValueError("ScalarLQ knows its value for state_weight 0 or 1 only")
-        return namespace(time_to_go).tanh(time_to_go + math.atanh(self.terminal_weight))
+        raise NotImplementedError("not needed by these tests")
 
 
-class ExactValue(torch.nn.Module):
-    """V_i(tau, x) = P(tau) y_i^2 as a network-like module; ``sign=-1`` runs time backwards (a wrong value)."""
+def riccati(game: LQGame, time_to_go: np.ndarray) -> np.ndarray:
+    """P_i(tau) for each tau: ``(K,) -> (K, 2, 2, 2)``."""
+    drift = np.asarray(game.drift)
+    weights = np.asarray(game.state_weights)
 
-    def __init__(self, game: ScalarLQ, sign: float = 1.0) -> None:
-        super().__init__()
-        self.game, self.sign = game, sign
+    def rate(_, flat):
+        p = flat.reshape(2, 2, 2)
+        gains = np.stack([p[0][0], p[1][1]])  # K_i = B_i^T P_i = row i of P_i
+        closed = drift - gains
+        return np.stack([weights[i] + np.outer(gains[i], gains[i]) + p[i] @ closed + closed.T @ p[i]
+                         for i in range(2)]).ravel()
 
-    def forward(self, time_to_go, state):
-        return self.game.riccati(self.sign * time_to_go)[:, None] * state**2
+    times = np.sort(np.unique(np.concatenate([[0.0], time_to_go])))
+    solution = solve_ivp(rate, (0.0, times[-1]), np.asarray(game.terminal_weights, float).ravel(), t_eval=times,
+                         rtol=1e-11, atol=1e-12)
+    table = solution.y.T.reshape(-1, 2, 2, 2)
+    return table[np.searchsorted(times, time_to_go)]
 
 
-def exact_dataset(game: ScalarLQ, count: int = 64, points: int = 11, seed: int = 0) -> dict:
-    """Trajectory points of the exact closed loop y' = -P(T - t) y, in the training.data layout."""
-    rng = np.random.default_rng(seed)
-    x0 = rng.uniform(-1, 1, size=(count, 2))
-    t = np.linspace(0.0, game.horizon, points)
-    fine = np.linspace(0.0, game.horizon, 2001)
-    gain = np.tanh(game.horizon - fine + math.atanh(game.terminal_weight))
-    integral = np.concatenate([[0.0], np.cumsum(0.5 * (gain[1:] + gain[:-1]) * np.diff(fine))])
-    decay = np.exp(-np.interp(t, fine, integral))  # y(t) = y0 exp(-int_0^t P)
-    x = x0[:, None, :] * decay[None, :, None]
-    riccati = np.tanh(game.horizon - t + math.atanh(game.terminal_weight))
-    value = riccati[None, :, None] * x**2
-    costate = np.zeros(x.shape[:2] + (2, 2))
-    costate[..., 0, 0] = 2 * riccati[None] * x[..., 0]
-    costate[..., 1, 1] = 2 * riccati[None] * x[..., 1]
-    return {"t": np.tile(t, (count, 1)), "x": x, "value": value, "costate": costate,
-            "control": -0.5 * np.stack([costate[..., 0, 0], costate[..., 1, 1]], -1)[..., None],
-            "collision": np.zeros(count, bool), "converged": np.ones(count, bool), "x0": x0,
-            "metadata": {"seed": seed}}
+@dataclasses.dataclass
+class RiccatiValueFunction:
+    """The exact LQ value V_i = x^T P_i(tau) x and costate 2 P_i x (value-function interface)."""
+
+    game: LQGame
+
+    def value_and_costate(self, time_to_go, state):
+        p = riccati(self.game, np.asarray(time_to_go, float))
+        costate = 2.0 * np.einsum("kiab,kb->kia", p, state)
+        values = 0.5 * (costate * state[:, None, :]).sum(-1)
+        return values, costate
