@@ -159,7 +159,7 @@ class GameEnv(ParallelEnv):
 
     def _controls(self, actions: Mapping) -> np.ndarray:
         """Validated joint control (2, m), float64, before clipping."""
-        if not isinstance(actions, Mapping):
+        if type(actions) is not dict and not isinstance(actions, Mapping):
             raise ValueError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
         if len(actions) != 2 or AGENTS[0] not in actions or AGENTS[1] not in actions:
             unknown = [key for key in actions if key not in AGENTS]
@@ -189,7 +189,7 @@ class GameEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("the episode has ended (or reset was never called): call reset() first")
         controls = self._controls(actions)
-        applied = np.minimum(np.maximum(controls, self._control_low), self._control_high)
+        applied = np.minimum(np.maximum(controls, self._control_low, out=controls), self._control_high, out=controls)
         result = step(self.game, self._state, applied, self.dt, self.samples)
         self._cycle += 1
         state = result.state
@@ -199,7 +199,8 @@ class GameEnv(ParallelEnv):
         collision = margin < 0
         self._last_collision = collision
         running = result.cost.tolist()
-        control = (self.dt * self.game.control_cost(applied)).tolist()
+        control = self.game.control_cost(applied).tolist()
+        control = [self.dt * control[0], self.dt * control[1]]
         at_horizon = self._cycle >= self.horizon_steps
         terminal = self.game.terminal_cost(state).tolist() if at_horizon else [0.0, 0.0]
         terminated = collision and self.terminate_on_collision
@@ -209,18 +210,12 @@ class GameEnv(ParallelEnv):
         first, second = AGENTS
         rewards = {first: -(running[0] + terminal[0]), second: -(running[1] + terminal[1])}
         infos = {
-            agent: {
-                "collision": collision,
-                "collision_margin": margin,
-                "running_cost": running[index],
-                "control_cost": control[index],
-                "penalty_cost": running[index] - control[index],
-                "terminal_cost": terminal[index],
-                "action": applied[index],
-                "state": state,
-                "time_to_go": time_to_go,
-            }
-            for index, agent in enumerate(AGENTS)
+            first: {"collision": collision, "collision_margin": margin, "running_cost": running[0],
+                    "control_cost": control[0], "penalty_cost": running[0] - control[0],
+                    "terminal_cost": terminal[0], "action": applied[0], "state": state, "time_to_go": time_to_go},
+            second: {"collision": collision, "collision_margin": margin, "running_cost": running[1],
+                     "control_cost": control[1], "penalty_cost": running[1] - control[1],
+                     "terminal_cost": terminal[1], "action": applied[1], "state": state, "time_to_go": time_to_go},
         }
         if terminated or truncated:
             self.agents = []

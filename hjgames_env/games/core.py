@@ -174,10 +174,9 @@ def swap_players(x: Array) -> Array:
 
 def per_player(player_dynamics, x: Array, u: Array) -> Array:
     """Joint f(x, u) from one player's dynamics ``(..., n/2), (..., m) -> (..., n/2)`` applied to each."""
-    first, second = split_players(x)
-    return namespace(x).concatenate(
-        [player_dynamics(first, u[..., 0, :]), player_dynamics(second, u[..., 1, :])], axis=-1
-    )
+    # One call on the (..., 2, n/2) view: the player functions are batched over leading axes.
+    players = x.reshape(tuple(x.shape[:-1]) + (2, x.shape[-1] // 2))
+    return player_dynamics(players, u).reshape(tuple(x.shape))
 
 
 def clip_control(game: Game, u: Array) -> Array:
@@ -215,9 +214,9 @@ def step(game: Game, x: Array, u: Array, dt: float, samples: int = 8) -> Step:
     k4 = game.dynamics(x + dt * k3, u)
     x_next = x + sixth * (k1 + k4 + 2.0 * (k2 + k3))
     f_next = game.dynamics(x_next, u)
-    hermite, simpson = _step_weights(samples, float(dt), *_array_key(x))
+    hermite, simpson = _step_weights(samples, float(dt), xp is np, x.dtype, None if xp is np else x.device)
     # Hermite points = H @ (x, k1, x', f(x')) with dt folded into H's derivative columns: (K, ..., n).
-    nodes = xp.stack([x, k1, x_next, f_next])
+    nodes = np.array((x, k1, x_next, f_next)) if xp is np else xp.stack([x, k1, x_next, f_next])
     points = (hermite @ nodes.reshape(4, -1)).reshape((samples + 1,) + tuple(x.shape))
     penalty = game.penalty(points)  # (K, ..., 2)
     cost = (simpson @ penalty.reshape(samples + 1, -1)).reshape(penalty.shape[1:]) + dt * game.control_cost(u)
@@ -227,16 +226,8 @@ def step(game: Game, x: Array, u: Array, dt: float, samples: int = 8) -> Step:
     return Step(x_next, cost, margin)
 
 
-def _array_key(x: Array) -> tuple:
-    """Hashable (namespace name, dtype, device) of an array, for the weight cache."""
-    if namespace(x) is np:
-        dtype = np.asarray(x).dtype
-        return ("numpy", str(dtype if dtype.kind == "f" else np.dtype(np.float64)), "")
-    return ("torch", str(x.dtype), str(x.device))
-
-
 @functools.lru_cache(maxsize=64)
-def _step_weights(samples: int, dt: float, library: str, dtype: str, device: str) -> tuple[Array, Array]:
+def _step_weights(samples: int, dt: float, is_numpy: bool, dtype: Any, device: Any) -> tuple[Array, Array]:
     """Cached Hermite basis ``(K, 4)`` (derivative columns times dt) and Simpson weights ``(K,)`` for step."""
     s = np.linspace(0.0, 1.0, samples + 1)
     hermite = np.stack(
@@ -246,15 +237,14 @@ def _step_weights(samples: int, dt: float, library: str, dtype: str, device: str
     simpson[1:-1:2] = 4.0
     simpson[2:-1:2] = 2.0
     simpson *= dt / (3.0 * samples)
-    if library == "numpy":
+    if is_numpy:
+        dtype = dtype if np.dtype(dtype).kind == "f" else np.float64
         hermite, simpson = hermite.astype(dtype), simpson.astype(dtype)
         hermite.flags.writeable = simpson.flags.writeable = False
         return hermite, simpson
     import torch
 
-    dtype_ = getattr(torch, dtype.removeprefix("torch."))
-    return (torch.as_tensor(hermite, dtype=dtype_, device=device),
-            torch.as_tensor(simpson, dtype=dtype_, device=device))
+    return torch.as_tensor(hermite, dtype=dtype, device=device), torch.as_tensor(simpson, dtype=dtype, device=device)
 
 
 def both(value: Array) -> Array:
