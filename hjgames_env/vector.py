@@ -1,0 +1,86 @@
+"""A Gymnasium ``VectorEnv`` over the batched simulator: B games, each player of each game one sub-env slot.
+
+Slot ``2 b + i`` is player i of game b (the layout SuperSuit's ``pettingzoo_env_to_vec_env_v1`` uses), so
+one policy with parameter sharing acts for every player; observations are ego-first as in the parallel env.
+All B games run in lock-step and end together at the horizon (truncation); the next ``step`` resets them
+(Gymnasium's next-step autoreset: that step's actions are ignored, rewards are 0).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .env import GameEnv
+from .games import Game, sample_states
+from .simulator import BatchedSimulator
+
+
+class GameVectorEnv(VectorEnv):
+    """``2 * games`` agent slots of ``game`` stepped together; rewards -(running cost), -terminal at T."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, game: Game | str, games: int = 512, *, dt: float = 0.02, horizon: float | None = None,
+                 init_domain: str = "gt", samples: int = 8, **game_parameters: Any) -> None:
+        if games < 1:
+            raise ValueError(f"games must be a positive integer, got {games}")
+        template = GameEnv(game, dt=dt, horizon=horizon, init_domain=init_domain, samples=samples, **game_parameters)
+        self.game = template.game
+        self.init_domain = init_domain
+        self.games = games
+        self.num_envs = 2 * games
+        self.single_observation_space = template.observation_space("player_0")
+        self.single_action_space = template.action_space("player_0")
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.simulator = BatchedSimulator(self.game, dt, template.horizon, samples)
+        self._needs_reset = True
+        self._rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Draw B initial states (or take ``options["state"]`` of shape (B, n)); returns (obs (2B, 1+n), {})."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        states = None if options is None else options.get("state")
+        if states is None:
+            states = sample_states(self.game, self.init_domain, self.games, self._rng)
+        elif np.shape(states)[0] != self.games:
+            raise ValueError(f"options['state'] must have {self.games} rows, got shape {np.shape(states)}")
+        observations = self.simulator.reset(states)
+        self._needs_reset = False
+        return observations.reshape(self.num_envs, -1), {}
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """actions ``(2B, m)`` -> (obs (2B, 1+n), rewards (2B,), terminations, truncations, infos)."""
+        if self._needs_reset:
+            observations, _ = self.reset()
+            false = np.zeros(self.num_envs, dtype=bool)
+            return observations, np.zeros(self.num_envs), false, false.copy(), {}
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.shape != self.action_space.shape:
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got {actions.shape}")
+        result = self.simulator.step(actions.reshape(self.games, 2, -1))
+        cost = result.cost
+        if self.simulator.done:
+            cost = cost + self.simulator.terminal_cost()
+            self._needs_reset = True
+        truncations = np.full(self.num_envs, self.simulator.done)
+        infos = {"collision": np.repeat(result.collision, 2), "collision_margin": np.repeat(result.margin, 2)}
+        return (self.simulator.observations().reshape(self.num_envs, -1), -cost.reshape(-1),
+                np.zeros(self.num_envs, dtype=bool), truncations, infos)
+
+    def state(self) -> np.ndarray:
+        """The B joint physical states ``(B, n)``."""
+        return self.simulator.state.copy()
+
+
+def vector_env(game: str, games: int = 512, **kwargs: Any) -> GameVectorEnv:
+    """``GameVectorEnv(game, games, **kwargs)``: Gymnasium vector env of 2 * games agent slots."""
+    return GameVectorEnv(game, games, **kwargs)
+
+
+__all__ = ["GameVectorEnv", "vector_env"]
