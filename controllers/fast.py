@@ -68,10 +68,10 @@ class FastValueFunction:
 
     Batch-1 calls (:meth:`costate_single`, :meth:`controls_single`) run in numpy float64; batched calls
     (:meth:`value_and_costate`) run the same formulas in torch (vectorised activations, BLAS, any device) in
-    ``dtype`` (float32 by default, like the network).
+    ``dtype`` (the network's dtype by default; float32 is about 3x faster than float64 on a CPU).
     """
 
-    def __init__(self, network: ValueNetwork, dtype: torch.dtype = torch.float32, device: str = "cpu") -> None:
+    def __init__(self, network: ValueNetwork, dtype: torch.dtype | None = None, device: str = "cpu") -> None:
         game = network.game
         self.game = game
         self.activation = network.architecture["activation"]
@@ -79,6 +79,7 @@ class FastValueFunction:
         self.terminal_form = network.terminal_form
         self.value_scale = network.value_scale
         self.horizon = float(game.horizon)
+        dtype = network.center_first.dtype if dtype is None else dtype
         self.dtype, self.device = dtype, torch.device(device)
         n = state_dim(game)
         self.state_dim = n
@@ -173,17 +174,20 @@ class FastValueFunction:
             costate = self.value_scale * gradient[..., 1:]
             if self.terminal_form:
                 weight = (time_to_go / self.horizon)[:, None]
-                values = self.game.terminal_cost(state) + weight * values
-                costate = self.terminal_gradient(state) + weight[..., None] * costate
+                exact = state.double()  # differences in float64 whatever the network's dtype
+                values = self.game.terminal_cost(exact).to(self.dtype) + weight * values
+                costate = self.terminal_gradient(exact).to(self.dtype) + weight[..., None] * costate
         return values, costate
 
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(V (B, 2), p (B, 2, n)) in cost units, numpy float64 in and out."""
-        time_to_go = np.asarray(time_to_go, dtype=np.float64).reshape(-1)
+        time_to_go = np.array(time_to_go, dtype=np.float64).reshape(-1)
         state = np.asarray(state, dtype=np.float64)
         if state.ndim != 2 or state.shape[1] != self.state_dim or time_to_go.shape[0] != state.shape[0]:
             raise ValueError(f"need time_to_go (B,) and state (B, {self.state_dim}); got "
                              f"{time_to_go.shape} and {state.shape}")
+        if not state.flags.writeable:
+            state = state.copy()
         values, costate = self.value_and_costate_torch(torch.from_numpy(time_to_go), torch.from_numpy(state))
         return values.cpu().double().numpy(), costate.cpu().double().numpy()
 

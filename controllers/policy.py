@@ -44,8 +44,8 @@ class AutogradValueFunction:
         self.game = network.game
 
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        values, costate = self.network.value_and_costate(torch.as_tensor(np.asarray(time_to_go).reshape(-1)),
-                                                         torch.as_tensor(np.asarray(state)))
+        values, costate = self.network.value_and_costate(torch.as_tensor(np.array(time_to_go).reshape(-1)),
+                                                         torch.as_tensor(np.array(state)))
         return values.double().numpy(), costate.double().numpy()
 
 
@@ -80,7 +80,9 @@ class ValuePolicy:
     def controls(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Both players' optimal controls ``(B,), (B, n) -> (B, 2, m)``."""
         state = np.asarray(state, dtype=np.float64)
-        time_to_go = np.broadcast_to(np.asarray(time_to_go, dtype=np.float64), state.shape[:1])
+        time_to_go = np.asarray(time_to_go, dtype=np.float64)
+        if time_to_go.ndim == 0:
+            time_to_go = np.full(state.shape[:1], float(time_to_go))
         _, costate = self.value_function.value_and_costate(time_to_go, state)
         return self.game.optimal_control(state, costate)
 

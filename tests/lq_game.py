@@ -26,6 +26,8 @@ class LQGame:
     terminal_weights: tuple = (((2.0, 0.3), (0.3, 0.5)), ((0.6, -0.2), (-0.2, 1.5)))
     collision_distance: float = 0.0
     horizon: float = 2.0
+    hj_low: tuple = (-2.0, -3.0)
+    hj_high: tuple = (2.0, 1.0)
     control_low: tuple = (-np.inf,)
     control_high: tuple = (np.inf,)
 
@@ -36,7 +38,7 @@ class LQGame:
 
     @property
     def domains(self) -> dict:
-        return {"hj": Box((-2.0, -3.0), (2.0, 1.0)), "gt": Box((-1.0, -1.0), (1.0, 1.0))}
+        return {"hj": Box(self.hj_low, self.hj_high), "gt": Box((-1.0, -1.0), (1.0, 1.0))}
 
     def _quadratic(self, weights, x):
         matrices = as_array_like(weights, x)  # (2, n, n)
@@ -77,8 +79,13 @@ class LQGame:
         u = xp.stack([-0.5 * costate[..., 0, 0], -0.5 * costate[..., 1, 1]], axis=-1)[..., None]
         return xp.clip(u, self.control_low[0], self.control_high[0])
 
-    def swapped(self):
-        raise NotImplementedError("not needed by these tests")
+    def swapped(self) -> "LQGame":
+        """Roles exchanged: x' = P x, A' = P A P, Q'_i = P Q_j P (P the swap), box permuted."""
+        swap = lambda m: tuple(tuple(row[::-1]) for row in m[::-1])  # noqa: E731  P M P for 2x2
+        return dataclasses.replace(
+            self, drift=swap(self.drift), state_weights=tuple(swap(m) for m in self.state_weights[::-1]),
+            terminal_weights=tuple(swap(m) for m in self.terminal_weights[::-1]),
+            hj_low=self.hj_low[::-1], hj_high=self.hj_high[::-1])
 
 
 def riccati(game: LQGame, time_to_go: np.ndarray) -> np.ndarray:
