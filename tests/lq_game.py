@@ -8,6 +8,7 @@ K_i = B_i^T P_i, A_cl = A - B_1 K_1 - B_2 K_2, u_i = -K_i x.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import ClassVar
 
 import numpy as np
@@ -88,8 +89,8 @@ class LQGame:
             hj_low=self.hj_low[::-1], hj_high=self.hj_high[::-1])
 
 
-def riccati(game: LQGame, time_to_go: np.ndarray) -> np.ndarray:
-    """P_i(tau) for each tau: ``(K,) -> (K, 2, 2, 2)``."""
+@functools.lru_cache(maxsize=8)
+def _riccati_solution(game: LQGame):
     drift = np.asarray(game.drift)
     weights = np.asarray(game.state_weights)
 
@@ -100,11 +101,13 @@ def riccati(game: LQGame, time_to_go: np.ndarray) -> np.ndarray:
         return np.stack([weights[i] + np.outer(gains[i], gains[i]) + p[i] @ closed + closed.T @ p[i]
                          for i in range(2)]).ravel()
 
-    times = np.sort(np.unique(np.concatenate([[0.0], time_to_go])))
-    solution = solve_ivp(rate, (0.0, times[-1]), np.asarray(game.terminal_weights, float).ravel(), t_eval=times,
-                         rtol=1e-11, atol=1e-12)
-    table = solution.y.T.reshape(-1, 2, 2, 2)
-    return table[np.searchsorted(times, time_to_go)]
+    return solve_ivp(rate, (0.0, game.horizon), np.asarray(game.terminal_weights, float).ravel(),
+                     dense_output=True, rtol=1e-11, atol=1e-12, method="DOP853").sol
+
+
+def riccati(game: LQGame, time_to_go: np.ndarray) -> np.ndarray:
+    """P_i(tau) for each tau in [0, T]: ``(K,) -> (K, 2, 2, 2)``."""
+    return _riccati_solution(game)(np.asarray(time_to_go, float)).T.reshape(-1, 2, 2, 2)
 
 
 @dataclasses.dataclass

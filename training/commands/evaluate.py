@@ -1,0 +1,61 @@
+"""``hjgames evaluate --checkpoint P --test-set DIR --out R``: closed-loop evaluation of a value network.
+
+Writes R/metrics.json, R/metrics.md and the figures (intersection: d1-d2 plane; other games: distance vs time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from training.evaluation import EvaluationSettings, evaluate, markdown_table
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    defaults = EvaluationSettings()
+    parser.add_argument("--checkpoint", required=True, help="value-network checkpoint (controllers.checkpoint)")
+    parser.add_argument("--test-set", required=True, help="BVP test set (training.data.load)")
+    parser.add_argument("--out", required=True, help="output directory for metrics.json, metrics.md, figures")
+    parser.add_argument("--dt", type=float, default=defaults.dt, help="control period in seconds")
+    parser.add_argument("--samples", type=int, default=defaults.samples,
+                        help="collision/cost sample points per step (even)")
+    parser.add_argument("--autograd", action="store_true", help="costates by torch autograd, not the fast path")
+    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+
+
+def write_json(path: Path, payload: dict) -> None:
+    """Write ``payload`` as JSON atomically."""
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(handle, "w") as stream:
+        json.dump(payload, stream, indent=2)
+    os.replace(temporary, path)
+
+
+def run(args: argparse.Namespace) -> int:
+    from controllers import ValuePolicy
+    from hjgames_env.games import game_from_parameters
+    from training import data
+
+    dataset = data.load(args.test_set)
+    metadata = dataset["metadata"] if isinstance(dataset, dict) else dataset.metadata
+    game = game_from_parameters(metadata["game"])
+    policy = ValuePolicy.load(args.checkpoint, game=game, fast=not args.autograd)
+    result = evaluate(policy, dataset, EvaluationSettings(dt=args.dt, samples=args.samples))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = {**result.metrics, "checkpoint": str(args.checkpoint), "test_set": str(args.test_set),
+               "game": metadata["game"], "costate_path": "autograd" if args.autograd else "fast"}
+    write_json(out / "metrics.json", metrics)
+    (out / "metrics.md").write_text(f"# Closed-loop evaluation\n\ncheckpoint `{args.checkpoint}`, test set "
+                                    f"`{args.test_set}`\n\n" + markdown_table(result.metrics))
+    figures = []
+    if not args.no_plots:
+        from training.evaluation_plots import plot
+
+        figures = plot(game, result, out)
+    print(markdown_table(result.metrics), end="")
+    print(f"wrote {out / 'metrics.json'}, {out / 'metrics.md'}" + "".join(f", {f}" for f in figures))
+    return 0

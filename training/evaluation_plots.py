@@ -1,0 +1,78 @@
+"""Figures of a closed-loop evaluation (matplotlib, Agg backend): one PNG per figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .evaluation import Evaluation
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def intersection_plane(game, evaluation: Evaluation, path: Path, limit: int = 150) -> Path:
+    """Closed-loop trajectories in the (d1, d2) plane, coloured by each player's predicted value, with the box."""
+    plt = _pyplot()
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Rectangle
+
+    states, values = evaluation.rollout.states[:limit], evaluation.predicted_values[:limit]
+    collided = evaluation.rollout.collision[:limit]
+    lower, upper = game.box_edges(1.0)
+    figure, axes = plt.subplots(1, 2, figsize=(11, 5), constrained_layout=True)
+    for player, axis in enumerate(axes):
+        segments = np.stack([states[:, :-1][..., [0, 2]], states[:, 1:][..., [0, 2]]], axis=2).reshape(-1, 2, 2)
+        colours = 0.5 * (values[:, :-1, player] + values[:, 1:, player]).reshape(-1)
+        lines = LineCollection(segments, array=colours, cmap="viridis", linewidths=1.0)
+        axis.add_collection(lines)
+        for index in np.flatnonzero(collided):
+            axis.plot(states[index, :, 0], states[index, :, 2], color="red", linewidth=0.6, linestyle="--")
+        axis.add_patch(Rectangle((lower, lower), upper - lower, upper - lower, fill=False, edgecolor="black",
+                                 linewidth=1.5, label="collision box"))
+        axis.set_xlim(states[..., 0].min() - 1, states[..., 0].max() + 1)
+        axis.set_ylim(states[..., 2].min() - 1, states[..., 2].max() + 1)
+        axis.set_xlabel("d1 (m)")
+        axis.set_ylabel("d2 (m)")
+        axis.set_title(f"closed loop, colour = predicted V{player + 1} (red dashed: collided)")
+        figure.colorbar(lines, ax=axis, label=f"V{player + 1} (cost)")
+    figure.suptitle(f"{game.name} {getattr(game, 'types', '')}: {len(states)} closed-loop rollouts")
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def separation_against_time(game, evaluation: Evaluation, path: Path, limit: int = 150) -> Path:
+    """Distance between the players against time for the closed-loop rollouts, with the collision threshold."""
+    plt = _pyplot()
+    rollout = evaluation.rollout
+    states, times = rollout.states[:limit], rollout.times
+    distance = game.separation(states)  # (B, K + 1)
+    figure, axis = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    for index in range(len(states)):
+        collided = rollout.collision[index]
+        axis.plot(times, distance[index], color="red" if collided else "tab:blue", alpha=0.9 if collided else 0.3,
+                  linewidth=0.8)
+    axis.axhline(game.threshold, color="black", linestyle="--", label=f"collision threshold {game.threshold} m")
+    axis.set_xlabel("t (s)")
+    axis.set_ylabel("distance between players (m)")
+    axis.set_title(f"{game.name}: {len(states)} closed-loop rollouts (red: collided)")
+    axis.legend()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def plot(game, evaluation: Evaluation, directory: Path) -> list[Path]:
+    """The evaluation's figures for ``game`` written under ``directory``."""
+    directory = Path(directory)
+    if game.name == "intersection":
+        return [intersection_plane(game, evaluation, directory / "trajectories_d1_d2.png")]
+    return [separation_against_time(game, evaluation, directory / "distance_vs_time.png")]
