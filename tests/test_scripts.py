@@ -1,0 +1,55 @@
+"""Smoke runs of the demo command, the example and the benchmark (tiny settings)."""
+
+from __future__ import annotations
+
+import re
+import runpy
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_demo_saves_pictures_and_prints_each_players_cost(tmp_path, capsys):
+    from training.cli import main
+
+    assert main(["demo", "--out", str(tmp_path), "--seed", "0"]) == 0
+    printed = capsys.readouterr().out
+    assert re.search(r"player_0: cost [\d.]+, collided no", printed)
+    assert re.search(r"player_1: cost [\d.]+, collided no", printed)
+    from PIL import Image
+
+    with Image.open(tmp_path / "intersection.gif") as gif:
+        assert gif.n_frames > 10
+    assert np.asarray(Image.open(tmp_path / "intersection.png")).ndim == 3
+
+
+def test_scripted_demo_policy_yields_at_the_crossing():
+    """From a state where both cars arrive nearly together, the scripted policy avoids the collision."""
+    from hjgames_env import intersection_v0
+    from training.commands.demo import scripted_policy
+
+    env = intersection_v0.parallel_env()
+    observations, _ = env.reset(options={"state": [18.0, 20.0, 17.0, 19.0]})
+    collided = False
+    while env.agents:
+        observations, _, _, _, infos = env.step({a: scripted_policy(env.game, observations[a]) for a in env.agents})
+        collided |= infos["player_0"]["collision"]
+    assert not collided
+
+
+def test_example_runs(capsys):
+    runpy.run_path(str(ROOT / "examples" / "random_rollout.py"), run_name="__main__")
+    assert "600 random rollouts" in capsys.readouterr().out
+
+
+def test_benchmark_prints_its_machine_readable_last_line():
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "env_step.py"), "--seconds", "0.05",
+                           "--batch", "64"], capture_output=True, text=True, check=True, cwd=ROOT, timeout=120)
+    last = done.stdout.strip().splitlines()[-1]
+    match = re.fullmatch(r"intersection_parallel_steps_per_s=([\d.]+) intersection_batched_agent_steps_per_s=([\d.]+)",
+                         last)
+    assert match and float(match[1]) > 0 and float(match[2]) > 0
