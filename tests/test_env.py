@@ -298,16 +298,25 @@ def test_reset_from_a_given_state_and_arguments_pass_through():
     assert (draws[:, 0::2] > 20.0).any()  # X_XP reaches d = 30 m, X_GT only 20 m
 
 
-def test_mirror_symmetric_games_treat_players_alike():
-    """In a symmetric game, swapping the players' states swaps their observations and rewards."""
-    from hjgames_env import narrow_road_v0
+SYMMETRIC_CASES = {
+    "intersection_v0": ([30.0, 20.0, 31.0, 21.0], [1.0], [-2.0]),
+    "narrow_road_v0": ([30.0, 2.8, 0.01, 20.0, 31.0, 3.1, -0.01, 21.0], [1.0, 0.2], [-2.0, -0.1]),
+    "two_drones_v0": ([2.0, 2.1, 0.05, 3.0, 2.5, 0.02, 2.2, 1.9, -0.05, 2.8, 3.1, 0.0],
+                      [0.01, -0.02, 9.0], [-0.03, 0.04, 10.5]),
+}
 
-    env = narrow_road_v0.parallel_env()
-    x = np.array([30.0, 2.8, 0.01, 20.0, 31.0, 3.1, -0.01, 21.0])
-    actions = {"player_0": np.array([1.0, 0.2], np.float32), "player_1": np.array([-2.0, -0.1], np.float32)}
-    env.reset(options={"state": x})
-    observations, rewards, *_ = env.step(actions)
-    env.reset(options={"state": np.concatenate([x[4:], x[:4]])})
-    swapped_observations, swapped_rewards, *_ = env.step({"player_0": actions["player_1"], "player_1": actions["player_0"]})
+
+@pytest.mark.parametrize("name", sorted(SYMMETRIC_CASES))
+def test_mirror_symmetric_games_treat_players_alike(name):
+    """In a symmetric game, swapping the players' states and actions swaps their observations and rewards."""
+    env = importlib.import_module(f"hjgames_env.{name}").parallel_env()
+    assert env.game.symmetric
+    state, first, second = (np.asarray(value) for value in SYMMETRIC_CASES[name])
+    half = state.size // 2
+    env.reset(options={"state": state})
+    observations, rewards, *_ = env.step({"player_0": first, "player_1": second})
+    env.reset(options={"state": np.concatenate([state[half:], state[:half]])})
+    swapped_observations, swapped_rewards, *_ = env.step({"player_0": second, "player_1": first})
     np.testing.assert_allclose(observations["player_0"], swapped_observations["player_1"], rtol=1e-6)
     np.testing.assert_allclose(rewards["player_0"], swapped_rewards["player_1"], rtol=1e-12)
+    np.testing.assert_allclose(rewards["player_1"], swapped_rewards["player_0"], rtol=1e-12)
