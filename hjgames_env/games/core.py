@@ -26,7 +26,7 @@ Array = Any  # numpy.ndarray or torch.Tensor
 def namespace(*arrays: Array) -> ModuleType:
     """Return ``torch`` if any argument is a torch tensor, else ``numpy`` (both expose NumPy-2 names)."""
     for array in arrays:
-        if type(array).__module__.startswith("torch"):
+        if type(array) is not np.ndarray and type(array).__module__.startswith("torch"):  # ndarray: fast path
             import torch
 
             return torch
