@@ -61,6 +61,8 @@ def _intersection(game, x: np.ndarray, collided: bool) -> _Canvas:
     canvas.rectangle(lower - half, -edge, upper - half - game.car_length, edge, None, outline=ALERT if collided else LINE)
     canvas.car(x[0] - half, 0.0, 0.0, game.car_length, game.car_width, COLOURS[0], collided)
     canvas.car(0.0, x[2] - half, math.pi / 2, game.car_length, game.car_width, COLOURS[1], collided)
+    canvas.text(x[0] - half - game.car_length, -2.0, f"{x[1]:.1f} m/s")
+    canvas.text(2.0, x[2] - half, f"{x[3]:.1f} m/s")
     return canvas
 
 
@@ -78,8 +80,9 @@ def _narrow_road(game, x: np.ndarray, collided: bool) -> _Canvas:
     second = (game.road_length - x[4], x[5], math.pi - x[6])
     centre = 0.5 * (first[0] + second[0])
     canvas = _road(centre - 20.0, centre + 20.0, 0.0, 6.0, (3.0,))
-    for (px, py, heading), colour in zip((first, second), COLOURS):
+    for (px, py, heading), speed, colour in zip((first, second), (x[3], x[7]), COLOURS):
         canvas.car(px, py, heading, 3.0, 1.5, colour, collided)
+        canvas.text(px - 1.5, py + 2.2 if py < 3.0 else py - 0.9, f"{speed:.1f} m/s")
     return canvas
 
 
@@ -87,8 +90,9 @@ def _lane_change(game, x: np.ndarray, collided: bool) -> _Canvas:
     centre = 0.5 * (x[0] + x[4])
     canvas = _road(centre - 20.0, centre + 20.0, 0.0, 8.0, (4.0,))
     for player, colour in enumerate(COLOURS):
-        px, py, heading = x[4 * player : 4 * player + 3]
+        px, py, heading, speed = x[4 * player : 4 * player + 4]
         canvas.car(px, py, heading, 3.0, 1.5, colour, collided)
+        canvas.text(px - 3.0, py + 1.8 if py >= 4.0 else py - 0.9, f"{speed:.1f} m/s")
     return canvas
 
 
