@@ -177,7 +177,10 @@ class GameEnv(ParallelEnv):
                     raise ValueError(f"action of {agent!r} is not numeric: {action!r}") from None
             if action.shape != self._action_shape:
                 raise ValueError(f"action of {agent!r} must have shape {self._action_shape}, got {action.shape}")
-            controls[index] = action
+            try:
+                controls[index] = action
+            except (TypeError, ValueError):
+                raise ValueError(f"action of {agent!r} is not numeric: {action!r}") from None
         values = controls.ravel().tolist()
         if not all(map(math.isfinite, values)):
             bad = next(agent for agent, row in zip(AGENTS, controls) if not np.isfinite(row).all())

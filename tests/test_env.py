@@ -252,6 +252,7 @@ def test_out_of_range_actions_are_clipped_and_reported(module):
         (lambda a, m: {**a, "player_0": np.zeros(m + 1)}, "player_0.*shape"),
         (lambda a, m: {**a, "player_1": [[0.0] * m]}, "player_1.*shape"),
         (lambda a, m: {**a, "player_0": "fast"}, "player_0.*numeric"),
+        (lambda a, m: {**a, "player_1": np.array(["fast"] * m)}, "player_1.*numeric"),
         (lambda a, m: {"player_0": a["player_0"]}, "missing.*player_1"),
         (lambda a, m: {**a, "player_2": a["player_0"]}, "unknown agent.*player_2"),
         (lambda a, m: list(a.values()), "dict"),
