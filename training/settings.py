@@ -81,7 +81,7 @@ class PinnSettings(Common):
     growth_fraction: float = 0.8  # share of ``iterations`` over which the window reaches T
     collocation_size: int = 1024  # uniform samples of X_HJ x [0, window] per step
     boundary_weight: float = 1.0  # C1
-    residual_weight: float = 0.01  # weight of the L1 HJI residual
+    residual_weight: float = 1.0  # weight of the L1 HJI residual
     boundary_norm: str = "l1"  # l1 or l2
 
     PRESETS: typing.ClassVar[dict] = {name: {} for name in GAMES}
