@@ -68,10 +68,13 @@ class FastValueFunction:
 
     Batch-1 calls (:meth:`costate_single`, :meth:`controls_single`) run in numpy float64; batched calls
     (:meth:`value_and_costate`) run the same formulas in torch (vectorised activations, BLAS, any device) in
-    ``dtype`` (the network's dtype by default; float32 is about 3x faster than float64 on a CPU).
+    ``dtype`` (the network's dtype by default; float32 is about 3x faster than float64 on a CPU) with ``threads``
+    torch threads (default 1: chunks of 4096 rows gain little from more, and on a shared CPU OpenMP's spinning
+    threads slow them down many-fold; None keeps torch's setting).
     """
 
-    def __init__(self, network: ValueNetwork, dtype: torch.dtype | None = None, device: str = "cpu") -> None:
+    def __init__(self, network: ValueNetwork, dtype: torch.dtype | None = None, device: str = "cpu",
+                 threads: int | None = 1) -> None:
         game = network.game
         self.game = game
         self.activation = network.architecture["activation"]
@@ -106,6 +109,8 @@ class FastValueFunction:
         parts = (np.stack(matrices), np.stack(biases), weights[1:-1], weights[-1])
         self.numpy_weights = _Weights(*parts, convert=np.ascontiguousarray)
         self.torch_weights = _Weights(*parts, convert=lambda a: torch.as_tensor(a, dtype=dtype, device=device))
+        self.threads = threads
+        self._prepare_single()
         self._one = torch.ones((), dtype=dtype, device=device)
         self.chunk = 4096  # rows per pass: keeps the (chunk R, H) activations in cache on a CPU
         low, high = np.asarray(game.domains["hj"].low), np.asarray(game.domains["hj"].high)
@@ -166,6 +171,15 @@ class FastValueFunction:
 
     def value_and_costate_torch(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
         """(V (B, 2), p (B, 2, n)) as torch tensors of ``dtype`` on ``device``."""
+        threads = torch.get_num_threads()
+        if self.threads is not None and self.device.type == "cpu":
+            torch.set_num_threads(self.threads)
+        try:
+            return self._value_and_costate_torch(time_to_go, state)
+        finally:
+            torch.set_num_threads(threads)
+
+    def _value_and_costate_torch(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
         with torch.inference_mode():
             time_to_go = torch.as_tensor(time_to_go, dtype=self.dtype, device=self.device)
             state = torch.as_tensor(state, dtype=self.dtype, device=self.device)
@@ -191,27 +205,52 @@ class FastValueFunction:
         values, costate = self.value_and_costate_torch(torch.from_numpy(time_to_go), torch.from_numpy(state))
         return values.cpu().double().numpy(), costate.cpu().double().numpy()
 
+    def _prepare_single(self) -> None:
+        """Batch-1 layout: first layer split into tau column and state block; gradient map (R H, 2 n) or (H, n)."""
+        weights, n, rows = self.numpy_weights, self.state_dim, self.rows
+        self._first_state = np.ascontiguousarray(weights.first_stacked[:, 1:])  # (R H, n)
+        self._first_time = np.ascontiguousarray(weights.first_stacked[:, 0])  # (R H,)
+        self._first_bias = np.ascontiguousarray(weights.first_bias.reshape(-1))
+        width = weights.first.shape[1]
+        if self.structure == "joint":
+            self._gradient_map = self.value_scale * np.ascontiguousarray(weights.first[0][:, 1:])  # (H, n)
+        else:  # block diagonal: seed (R, H) flattened -> (p_1, p_2) flattened
+            block = np.zeros((rows * width, 2 * n))
+            for i in range(rows):
+                block[i * width:(i + 1) * width, i * n:(i + 1) * n] = self.value_scale * weights.first[i][:, 1:]
+            self._gradient_map = block
+        self._plain_tanh = self.activation == "tanh" and all(scale == 1.0 for scale in self.scales)
+
     def costate_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
         """p (2, n) for one state ``(n,)`` in numpy float64 (batch-1 fast path; no checks, no value output)."""
         weights = self.numpy_weights
-        inputs = np.empty(self.state_dim + 1)
-        inputs[0] = time_to_go
-        inputs[1:] = state
-        pre = (weights.first_stacked @ inputs).reshape(self.rows, -1)
-        pre += weights.first_bias
-        hidden, derivative = _activation(self.activation, self.scales[0], pre)
-        derivatives = [derivative]
-        for (_, weight_t, bias), scale in zip(weights.hidden, self.scales[1:]):
-            hidden, derivative = _activation(self.activation, scale, hidden @ weight_t + bias)
-            derivatives.append(derivative)
-        seed = (weights.output if self.structure == "joint" else weights.output[0]) * derivatives[-1]
-        for (weight, _, _), derivative in zip(reversed(weights.hidden), reversed(derivatives[:-1])):
-            seed = (seed @ weight) * derivative
-        if self.structure == "joint":
-            gradient = seed @ weights.first[0]
+        pre = self._first_state @ state
+        pre += self._first_bias
+        pre += self._first_time * time_to_go
+        pre = pre.reshape(self.rows, -1)
+        derivatives = []
+        if self._plain_tanh:  # the common case, fewest numpy calls: h = tanh(z), phi' = 1 - h^2
+            hidden = np.tanh(pre, out=pre)
+            derivatives.append(1.0 - hidden * hidden)
+            for _, weight_t, bias in weights.hidden:
+                hidden = hidden @ weight_t
+                hidden += bias
+                np.tanh(hidden, out=hidden)
+                derivatives.append(1.0 - hidden * hidden)
         else:
-            gradient = np.matmul(seed[:, None, :], weights.first)[:, 0]
-        costate = self.value_scale * gradient[:, 1:]
+            hidden, derivative = _activation(self.activation, self.scales[0], pre)
+            derivatives.append(derivative)
+            for (_, weight_t, bias), scale in zip(weights.hidden, self.scales[1:]):
+                hidden, derivative = _activation(self.activation, scale, hidden @ weight_t + bias)
+                derivatives.append(derivative)
+        seed = (weights.output if self.structure == "joint" else weights.output[0]) * derivatives[-1]
+        for index in range(len(weights.hidden) - 1, -1, -1):
+            seed = seed @ weights.hidden[index][0]
+            seed *= derivatives[index]
+        if self.structure == "joint":
+            costate = seed @ self._gradient_map
+        else:
+            costate = (seed.reshape(-1) @ self._gradient_map).reshape(2, -1)
         if self.terminal_form:
             state = np.asarray(state, dtype=np.float64)[None]
             costate = self.terminal_gradient(state)[0] + (time_to_go / self.horizon) * costate

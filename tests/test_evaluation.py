@@ -117,3 +117,21 @@ def test_no_converged_state_is_an_error():
     del test_set["control"]
     with pytest.raises(ValueError, match="control"):
         evaluate(ValuePolicy(CoastingValueFunction(game)), test_set)
+
+
+@pytest.mark.parametrize("name", ["intersection", "narrow_road"])
+def test_figures_are_written(name, tmp_path):
+    from hjgames_env.games import control_dim, sample_states
+    from training.evaluation_plots import plot
+
+    from controllers import ValueNetwork
+
+    game = make_game(name)
+    x0 = sample_states(game, "gt", 3, np.random.default_rng(0))
+    n, m = x0.shape[1], control_dim(game)
+    test_set = {"t": np.zeros((3, 1)), "x": x0[:, None], "value": np.zeros((3, 1, 2)),
+                "costate": np.zeros((3, 1, 2, n)), "control": np.zeros((3, 1, 2, m)),
+                "collision": np.zeros(3, bool), "converged": np.ones(3, bool), "x0": x0}
+    policy = ValuePolicy(ValueNetwork(game, value_scale=10.0))
+    figures = plot(policy, evaluate(policy, test_set), tmp_path)
+    assert figures and all(path.stat().st_size > 10_000 for path in figures)

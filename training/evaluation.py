@@ -38,7 +38,6 @@ class Evaluation:
     rollout: Rollout
     used: np.ndarray  # (N,) bool: converged BVP states that were evaluated
     bvp_collision: np.ndarray  # (M,) bool over the used states
-    predicted_values: np.ndarray  # (M, K + 1, 2) the policy's values along its own rollouts
 
 
 def dataset_field(dataset, name: str) -> np.ndarray:
@@ -83,11 +82,6 @@ def evaluate(policy, dataset, settings: EvaluationSettings = EvaluationSettings(
     control_error = np.abs(controls - arrays["control"][used].reshape(controls.shape))
     costate_error = np.abs(costate - arrays["costate"][used].reshape(costate.shape))
 
-    steps = result.states.shape[1]
-    rollout_tau = np.broadcast_to(game.horizon - result.times, (len(x0), steps)).reshape(-1)
-    predicted, _ = _chunked(policy, rollout_tau, result.states.reshape(-1, x.shape[-1]), settings.chunk)
-    predicted = predicted.reshape(len(x0), steps, 2)
-
     collided = result.collision
     free = ~bvp_collision
     realised, equilibrium = result.cost, arrays["value"][used][:, 0, :]
@@ -116,7 +110,16 @@ def evaluate(policy, dataset, settings: EvaluationSettings = EvaluationSettings(
         "samples_per_step": settings.samples,
     }
     metrics["wall_s"] = time.perf_counter() - start
-    return Evaluation(metrics, result, used, bvp_collision, predicted)
+    return Evaluation(metrics, result, used, bvp_collision)
+
+
+def rollout_values(policy, evaluation: Evaluation, limit: int | None = None) -> np.ndarray:
+    """The policy's predicted values along its first ``limit`` closed-loop rollouts ``(M, K + 1, 2)``."""
+    states = evaluation.rollout.states[:limit]
+    count, steps, n = states.shape
+    time_to_go = np.broadcast_to(policy.game.horizon - evaluation.rollout.times, (count, steps)).reshape(-1)
+    values, _ = policy.value_and_costate(time_to_go, states.reshape(-1, n))
+    return values.reshape(count, steps, 2)
 
 
 def markdown_table(metrics: dict) -> str:

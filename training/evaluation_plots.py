@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .evaluation import Evaluation
+from .evaluation import Evaluation, rollout_values
 
 
 def _pyplot():
@@ -18,13 +18,14 @@ def _pyplot():
     return plt
 
 
-def intersection_plane(game, evaluation: Evaluation, path: Path, limit: int = 150) -> Path:
+def intersection_plane(policy, evaluation: Evaluation, path: Path, limit: int = 150) -> Path:
     """Closed-loop trajectories in the (d1, d2) plane, coloured by each player's predicted value, with the box."""
     plt = _pyplot()
     from matplotlib.collections import LineCollection
     from matplotlib.patches import Rectangle
 
-    states, values = evaluation.rollout.states[:limit], evaluation.predicted_values[:limit]
+    game = policy.game
+    states, values = evaluation.rollout.states[:limit], rollout_values(policy, evaluation, limit)
     collided = evaluation.rollout.collision[:limit]
     lower, upper = game.box_edges(1.0)
     figure, axes = plt.subplots(1, 2, figsize=(11, 5), constrained_layout=True)
@@ -49,10 +50,10 @@ def intersection_plane(game, evaluation: Evaluation, path: Path, limit: int = 15
     return path
 
 
-def separation_against_time(game, evaluation: Evaluation, path: Path, limit: int = 150) -> Path:
+def separation_against_time(policy, evaluation: Evaluation, path: Path, limit: int = 150) -> Path:
     """Distance between the players against time for the closed-loop rollouts, with the collision threshold."""
     plt = _pyplot()
-    rollout = evaluation.rollout
+    game, rollout = policy.game, evaluation.rollout
     states, times = rollout.states[:limit], rollout.times
     distance = game.separation(states)  # (B, K + 1)
     figure, axis = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
@@ -70,9 +71,9 @@ def separation_against_time(game, evaluation: Evaluation, path: Path, limit: int
     return path
 
 
-def plot(game, evaluation: Evaluation, directory: Path) -> list[Path]:
-    """The evaluation's figures for ``game`` written under ``directory``."""
+def plot(policy, evaluation: Evaluation, directory: Path) -> list[Path]:
+    """The evaluation's figures for the policy's game written under ``directory``."""
     directory = Path(directory)
-    if game.name == "intersection":
-        return [intersection_plane(game, evaluation, directory / "trajectories_d1_d2.png")]
-    return [separation_against_time(game, evaluation, directory / "distance_vs_time.png")]
+    if policy.game.name == "intersection":
+        return [intersection_plane(policy, evaluation, directory / "trajectories_d1_d2.png")]
+    return [separation_against_time(policy, evaluation, directory / "distance_vs_time.png")]

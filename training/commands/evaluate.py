@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_plots:
         from training.evaluation_plots import plot
 
-        figures = plot(game, result, out)
+        figures = plot(policy, result, out)
     print(markdown_table(result.metrics), end="")
     print(f"wrote {out / 'metrics.json'}, {out / 'metrics.md'}" + "".join(f", {f}" for f in figures))
     return 0

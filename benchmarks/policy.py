@@ -1,0 +1,90 @@
+"""Benchmark of value-policy decisions and closed-loop evaluation (intersection, 3x64 tanh network).
+
+    python benchmarks/policy.py [--seed 0]
+
+Everything runs on one thread (torch.set_num_threads(1)): batch-1 decisions (both players' controls per
+decision), batched controls and the evaluation. Last line: ``decisions_per_s_batch1=... states_per_s_batched=...
+eval_600_rollouts_s=...``. On a shared machine the figures are lower bounds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+
+from controllers import ValueNetwork, ValuePolicy
+from hjgames_env.games import make_game, sample_states
+from hjgames_env.simulator import rollout
+from training.evaluation import EvaluationSettings, evaluate
+
+
+def timed(function, repeats: int = 3) -> float:
+    """Median wall time of ``function()`` over ``repeats`` runs (after one warm-up)."""
+    function()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def synthetic_test_set(game, policy, x0: np.ndarray, dt: float) -> dict:
+    """A 600-state test set shaped like a BVP one (trajectories of the policy itself, 0.01 s grid)."""
+    result = rollout(game, policy.controls, x0, dt=dt)
+    times = np.broadcast_to(result.times, result.states.shape[:2])
+    values, costate = policy.value_and_costate((game.horizon - times).reshape(-1),
+                                               result.states.reshape(-1, x0.shape[1]))
+    count, steps = result.states.shape[:2]
+    return {"t": times.copy(), "x": result.states, "value": values.reshape(count, steps, 2),
+            "costate": costate.reshape(count, steps, 2, -1),
+            "control": game.optimal_control(result.states.reshape(-1, x0.shape[1]), costate).reshape(
+                count, steps, 2, -1),
+            "collision": result.collision, "converged": np.ones(count, bool), "x0": x0}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--decisions", type=int, default=20000)
+    parser.add_argument("--batch", type=int, default=200000)
+    args = parser.parse_args()
+    torch.manual_seed(args.seed)
+    game = make_game("intersection")
+    network = ValueNetwork(game, hidden=(64, 64, 64), activation="tanh", value_scale=100.0)
+    policy = ValuePolicy(network)
+    rng = np.random.default_rng(args.seed)
+    states = sample_states(game, "gt", args.decisions, rng)
+    taus = rng.uniform(0.0, game.horizon, args.decisions)
+    torch.set_num_threads(1)
+    single = timed(lambda: [policy.joint_controls(t, x) for t, x in zip(taus, states)])
+    autograd = ValuePolicy(network, fast=False)
+    count = min(2000, args.decisions)
+    reference = timed(lambda: [autograd.joint_controls(t, x) for t, x in zip(taus[:count], states[:count])], 1)
+    print(f"batch 1, 1 thread: fast {args.decisions / single:,.0f} decisions/s; "
+          f"autograd {count / reference:,.0f} decisions/s")
+
+    batch_states = sample_states(game, "hj", args.batch, rng)
+    batch_taus = rng.uniform(0.0, game.horizon, args.batch)
+    batched = timed(lambda: policy.controls(batch_taus, batch_states))
+    batched_autograd = timed(lambda: autograd.controls(batch_taus[:20000], batch_states[:20000]), 1)
+    print(f"batched (1 thread, B={args.batch}): fast {args.batch / batched:,.0f} states/s; "
+          f"autograd {20000 / batched_autograd:,.0f} states/s")
+
+    x0 = sample_states(game, "gt", 600, rng)
+    settings = EvaluationSettings()
+    rollouts = timed(lambda: rollout(game, policy.controls, x0, dt=settings.dt, samples=settings.samples))
+    test_set = synthetic_test_set(game, policy, x0, dt=0.01)
+    full = timed(lambda: evaluate(policy, test_set, settings), 1)
+    print(f"600 closed-loop rollouts (dt {settings.dt}, {settings.samples} samples/step): {rollouts:.3f} s; "
+          f"full evaluation incl. MAEs on {test_set['x'].shape[1]}-point trajectories: {full:.3f} s")
+    print(f"decisions_per_s_batch1={args.decisions / single:.1f} states_per_s_batched={args.batch / batched:.1f} "
+          f"eval_600_rollouts_s={rollouts:.4f}")
+
+
+if __name__ == "__main__":
+    main()
