@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from lq_game import ExactValue, ScalarLQ, exact_dataset
+from scalar_lq import ExactValue, ScalarLQ, exact_dataset
 from training import losses
 from training.methods.common import SupervisedPoints
 

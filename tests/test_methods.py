@@ -8,7 +8,7 @@ import torch
 
 from controllers.epigraph import EpigraphValue, least_level
 from hjgames_env.games import GAMES, control_dim, make_game, sample_states, state_dim
-from lq_game import ScalarLQ, exact_dataset
+from scalar_lq import ScalarLQ, exact_dataset
 from training.methods import METHOD_NAMES, fit
 from training.settings import METHODS, HybridSettings, SupervisedSettings, settings_for
 

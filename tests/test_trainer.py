@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from controllers import checkpoint
-from lq_game import ScalarLQ, exact_dataset
+from scalar_lq import ScalarLQ, exact_dataset
 from training.methods import fit
 from training.settings import HybridSettings, SupervisedSettings, add_settings_arguments, settings_from_arguments
 from training.trainer import state_path
