@@ -135,3 +135,25 @@ def test_figures_are_written(name, tmp_path):
     policy = ValuePolicy(ValueNetwork(game, value_scale=10.0))
     figures = plot(policy, evaluate(policy, test_set), tmp_path)
     assert figures and all(path.stat().st_size > 10_000 for path in figures)
+
+
+def test_supervised_fit_example_smoke(tmp_path, monkeypatch):
+    """examples/supervised_fit.py: a 1-second fit on a tiny coasting set gives a loadable checkpoint."""
+    import sys
+    from pathlib import Path
+
+    from hjgames_env.games import game_parameters
+
+    from controllers import checkpoint
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "examples"))
+    supervised_fit = __import__("supervised_fit")
+    game = make_game("intersection")
+    test_set = coasting_test_set(game, [HEAD_ON, APART], collision=[False, False], converged=[True, True])
+    test_set["metadata"] = {"game": game_parameters(game)}
+    args = supervised_fit.Args(train="memory", out=str(tmp_path / "m.pt"), seconds=1.0, batch=8)
+    network, metadata = supervised_fit.fit(test_set, args)
+    assert metadata["steps"] > 0 and metadata["data"]["points"] == 8
+    loaded, stored = checkpoint.load(checkpoint.save(tmp_path / "m.pt", network, metadata), game=game)
+    assert stored["steps"] == metadata["steps"]
+    sys.modules.pop("supervised_fit", None)
