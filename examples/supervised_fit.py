@@ -70,8 +70,8 @@ def fit(dataset, args: Args) -> tuple[ValueNetwork, dict]:
             optimizer.step()
             steps += 1
             if steps % 100 == 1:
-                history.append({"step": steps, "value_l1": float(losses["value"]),
-                                "costate_l2": float(losses["costate"])})
+                history.append({"step": steps, "value_l1": float(losses["value"].detach()),
+                                "costate_l2": float(losses["costate"].detach())})
                 bar.set_postfix(value=f"{history[-1]['value_l1']:.2f}", costate=f"{history[-1]['costate_l2']:.2f}")
             bar.update(min(int(time.perf_counter() - start), int(args.seconds)) - bar.n)
     wall = time.perf_counter() - start

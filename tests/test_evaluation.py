@@ -157,3 +157,36 @@ def test_supervised_fit_example_smoke(tmp_path, monkeypatch):
     loaded, stored = checkpoint.load(checkpoint.save(tmp_path / "m.pt", network, metadata), game=game)
     assert stored["steps"] == metadata["steps"]
     sys.modules.pop("supervised_fit", None)
+
+
+def test_evaluate_command(tmp_path, monkeypatch):
+    """`hjgames evaluate` end to end: checkpoint + test set -> metrics.json, metrics.md, figure."""
+    import sys
+    import types
+
+    import torch
+
+    from controllers import ValueNetwork, checkpoint
+    from hjgames_env.games import game_parameters
+    from training.cli import main
+
+    game = make_game("intersection", types=("a", "na"))
+    test_set = coasting_test_set(game, [HEAD_ON, APART], collision=[False, False], converged=[True, True])
+    test_set["metadata"] = {"game": game_parameters(game)}
+    fake = types.ModuleType("training.data")
+    fake.load = lambda path: test_set if path == "memory-set" else None
+    monkeypatch.setitem(sys.modules, "training.data", fake)
+    import training
+
+    monkeypatch.setattr(training, "data", fake, raising=False)
+    torch.manual_seed(0)
+    path = checkpoint.save(tmp_path / "m.pt", ValueNetwork(game, value_scale=10.0), {})
+    out = tmp_path / "report"
+    assert main(["evaluate", "--checkpoint", str(path), "--test-set", "memory-set", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("collision_rate", "raw_collision_fraction", "value_mae", "control_mae", "n_states", "wall_s"):
+        assert key in metrics
+    assert metrics["n_states"] == 2 and (out / "metrics.md").exists() and (out / "trajectories_d1_d2.png").exists()
+    other = checkpoint.save(tmp_path / "other.pt", ValueNetwork(make_game("intersection")), {})
+    with pytest.raises(ValueError, match="types"):
+        main(["evaluate", "--checkpoint", str(other), "--test-set", "memory-set", "--out", str(out)])
