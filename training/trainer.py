@@ -60,6 +60,7 @@ class Trainer:
         self.generator = torch.Generator().manual_seed(seed)
         self.iteration = 0
         self.elapsed = 0.0  # training wall seconds over all sessions
+        self.cpu_seconds = 0.0  # process CPU seconds over all sessions (honest under a shared CPU)
         self.total = 0
         self.last_terms: dict[str, float] = {}
         self.stopped_early = False
@@ -81,6 +82,7 @@ class Trainer:
         self.generator.set_state(state["generator"])
         self.iteration = state["iteration"]
         self.elapsed = state["elapsed"]
+        self.cpu_seconds = state.get("cpu_seconds", 0.0)
         self.metadata = {**state.get("metadata", {}), **self.metadata}
 
     def iterations(self, total: int) -> Iterator[int]:
@@ -89,7 +91,8 @@ class Trainer:
         bar = tqdm(total=total, initial=self.iteration, disable=not self.progress, dynamic_ncols=True,
                    desc=self.metadata.get("method", "train"))
         self._started = time.perf_counter()
-        session_start_elapsed = self.elapsed
+        cpu_started = time.process_time()
+        session_start_elapsed, session_start_cpu = self.elapsed, self.cpu_seconds
         try:
             while self.iteration < total:
                 if self.minutes is not None and self.elapsed >= 60.0 * self.minutes:
@@ -97,6 +100,7 @@ class Trainer:
                     break
                 yield self.iteration
                 self.elapsed = session_start_elapsed + time.perf_counter() - self._started
+                self.cpu_seconds = session_start_cpu + time.process_time() - cpu_started
                 bar.update(1)
                 if self.iteration % self.settings.log_every == 0:
                     bar.set_postfix({key: f"{value:.3g}" for key, value in self.last_terms.items()})
@@ -137,6 +141,7 @@ class Trainer:
     def checkpoint_metadata(self) -> dict:
         """Metadata stored with the model: the run's metadata plus iteration, time and settings."""
         return {**self.metadata, "iteration": self.iteration, "training_seconds": round(self.elapsed, 2),
+                "training_cpu_seconds": round(self.cpu_seconds, 2),
                 "settings": _plain(dataclasses.asdict(self.settings)), "completed": self.iteration >= self.total}
 
     def save(self) -> None:
@@ -144,7 +149,8 @@ class Trainer:
         metadata = self.checkpoint_metadata()
         atomic_save({"modules": {name: module.state_dict() for name, module in self.modules.items()},
                      "optimizer": self.optimizer.state_dict(), "generator": self.generator.get_state(),
-                     "iteration": self.iteration, "elapsed": self.elapsed, "metadata": self.metadata},
+                     "iteration": self.iteration, "elapsed": self.elapsed,
+                     "cpu_seconds": self.cpu_seconds, "metadata": self.metadata},
                     state_path(self.out))
         self.export(self.out, metadata)
 

@@ -56,6 +56,7 @@ def evaluate_row(args) -> dict:
     meta = policy.metadata
     row.update({"method": meta.get("method"), "seed": meta.get("seed"), "iteration": meta.get("iteration"),
                 "training_minutes": round(meta.get("training_seconds", 0.0) / 60, 2),
+                "training_cpu_minutes": round(meta.get("training_cpu_seconds", 0.0) / 60, 2),
                 "data_minutes": None if meta.get("data_seconds") is None else round(meta["data_seconds"] / 60, 2),
                 "settings": meta.get("settings")})
     return row
@@ -74,13 +75,13 @@ def write_tables() -> pathlib.Path:
     for types in sorted({tuple(row["types"]) for row in rows}):
         paper = PAPER.get(types, {}).get("hl", "n/a")
         lines += [f"## Types {types[0]},{types[1]} (paper HL: {paper})", "",
-                  "| label | method | seed | iters | data min | train min | GT col. | GT value MAE | GT control MAE | "
+                  "| label | method | seed | iters | data min | train min (CPU) | GT col. | GT value MAE | GT control MAE | "
                   "XP col. | XP value MAE | XP control MAE | command |", "|" + "---|" * 13]
         for row in (r for r in rows if tuple(r["types"]) == types):
             gt, xp = row["tests"].get("gt", {}), row["tests"].get("xp", {})
             show = lambda d, k: "n/a" if d.get(k) is None else f"{d[k]:.3g}"  # noqa: E731
             lines.append(f"| {row['label']} | {row['method']} | {row['seed']} | {row['iteration']} | "
-                         f"{row['data_minutes']} | {row['training_minutes']} | {percent(gt.get('collision_rate'))} | "
+                         f"{row['data_minutes']} | {row['training_minutes']} ({row.get('training_cpu_minutes')}) | {percent(gt.get('collision_rate'))} | "
                          f"{show(gt, 'value_mae')} | {show(gt, 'control_mae')} | {percent(xp.get('collision_rate'))} | "
                          f"{show(xp, 'value_mae')} | {show(xp, 'control_mae')} | `{row['command']}` |")
         lines.append("")
