@@ -50,7 +50,11 @@ class AutogradValueFunction:
 
 
 class ValuePolicy:
-    """Both players' feedback controls u*(tau, x) = game.optimal_control(x, dV/dx (tau, x))."""
+    """Both players' feedback controls u*(tau, x) = game.optimal_control(x, dV/dx (tau, x)).
+
+    A ValueNetwork is wrapped in a :class:`FastValueFunction` (``fast``, a snapshot of its weights: rebuild the
+    policy after further training) or an :class:`AutogradValueFunction` (live weights, torch autograd).
+    """
 
     def __init__(self, value_function: ValueFunction | ValueNetwork, game: Game | None = None,
                  fast: bool = True) -> None:
@@ -67,7 +71,14 @@ class ValuePolicy:
 
     @classmethod
     def load(cls, path: str | os.PathLike, game: Game | None = None, fast: bool = True) -> "ValuePolicy":
-        """The policy of a checkpoint (validated against ``game`` when given)."""
+        """The policy of a checkpoint (validated against ``game`` when given); EL checkpoints load too."""
+        from . import epigraph
+
+        if epigraph.is_epigraph(path):
+            value_function = epigraph.load(path, game)
+            policy = cls(value_function)
+            policy.metadata = value_function.metadata
+            return policy
         network, metadata = load_checkpoint(path, game)
         policy = cls(network, fast=fast)
         policy.metadata = metadata
