@@ -1,0 +1,233 @@
+"""RL baselines on the same games: SB3 PPO with parameter sharing (SuperSuit) and SAC on the single-agent view.
+
+PPO: the PettingZoo parallel env, observations/actions/rewards rescaled by SuperSuit lambda wrappers with
+:class:`hjgames_env.single_agent.Scaling`, turned into ``2 * copies`` vector slots by ``pettingzoo_env_to_vec_env_v1``
++ ``concat_vec_envs_v1``; one policy acts for both players (ego-first observations, a player flag in
+asymmetric games). SAC: :class:`hjgames_env.single_agent.SingleAgentEnv` (one learner, a fixed opponent).
+Rewards are ``-reward_scale * cost`` (default 0.01: collision penalties reach 1e4 per second).
+``steps`` counts SB3 timesteps = agent transitions (a PPO joint env step gives two, one per player).
+
+>>> result = train(BaselineSettings(algo="ppo", steps=100_000), "runs/ppo")
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hjgames_env.env import AGENTS, GameEnv
+from hjgames_env.single_agent import Scaling, SingleAgentEnv
+
+ALGORITHMS = ("ppo", "sac")
+
+
+@dataclasses.dataclass(frozen=True)
+class BaselineSettings:
+    """One RL baseline run: algorithm, game, budget, seed and the few hyperparameters that matter."""
+
+    algo: str = "ppo"  # "ppo" (parameter sharing on the parallel env) or "sac" (single-agent view)
+    game: str = "intersection"  # a name of hjgames_env.games.GAMES
+    types: tuple[str, str] | None = None  # intersection player types, e.g. ("a", "na"); None = game default
+    steps: int = 100_000  # SB3 timesteps = agent transitions
+    seed: int = 0  # seeds torch, the envs and the opponent's random draws
+    reward_scale: float = 0.01  # reward = -reward_scale * cost
+    dt: float = 0.02  # control period (s), as the value policies' closed loop
+    copies: int = 8  # PPO: parallel env copies (2 agent slots each)
+    learner: str = "player_0"  # SAC: who learns; the other is the opponent
+    hidden: tuple[int, ...] = (64, 64)  # policy and value/critic hidden layers
+    learning_rate: float = 3e-4
+    gamma: float = 0.995  # episodes are 150-200 steps; costs are undiscounted, so discount little
+    ppo_rollout: int = 256  # PPO n_steps per slot (x 2 copies slots per update)
+    batch_size: int = 256
+    sac_buffer: int = 100_000
+    sac_learning_starts: int = 1_000
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
+        if self.steps < 1 or self.copies < 1:
+            raise ValueError(f"steps and copies must be positive, got {self.steps}, {self.copies}")
+        if not (np.isfinite(self.reward_scale) and self.reward_scale > 0):
+            raise ValueError(f"reward_scale must be positive, got {self.reward_scale}")
+        if self.learner not in AGENTS:
+            raise ValueError(f"learner must be one of {list(AGENTS)}, got {self.learner!r}")
+
+    def game_kwargs(self) -> dict:
+        return {} if self.types is None else {"types": tuple(self.types)}
+
+
+def scaling_for(game) -> Scaling:
+    """The learner-unit maps of ``game``: a player flag exactly when the game is asymmetric."""
+    return Scaling(game, indicator=not game.symmetric)
+
+
+def scaled_parallel_env(settings: BaselineSettings):
+    """The PettingZoo parallel env in learner units (SuperSuit lambdas with :class:`Scaling`)."""
+    import supersuit
+
+    env = GameEnv(settings.game, dt=settings.dt, **settings.game_kwargs())
+    scaling = scaling_for(env.game)
+    size, m = scaling.observation_size, len(env.game.control_names)
+    from gymnasium.spaces import Box
+
+    env = supersuit.observation_lambda_v0(
+        env, lambda observation, space, agent: scaling.observation(observation, AGENTS.index(agent)),
+        lambda space, agent: Box(-np.inf, np.inf, (size,), dtype=np.float32))
+    env = supersuit.action_lambda_v1(env, lambda action, space: scaling.action(action),
+                                     lambda space: Box(-1.0, 1.0, (m,), dtype=np.float32))
+    return supersuit.reward_lambda_v0(env, lambda reward: settings.reward_scale * reward)
+
+
+def ppo_vec_env(settings: BaselineSettings):
+    """``2 * copies`` SB3 vector slots with parameter sharing: pettingzoo_env_to_vec_env_v1 + concat_vec_envs_v1."""
+    import supersuit
+
+    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
+
+    class SeededVecEnv(SB3VecEnvWrapper):
+        """SuperSuit's SB3 wrapper, plus the ``seed`` SB3 calls before its first reset (copy i gets seed + i)."""
+
+        pending_seed: int | None = None
+
+        def seed(self, seed: int | None = None) -> list:
+            self.pending_seed = seed
+            return [seed]
+
+        def reset(self, seed: int | None = None, options: dict | None = None) -> np.ndarray:
+            seed, self.pending_seed = (self.pending_seed if seed is None else seed), None
+            observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
+            return observations
+
+    vec = supersuit.pettingzoo_env_to_vec_env_v1(scaled_parallel_env(settings))
+    return SeededVecEnv(supersuit.concat_vec_envs_v1(vec, settings.copies, num_cpus=0, base_class="gymnasium"))
+
+
+def sac_env(settings: BaselineSettings, opponent: Any = "idle") -> SingleAgentEnv:
+    """The single-agent view for SAC: ``settings.learner`` against ``opponent`` in learner units."""
+    return SingleAgentEnv(settings.game, opponent=opponent, learner=settings.learner, normalize=True,
+                          reward_scale=settings.reward_scale, dt=settings.dt, **settings.game_kwargs())
+
+
+def _episode_log():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class EpisodeLog(BaseCallback):
+        """Per finished episode of every slot: (timesteps, wall s, cost in physical units, collided)."""
+
+        def __init__(self, reward_scale: float, total: int, progress: bool) -> None:
+            super().__init__()
+            self.reward_scale, self.total, self.progress = reward_scale, total, progress
+            self.bar = None
+            self.rows: list[tuple[int, float, float, bool]] = []
+            self.start = time.perf_counter()
+
+        def _on_training_start(self) -> None:
+            self.returns = np.zeros(self.training_env.num_envs)
+            self.collided = np.zeros(self.training_env.num_envs, dtype=bool)
+            if self.progress:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=self.total, unit="step", desc="training")
+
+        def _on_training_end(self) -> None:
+            if self.bar is not None:
+                self.bar.close()
+
+        def _on_step(self) -> bool:
+            self.returns += np.asarray(self.locals["rewards"], dtype=np.float64)
+            infos, dones = self.locals["infos"], np.asarray(self.locals["dones"])
+            self.collided |= np.array([bool(info.get("collision", False)) for info in infos])
+            elapsed = time.perf_counter() - self.start
+            for slot in np.flatnonzero(dones):
+                self.rows.append((self.num_timesteps, elapsed, -self.returns[slot] / self.reward_scale,
+                                  bool(self.collided[slot])))
+            self.returns[dones] = 0.0
+            self.collided[dones] = False
+            if self.bar is not None:
+                self.bar.update(self.training_env.num_envs)
+            return True
+
+    return EpisodeLog
+
+
+def build_model(settings: BaselineSettings, opponent: Any = "idle"):
+    """The untrained SB3 model with its training env (seeded)."""
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    policy_kwargs = {"net_arch": list(settings.hidden)}
+    if settings.algo == "ppo":
+        env = ppo_vec_env(settings)
+        env.seed(settings.seed)
+        return PPO("MlpPolicy", env, learning_rate=settings.learning_rate, n_steps=settings.ppo_rollout,
+                   batch_size=settings.batch_size, gamma=settings.gamma, seed=settings.seed, device="cpu",
+                   policy_kwargs={**policy_kwargs, "log_std_init": -0.5}, verbose=0)
+    env = DummyVecEnv([lambda: sac_env(settings, opponent)])
+    env.seed(settings.seed)
+    return SAC("MlpPolicy", env, learning_rate=settings.learning_rate, buffer_size=settings.sac_buffer,
+               learning_starts=min(settings.sac_learning_starts, settings.steps), batch_size=settings.batch_size,
+               gamma=settings.gamma, seed=settings.seed, device="cpu", policy_kwargs=policy_kwargs, verbose=0)
+
+
+def write_json(path: Path, payload: dict) -> None:
+    """Write ``payload`` as indented JSON atomically (temporary file + rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(handle, "w") as stream:
+        json.dump(payload, stream, indent=2)
+    os.replace(temporary, path)
+
+
+def train(settings: BaselineSettings, out: str | os.PathLike, opponent: Any = "idle",
+          opponent_name: str | None = None, progress: bool = False) -> tuple[Any, dict]:
+    """Train, save ``out/model.zip``, ``out/curve.csv`` and ``out/run.json`` (settings, seed, budget, time)."""
+    import stable_baselines3
+    import torch
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    model = build_model(settings, opponent)
+    log = _episode_log()(settings.reward_scale, settings.steps, progress)
+    start = time.perf_counter()
+    model.learn(total_timesteps=settings.steps, callback=log)
+    wall = time.perf_counter() - start
+    model.save(out / "model.zip")
+    curve = np.array(log.rows, dtype=np.float64).reshape(-1, 4)
+    np.savetxt(out / "curve.csv", curve, delimiter=",", header="timesteps,wall_s,episode_cost,collided",
+               comments="")
+    from hjgames_env.games import game_parameters
+
+    record = {
+        "settings": {**dataclasses.asdict(settings), "types": settings.types and list(settings.types)},
+        "game": game_parameters(model.get_env().get_attr("game")[0] if settings.algo == "sac"
+                                else GameEnv(settings.game, **settings.game_kwargs()).game),
+        "opponent": opponent_name if opponent_name is not None else (opponent if isinstance(opponent, str)
+                                                                     else type(opponent).__name__),
+        "timesteps": int(model.num_timesteps), "episodes": int(len(curve)), "train_wall_s": wall,
+        "torch_threads": torch.get_num_threads(), "versions": {"stable_baselines3": stable_baselines3.__version__,
+                                                               "torch": torch.__version__},
+        "model": "model.zip", "curve": "curve.csv",
+    }
+    write_json(out / "run.json", record)
+    return model, record
+
+
+def load(out: str | os.PathLike) -> tuple[Any, dict]:
+    """(SB3 model, run record) of a finished run folder."""
+    from stable_baselines3 import PPO, SAC
+
+    out = Path(out)
+    record = json.loads((out / "run.json").read_text())
+    algorithm = {"ppo": PPO, "sac": SAC}[record["settings"]["algo"]]
+    return algorithm.load(out / "model.zip", device="cpu"), record
+
+
+__all__ = ["ALGORITHMS", "BaselineSettings", "build_model", "load", "ppo_vec_env", "sac_env", "scaled_parallel_env",
+           "scaling_for", "train", "write_json"]

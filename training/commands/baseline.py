@@ -1,0 +1,158 @@
+"""``hjgames baseline --algo ppo|sac --game G --steps N --seed S --out DIR``: train and evaluate an RL baseline.
+
+Trains (or, when DIR/run.json already records the same settings, reuses) SB3 PPO with parameter sharing or SAC
+on the single-agent view (:mod:`training.baselines`), then scores matches with the value policies' evaluation
+(:mod:`training.baseline_evaluation`) on ``--test-set`` (a BVP test set; without one, ``--states`` initial
+states drawn from X_GT with seed 1000 + S, where no equilibrium cost exists). Matches: the RL agent against
+itself, SAC's learner against its training opponent, both players idle (reference), and with
+``--value-policy`` the value policy against itself and against the RL agent on either side.
+Writes DIR/model.zip, run.json, curve.csv, curve.png, evaluation.json, evaluation.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+from pathlib import Path
+
+from training.baselines import ALGORITHMS, BaselineSettings
+
+OPPONENTS = ("idle", "random", "scripted", "value")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    defaults = BaselineSettings()
+    parser.add_argument("--algo", choices=ALGORITHMS, default=defaults.algo, help="ppo (shared) or sac (single)")
+    parser.add_argument("--game", default=defaults.game, help="intersection, narrow_road, lane_change, two_drones")
+    parser.add_argument("--types", nargs=2, choices=("a", "na"), default=None, help="intersection player types")
+    parser.add_argument("--steps", type=int, default=defaults.steps, help="SB3 timesteps (agent transitions)")
+    parser.add_argument("--seed", type=int, default=defaults.seed, help="seed of training and of drawn states")
+    parser.add_argument("--out", type=Path, required=True, help="run folder")
+    parser.add_argument("--test-set", default=None, help="BVP test set (training.data.load); default: X_GT draws")
+    parser.add_argument("--states", type=int, default=600, help="drawn initial states when no --test-set")
+    parser.add_argument("--opponent", choices=OPPONENTS, default="idle",
+                        help="SAC's fixed opponent: idle (zero-cost control), random, scripted (intersection "
+                             "demo rule) or value (--value-policy)")
+    parser.add_argument("--value-policy", default=None,
+                        help="value policy for mixed matches: a checkpoint .pt, a DP grid .npz, or 'shipped'")
+    parser.add_argument("--reward-scale", type=float, default=defaults.reward_scale, help="reward = -scale * cost")
+    parser.add_argument("--copies", type=int, default=defaults.copies, help="PPO parallel env copies")
+    parser.add_argument("--learner", choices=("player_0", "player_1"), default=defaults.learner, help="SAC learner")
+    parser.add_argument("--retrain", action="store_true", help="train even if DIR holds a run with these settings")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--no-plots", action="store_true", help="skip curve.png")
+
+
+def load_value_policy(spec: str, game):
+    """A ValuePolicy from a checkpoint path, a DP grid (.npz, training.dp_value) or 'shipped' (hl checkpoint)."""
+    from controllers import ValuePolicy
+
+    if spec == "shipped":
+        from controllers.pretrained import path
+
+        return ValuePolicy.load(path(game, method="hl"), game=game)
+    if spec.endswith(".npz"):
+        from training.dp_value import DPValue
+
+        return ValuePolicy(DPValue.load(spec, game))
+    return ValuePolicy.load(spec, game=game)
+
+
+def make_opponent(name: str, game, value_policy):
+    """The SAC opponent object for :class:`hjgames_env.single_agent.SingleAgentEnv`."""
+    if name == "scripted":
+        if game.name != "intersection":
+            raise ValueError("the scripted opponent exists for the intersection only; use idle or value")
+        from training.commands.demo import scripted_policy
+
+        return functools.partial(scripted_policy, game)
+    if name == "value":
+        if value_policy is None:
+            raise ValueError("--opponent value needs --value-policy")
+        return value_policy
+    return name
+
+
+def matches(algo: str, game, agent, opponent, opponent_name: str, value_policy) -> dict:
+    """name -> Match to evaluate."""
+    from training.baseline_evaluation import Match
+
+    result = {f"{algo} vs {algo}": Match(game, agent, agent), "idle vs idle": Match(game, "idle", "idle")}
+    if algo == "sac" and opponent_name != "random":
+        first, second = (agent, opponent) if agent.learner == "player_0" else (opponent, agent)
+        names = (algo, opponent_name) if agent.learner == "player_0" else (opponent_name, algo)
+        result[f"{names[0]} vs {names[1]}"] = Match(game, first, second)
+    if value_policy is not None:
+        result["value vs value"] = Match(game, value_policy, value_policy)
+        result[f"value vs {algo}"] = Match(game, value_policy, agent)
+        result[f"{algo} vs value"] = Match(game, agent, value_policy)
+    return result
+
+
+def summary_table(results: dict) -> str:
+    """Markdown: one row per match (player 0 vs player 1)."""
+    def show(value, digits=4):
+        if value is None:
+            return "n/a"
+        return ", ".join(f"{v:.{digits}g}" for v in value) if isinstance(value, list) else f"{value:.{digits}g}"
+
+    lines = ["| match (player_0 vs player_1) | collision rate | raw collisions | realised cost | equilibrium cost "
+             "| cost gap (mean) | control MAE |", "|---|---|---|---|---|---|---|"]
+    for name, m in results.items():
+        lines.append(f"| {name} | {show(m['collision_rate'])} | {m['n_closed_loop_collision']}/{m['n_states']} | "
+                     f"{show(m['realised_cost_mean'])} | {show(m['equilibrium_cost_mean'])} | "
+                     f"{show(m['cost_gap_mean'])} | {show(m['control_mae'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from hjgames_env.env import GameEnv
+    from training import baselines
+    from training.baseline_evaluation import RLController, evaluate_match, states_only_test_set
+
+    torch.set_num_threads(args.threads)
+    settings = BaselineSettings(algo=args.algo, game=args.game, types=tuple(args.types) if args.types else None,
+                                steps=args.steps, seed=args.seed, reward_scale=args.reward_scale,
+                                copies=args.copies, learner=args.learner)
+    game = GameEnv(settings.game, **settings.game_kwargs()).game
+    value_policy = None if args.value_policy is None else load_value_policy(args.value_policy, game)
+    opponent = make_opponent(args.opponent, game, value_policy) if args.algo == "sac" else "idle"
+    opponent_name = (f"value:{args.value_policy}" if args.opponent == "value" else args.opponent) \
+        if args.algo == "sac" else None
+    record_path = args.out / "run.json"
+    previous = json.loads(record_path.read_text()) if record_path.is_file() else None
+    wanted = json.loads(json.dumps({**dataclasses.asdict(settings), "types": settings.types and list(settings.types)}))
+    if previous is not None and previous["settings"] == wanted and not args.retrain \
+            and previous.get("opponent") == opponent_name:
+        model, record = baselines.load(args.out)
+        print(f"reusing the trained model in {args.out} (pass --retrain to train again)")
+    else:
+        model, record = baselines.train(settings, args.out, opponent, opponent_name, progress=True)
+    agent = RLController(model, game, baselines.scaling_for(game))
+    agent.learner = settings.learner
+
+    if args.test_set is not None:
+        from training import data
+
+        dataset, test_set = data.load(args.test_set), str(args.test_set)
+    else:
+        dataset = states_only_test_set(game, args.states, 1000 + args.seed)
+        test_set = f"{args.states} X_GT draws, seed {1000 + args.seed} (no BVP: no equilibrium cost)"
+    results = {name: evaluate_match(match, dataset).metrics
+               for name, match in matches(args.algo, game, agent, opponent, args.opponent, value_policy).items()}
+    baselines.write_json(args.out / "evaluation.json", {"test_set": test_set, "value_policy": args.value_policy,
+                                                        "run": record, "matches": results})
+    table = summary_table(results)
+    header = (f"# {args.algo} on {game.name} ({settings.steps} steps, seed {settings.seed}, "
+              f"{record['train_wall_s'] / 60:.1f} min training)\n\ntest set: {test_set}\n\n")
+    (args.out / "evaluation.md").write_text(header + table)
+    if not args.no_plots:
+        from training.baseline_plots import plot_curves
+
+        plot_curves({f"{args.algo} {game.name}": args.out / "curve.csv"}, args.out / "curve.png")
+    print(header + table, end="")
+    return 0
