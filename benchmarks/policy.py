@@ -33,6 +33,21 @@ def timed(function, repeats: int = 3) -> float:
     return statistics.median(times)
 
 
+@torch.jit.script
+def scripted_costate(inputs: torch.Tensor, first: torch.Tensor, first_bias: torch.Tensor,
+                     hidden: list[torch.Tensor], hidden_bias: list[torch.Tensor], output: torch.Tensor) -> torch.Tensor:
+    """TorchScript version of the hand-derived tanh gradient for one state (both ego passes): (R, n + 1)."""
+    h = torch.tanh(torch.matmul(first, inputs) + first_bias)  # (R, H)
+    derivatives = [1.0 - h * h]
+    for index in range(len(hidden)):
+        h = torch.tanh(torch.matmul(h, hidden[index].t()) + hidden_bias[index])
+        derivatives.append(1.0 - h * h)
+    seed = output * derivatives[-1]
+    for index in range(len(hidden) - 1, -1, -1):
+        seed = torch.matmul(seed, hidden[index]) * derivatives[index]
+    return torch.matmul(seed.unsqueeze(1), first).squeeze(1)
+
+
 def synthetic_test_set(game, policy, x0: np.ndarray, dt: float) -> dict:
     """A 600-state test set shaped like a BVP one (trajectories of the policy itself, 0.01 s grid)."""
     result = rollout(game, policy.controls, x0, dt=dt)
@@ -65,8 +80,15 @@ def main() -> None:
     autograd = ValuePolicy(network, fast=False)
     count = min(2000, args.decisions)
     reference = timed(lambda: [autograd.joint_controls(t, x) for t, x in zip(taus[:count], states[:count])], 1)
-    print(f"batch 1, 1 thread: fast {args.decisions / single:,.0f} decisions/s; "
-          f"autograd {count / reference:,.0f} decisions/s")
+    weights = policy.value_function.torch_weights
+    hidden = [w for w, _, _ in weights.hidden]
+    biases = [b for _, _, b in weights.hidden]
+    tensors = [torch.tensor([t, *x], dtype=torch.float32) for t, x in zip(taus[:count], states[:count])]
+    with torch.inference_mode():
+        scripted = timed(lambda: [scripted_costate(z, weights.first, weights.first_bias, hidden,
+                                                   biases, weights.output[0]) for z in tensors], 1)
+    print(f"batch 1, 1 thread: fast (numpy, hand-derived) {args.decisions / single:,.0f} decisions/s; "
+          f"autograd {count / reference:,.0f}; TorchScript hand-derived costate only {count / scripted:,.0f}")
 
     batch_states = sample_states(game, "hj", args.batch, rng)
     batch_taus = rng.uniform(0.0, game.horizon, args.batch)
