@@ -32,7 +32,7 @@ import dataclasses
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from scipy.special import expit, logsumexp
+from scipy.special import expit
 
 from hjgames_env.games import Game, hamiltonian
 
@@ -63,6 +63,13 @@ class BeliefSettings:
             raise ValueError("actions needs at least two controls")
         if self.action not in ("greedy", "boltzmann"):
             raise ValueError(f"action must be 'greedy' or 'boltzmann', got {self.action!r}")
+
+
+def logsumexp(values: np.ndarray, axis: int = -1, keepdims: bool = False) -> np.ndarray:
+    """log sum exp over ``axis``, shifted by the maximum (-inf entries allowed, not all of them)."""
+    peak = values.max(axis=axis, keepdims=True)
+    total = np.log(np.exp(values - peak).sum(axis=axis, keepdims=True)) + peak
+    return total if keepdims else total.squeeze(axis)
 
 
 def type_indices(types) -> np.ndarray:

@@ -199,3 +199,51 @@ def test_bad_inputs_are_reported():
         agents.decide(3.0, np.zeros((2, 4)))
     with pytest.raises(ValueError, match="temperature"):
         BeliefSettings(temperature=0.0)
+
+
+def test_experiment_grid_counts_collisions_among_collision_free_equilibria():
+    from training.belief_experiment import ROWS, TestStates, markdown_table, run_experiment
+
+    x0 = np.array([[17.0, 20.0, 16.0, 19.0], [15.0, 18.0, 20.0, 25.0], [16.0, 19.0, 16.0, 19.0]])
+    states = {kind: TestStates(x0, np.array([True, True, False]), "hand-made") for kind in ("a", "na")}
+    results = run_experiment({"quadratic": quadratic_values()}, states)
+    assert [r.row for r in results] == list(ROWS)
+    for result in results:
+        assert result.beliefs.shape == (61, 3, 2) and result.times[-1] == pytest.approx(3.0)
+        assert result.collision_rate == pytest.approx(100 * result.collided[:2].mean())
+    # the quadratic values ignore each other: the symmetric start (16, 19, 16, 19) crashes in every setting
+    assert all(r.collided[2] for r in results)
+    table = markdown_table(results, ["quadratic"])
+    assert table.count("\n") == 2 + len(ROWS) and "(ne,ne) | (na,na) | (a,a)" in table
+
+
+def test_belief_command_writes_the_table_and_plots(tmp_path):
+    import torch
+
+    from controllers import ValueNetwork, checkpoint
+    from controllers.pretrained import file_name
+    from hjgames_env.games import make_game
+    from training.cli import main
+
+    torch.manual_seed(0)
+    for pair in TYPE_PAIRS:
+        network = ValueNetwork(make_game("intersection", types=pair), hidden=(8, 8), terminal_form=True)
+        checkpoint.save(tmp_path / file_name("intersection", pair, "hl"), network, {"note": "test"})
+    out = tmp_path / "results"
+    assert main(["belief", "--methods", "hl", "--checkpoints", str(tmp_path), "--count", "3", "--out", str(out),
+                 "--seed", "1"]) == 0
+    report = (out / "belief.md").read_text()
+    assert "3 X_GT draws, seed 1" in report and report.count("| (e,e) |") == 2 * 4
+    assert (out / "belief_hl.png").stat().st_size > 10000
+
+
+def test_benchmark_prints_its_machine_readable_last_line():
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, str(root / "benchmarks" / "belief.py"), "--steps", "40", "--batch", "8"],
+                          capture_output=True, text=True, check=True, cwd=root, timeout=300)
+    assert re.fullmatch(r"belief_update_and_decisions_ms=[\d.]+", done.stdout.strip().splitlines()[-1])

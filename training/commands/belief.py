@@ -1,0 +1,130 @@
+"""``hjgames belief``: the paper's incomplete-information experiment (Table 4) with belief-update agents.
+
+    hjgames belief --methods hl,sl --test-set a,a=data/intersection_a_a_test --test-set na,na=DIR \\
+        --out results/intersection
+
+For each method, loads the four type pairs' checkpoints (``--checkpoints DIR`` with the shipped file names,
+default ``controllers/pretrained``), runs the grid of :mod:`training.belief_experiment` and writes
+``OUT/belief.md`` (the Table 4 analogue, the command, sources) and ``OUT/belief_<method>.png`` (beliefs over time).
+Without a test set for a true type, ``--count`` seeded X_GT draws are used (every state counted).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import shlex
+import sys
+import tempfile
+
+DEFAULT_TEST_SETS = ("data/intersection_{0}_{0}_test", "data/intersection_{0}_{0}_gt", "data/intersection_{0}_{0}")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from training.belief_experiment import BeliefExperimentSettings
+
+    defaults = BeliefExperimentSettings()
+    parser.add_argument("--methods", default="hl,sl", help="comma-separated training methods (checkpoint names)")
+    parser.add_argument("--checkpoints", default=None,
+                        help="folder of <game>_<t1>_<t2>_<method>.pt files (default: the shipped checkpoints)")
+    parser.add_argument("--test-set", action="append", default=[], metavar="TYPES=PATH",
+                        help="BVP test set of a true type pair, a,a=PATH or na,na=PATH (repeatable); default: "
+                             + ", ".join(DEFAULT_TEST_SETS).replace("{0}", "<t>") + " when present")
+    parser.add_argument("--out", default="results/intersection", help="folder for belief.md and the figures")
+    parser.add_argument("--dt", type=float, default=defaults.dt, help="control/belief-update period (s)")
+    parser.add_argument("--samples", type=int, default=defaults.samples, help="collision sample points per step")
+    parser.add_argument("--confident", type=float, default=defaults.confident,
+                        help="prior Pr(a) of an initial belief 'a' (a belief 'na' is 1 - this)")
+    parser.add_argument("--temperature", type=float, default=defaults.temperature, help="Boltzmann temperature")
+    parser.add_argument("--smoothing", type=float, default=defaults.smoothing, help="eps of the belief smoothing")
+    parser.add_argument("--count", type=int, default=defaults.count, help="X_GT draws without a test set")
+    parser.add_argument("--seed", type=int, default=defaults.seed, help="seed of the X_GT draws")
+    parser.add_argument("--plot-states", type=int, default=4, help="states per panel in the belief plots")
+
+
+def _test_states(args, settings) -> dict:
+    from training.belief_experiment import TestStates
+
+    given = {}
+    for item in args.test_set:
+        types, separator, path = item.partition("=")
+        if not separator or types not in ("a,a", "na,na"):
+            raise ValueError(f"--test-set takes a,a=PATH or na,na=PATH, got {item!r}")
+        given[types.split(",")[0]] = pathlib.Path(path)
+    states = {}
+    for kind in ("a", "na"):
+        path = given.get(kind) or next((pathlib.Path(p.format(kind)) for p in DEFAULT_TEST_SETS
+                                        if pathlib.Path(p.format(kind)).exists()), None)
+        if path is None:
+            states[kind] = TestStates.drawn((kind, kind), settings.count, settings.seed)
+            continue
+        from training import data
+
+        states[kind] = TestStates.from_dataset(data.load(path), f"BVP test set `{path}`")
+    return states
+
+
+def _value_sets(methods: list[str], folder: str | None) -> tuple[dict, dict]:
+    from controllers import ValuePolicy
+    from controllers.belief import TYPE_PAIRS
+    from controllers.pretrained import FOLDER, file_name
+
+    root = pathlib.Path(folder) if folder else FOLDER
+    value_sets, files = {}, {}
+    for method in methods:
+        paths = {pair: root / file_name("intersection", pair, method) for pair in TYPE_PAIRS}
+        missing = [p.name for p in paths.values() if not p.is_file()]
+        if missing:
+            raise FileNotFoundError(f"missing {method} checkpoints in {root}: {', '.join(missing)}")
+        value_sets[method] = {pair: ValuePolicy.load(p) for pair, p in paths.items()}
+        files[method] = {pair: p for pair, p in paths.items()}
+    return value_sets, files
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from training.belief_experiment import (ROWS, BeliefExperimentSettings, belief_table, markdown_table,
+                                            plot_beliefs, run_experiment)
+
+    settings = BeliefExperimentSettings(dt=args.dt, samples=args.samples, confident=args.confident,
+                                        smoothing=args.smoothing, temperature=args.temperature, count=args.count,
+                                        seed=args.seed)
+    methods = [m for m in args.methods.split(",") if m]
+    value_sets, files = _value_sets(methods, args.checkpoints)
+    states = _test_states(args, settings)
+    bar = tqdm(total=len(methods) * len(ROWS), desc="belief grid")
+    results = run_experiment(value_sets, states, settings, progress=lambda _: bar.update())
+    bar.close()
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    figures = []
+    for method in methods:
+        figure = out / f"belief_{method}.png"
+        plot_beliefs(results, method, figure, args.plot_states)
+        figures.append(figure)
+    table = markdown_table(results, methods)
+    command = "hjgames belief " + shlex.join(sys.argv[2:] if sys.argv[1:2] == ["belief"] else sys.argv[1:])
+    lines = [
+        "# Incomplete information at the intersection (paper Table 4 analogue)", "",
+        f"Command: `{command}`", "",
+        f"Settings: dt {settings.dt} s, {settings.samples} collision samples per step, prior Pr(a) "
+        f"{settings.confident} for a belief 'a' and {1 - settings.confident:.2f} for 'na', smoothing eps "
+        f"{settings.smoothing}, Boltzmann temperature {settings.temperature} over u in {{-5, ..., 10}}; players act "
+        "greedily on their true type and the other's most likely type.", "",
+        "Test states: " + "; ".join(f"true ({k},{k}): {s.source}, {len(s.x0)} states, {int(s.counted.sum())} "
+                                    "counted (collision-free BVP equilibrium)" for k, s in states.items()), "",
+        "Checkpoints: " + "; ".join(f"{m}: " + ", ".join(f"`{p}`" for p in files[m].values()) for m in methods), "",
+        "Col.% = collided rollouts among counted states.", "", table, "",
+        "## Final beliefs", "", belief_table(results, methods), "",
+        "Figures: " + ", ".join(f"`{f.name}`" for f in figures), "",
+        f"Wall time: {sum(r.wall_s for r in results):.1f} s for {len(results)} grid cells.", "",
+    ]
+    handle, temporary = tempfile.mkstemp(dir=out, prefix=".belief.md.", suffix=".tmp")
+    with os.fdopen(handle, "w") as stream:
+        stream.write("\n".join(lines))
+    os.replace(temporary, out / "belief.md")
+    print(table, end="")
+    print(f"wrote {out / 'belief.md'}, " + ", ".join(str(f) for f in figures))
+    return 0
