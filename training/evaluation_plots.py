@@ -35,14 +35,16 @@ def intersection_plane(policy, evaluation: Evaluation, path: Path, limit: int = 
         lines = LineCollection(segments, array=colours, cmap="viridis", linewidths=1.0)
         axis.add_collection(lines)
         for index in np.flatnonzero(collided):
-            axis.plot(states[index, :, 0], states[index, :, 2], color="red", linewidth=0.6, linestyle="--")
-        axis.add_patch(Rectangle((lower, lower), upper - lower, upper - lower, fill=False, edgecolor="black",
-                                 linewidth=1.5, label="collision box"))
+            axis.plot(states[index, :, 0], states[index, :, 2], color="red", linewidth=0.5, linestyle=":",
+                      alpha=0.7)
+        axis.add_patch(Rectangle((lower, lower), upper - lower, upper - lower, facecolor=(0.5, 0.5, 0.5, 0.35),
+                                 edgecolor="black", linewidth=1.5, zorder=5, label="collision box"))
+        axis.legend(loc="upper left")
         axis.set_xlim(states[..., 0].min() - 1, states[..., 0].max() + 1)
         axis.set_ylim(states[..., 2].min() - 1, states[..., 2].max() + 1)
         axis.set_xlabel("d1 (m)")
         axis.set_ylabel("d2 (m)")
-        axis.set_title(f"closed loop, colour = predicted V{player + 1} (red dashed: collided)")
+        axis.set_title(f"closed loop, colour = predicted V{player + 1} (red dotted: collided)")
         figure.colorbar(lines, ax=axis, label=f"V{player + 1} (cost)")
     figure.suptitle(f"{game.name} {getattr(game, 'types', '')}: {len(states)} closed-loop rollouts")
     figure.savefig(path, dpi=110)
