@@ -217,18 +217,24 @@ def test_experiment_grid_counts_collisions_among_collision_free_equilibria():
     assert table.count("\n") == 2 + len(ROWS) and "(ne,ne) | (na,na) | (a,a)" in table
 
 
-def test_belief_command_writes_the_table_and_plots(tmp_path):
+def small_checkpoints(folder, method: str = "hl") -> None:
+    """Untrained small networks saved under the shipped file names (for smoke runs)."""
     import torch
 
     from controllers import ValueNetwork, checkpoint
     from controllers.pretrained import file_name
     from hjgames_env.games import make_game
-    from training.cli import main
 
     torch.manual_seed(0)
     for pair in TYPE_PAIRS:
         network = ValueNetwork(make_game("intersection", types=pair), hidden=(8, 8), terminal_form=True)
-        checkpoint.save(tmp_path / file_name("intersection", pair, "hl"), network, {"note": "test"})
+        checkpoint.save(folder / file_name("intersection", pair, method), network, {"note": "test"})
+
+
+def test_belief_command_writes_the_table_and_plots(tmp_path):
+    from training.cli import main
+
+    small_checkpoints(tmp_path)
     out = tmp_path / "results"
     assert main(["belief", "--methods", "hl", "--checkpoints", str(tmp_path), "--count", "3", "--out", str(out),
                  "--seed", "1"]) == 0
@@ -247,3 +253,15 @@ def test_benchmark_prints_its_machine_readable_last_line():
     done = subprocess.run([sys.executable, str(root / "benchmarks" / "belief.py"), "--steps", "40", "--batch", "8"],
                           capture_output=True, text=True, check=True, cwd=root, timeout=300)
     assert re.fullmatch(r"belief_update_and_decisions_ms=[\d.]+", done.stdout.strip().splitlines()[-1])
+
+
+def test_example_runs(tmp_path, capsys, monkeypatch):
+    import runpy
+    from pathlib import Path
+
+    small_checkpoints(tmp_path)
+    script = Path(__file__).resolve().parents[1] / "examples" / "belief_agents.py"
+    monkeypatch.setattr("sys.argv", [str(script), "--checkpoints", str(tmp_path)])
+    runpy.run_path(str(script), run_name="__main__")
+    printed = capsys.readouterr().out
+    assert "true types (na, na); final beliefs" in printed and "non-empathetic:" in printed

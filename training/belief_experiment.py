@@ -82,11 +82,10 @@ class RowResult:
         """Percentage of counted states whose rollout collided."""
         return 100.0 * float(self.collided[self.counted].mean()) if self.counted.any() else float("nan")
 
-    @property
-    def correct_final_belief(self) -> float:
-        """Percentage of (state, player) whose final most likely type is the true one."""
-        truth = self.row[2] == "a"
-        return 100.0 * float(((self.beliefs[-1] >= 0.5) == truth).mean())
+    def correct_belief(self, step: int | None = None) -> float:
+        """Percentage of (state, player) whose most likely type is the true one at ``step`` (None: all steps)."""
+        correct = (self.beliefs >= 0.5) == (self.row[2] == "a")
+        return 100.0 * float((correct if step is None else correct[step]).mean())
 
 
 def run_row(value_functions: Mapping, states: TestStates, row: tuple[bool, str, str], method: str,
@@ -137,14 +136,18 @@ def markdown_table(results: list[RowResult], methods: list[str]) -> str:
 
 
 def belief_table(results: list[RowResult], methods: list[str]) -> str:
-    """Final beliefs: % of (state, player) whose most likely type is the truth, and the mean final Pr(a)."""
+    """How often the most likely type is the true one: over all steps, at t = 1 s and at T; mean Pr(a) at T."""
     by_key = {(r.method, r.row): r for r in results}
     lines = ["| Belief update model | Initial belief | True type | " + " | ".join(
-        f"{m.upper()} correct final type % / mean final Pr(a)" for m in methods) + " |",
+        f"{m.upper()} correct type % (all steps / t = 1 s / T), mean Pr(a) at T" for m in methods) + " |",
         "|" + "---|" * (3 + len(methods))]
     for row in ROWS:
-        cells = [f"{by_key[(m, row)].correct_final_belief:.1f}% / {by_key[(m, row)].beliefs[-1].mean():.3f}"
-                 for m in methods]
+        cells = []
+        for method in methods:
+            r = by_key[(method, row)]
+            second = int(np.argmin(np.abs(r.times - 1.0)))
+            cells.append(f"{r.correct_belief():.1f} / {r.correct_belief(second):.1f} / {r.correct_belief(-1):.1f}, "
+                         f"{r.beliefs[-1].mean():.3f}")
         lines.append(f"| {'(e,e)' if row[0] else '(ne,ne)'} | ({row[1]},{row[1]}) | ({row[2]},{row[2]}) | "
                      + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
