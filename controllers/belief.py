@@ -34,7 +34,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.special import expit
 
-from hjgames_env.games import Game, hamiltonian
+from hjgames_env.games import Game, hamiltonian, state_dim
 
 from .fast import FastValueFunction
 from .network import ValueNetwork
@@ -194,8 +194,9 @@ class BeliefAgents:
 
     def _check(self, time_to_go, state) -> tuple[np.ndarray, np.ndarray]:
         state = np.asarray(state, dtype=np.float64)
-        if state.ndim != 2 or state.shape != (len(self.beliefs), 4):
-            raise ValueError(f"state must have shape ({len(self.beliefs)}, 4) (reset count), got {state.shape}")
+        shape = (len(self.beliefs), state_dim(self.games[0]))
+        if state.shape != shape:
+            raise ValueError(f"state must have shape {shape} (count of the last reset), got {state.shape}")
         time_to_go = np.broadcast_to(np.asarray(time_to_go, dtype=np.float64), state.shape[:1])
         return time_to_go, state
 
@@ -209,7 +210,7 @@ class BeliefAgents:
         controls = np.empty((len(state), 2, 1))
         for player in range(2):
             costate = costates[rows, pairs[:, player]]  # (B, 2, n)
-            if self.settings.action == "greedy":
+            if self.settings.action == "greedy":  # the closed-form argmin does not depend on the types
                 controls[:, player] = self.games[0].optimal_control(state, costate)[:, player]
             else:
                 controls[:, player, 0] = self._sample(state, costate, pairs[:, player], player)
