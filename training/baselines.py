@@ -115,22 +115,44 @@ def sac_env(settings: BaselineSettings, opponent: Any = "idle") -> SingleAgentEn
                           reward_scale=settings.reward_scale, dt=settings.dt, **settings.game_kwargs())
 
 
+class EpisodeAccumulator:
+    """Per finished episode of every vector slot: rows (timesteps, wall s, cost = -return / reward_scale, collided)."""
+
+    def __init__(self, slots: int, reward_scale: float) -> None:
+        self.reward_scale = reward_scale
+        self.returns = np.zeros(slots)
+        self.collided = np.zeros(slots, dtype=bool)
+        self.rows: list[tuple[int, float, float, bool]] = []
+
+    def update(self, timesteps: int, elapsed: float, rewards, dones, collisions) -> None:
+        """Add one vector step: rewards (slots,), dones (slots,) (any 0/1 type), collisions (slots,)."""
+        dones = np.asarray(dones).astype(bool)  # SuperSuit may hand back 0/1 integers, never index with those
+        self.returns += np.asarray(rewards, dtype=np.float64)
+        self.collided |= np.asarray(collisions).astype(bool)
+        for slot in np.flatnonzero(dones):
+            self.rows.append((timesteps, elapsed, -self.returns[slot] / self.reward_scale, bool(self.collided[slot])))
+        self.returns[dones] = 0.0
+        self.collided[dones] = False
+
+
 def _episode_log():
     from stable_baselines3.common.callbacks import BaseCallback
 
     class EpisodeLog(BaseCallback):
-        """Per finished episode of every slot: (timesteps, wall s, cost in physical units, collided)."""
+        """Feeds an :class:`EpisodeAccumulator` from SB3's rollout loop; an optional tqdm bar."""
 
         def __init__(self, reward_scale: float, total: int, progress: bool) -> None:
             super().__init__()
             self.reward_scale, self.total, self.progress = reward_scale, total, progress
             self.bar = None
-            self.rows: list[tuple[int, float, float, bool]] = []
             self.start = time.perf_counter()
 
+        @property
+        def rows(self) -> list:
+            return self.episodes.rows
+
         def _on_training_start(self) -> None:
-            self.returns = np.zeros(self.training_env.num_envs)
-            self.collided = np.zeros(self.training_env.num_envs, dtype=bool)
+            self.episodes = EpisodeAccumulator(self.training_env.num_envs, self.reward_scale)
             if self.progress:
                 from tqdm import tqdm
 
@@ -141,15 +163,9 @@ def _episode_log():
                 self.bar.close()
 
         def _on_step(self) -> bool:
-            self.returns += np.asarray(self.locals["rewards"], dtype=np.float64)
-            infos, dones = self.locals["infos"], np.asarray(self.locals["dones"])
-            self.collided |= np.array([bool(info.get("collision", False)) for info in infos])
-            elapsed = time.perf_counter() - self.start
-            for slot in np.flatnonzero(dones):
-                self.rows.append((self.num_timesteps, elapsed, -self.returns[slot] / self.reward_scale,
-                                  bool(self.collided[slot])))
-            self.returns[dones] = 0.0
-            self.collided[dones] = False
+            collisions = [bool(info.get("collision", False)) for info in self.locals["infos"]]
+            self.episodes.update(self.num_timesteps, time.perf_counter() - self.start, self.locals["rewards"],
+                                 self.locals["dones"], collisions)
             if self.bar is not None:
                 self.bar.update(self.training_env.num_envs)
             return True
@@ -208,8 +224,8 @@ def train(settings: BaselineSettings, out: str | os.PathLike, opponent: Any = "i
         "settings": {**dataclasses.asdict(settings), "types": settings.types and list(settings.types)},
         "game": game_parameters(model.get_env().get_attr("game")[0] if settings.algo == "sac"
                                 else GameEnv(settings.game, **settings.game_kwargs()).game),
-        "opponent": opponent_name if opponent_name is not None else (opponent if isinstance(opponent, str)
-                                                                     else type(opponent).__name__),
+        "opponent": None if settings.algo == "ppo" else opponent_name if opponent_name is not None
+        else opponent if isinstance(opponent, str) else type(opponent).__name__,
         "timesteps": int(model.num_timesteps), "episodes": int(len(curve)), "train_wall_s": wall,
         "torch_threads": torch.get_num_threads(), "versions": {"stable_baselines3": stable_baselines3.__version__,
                                                                "torch": torch.__version__},
@@ -229,5 +245,5 @@ def load(out: str | os.PathLike) -> tuple[Any, dict]:
     return algorithm.load(out / "model.zip", device="cpu"), record
 
 
-__all__ = ["ALGORITHMS", "BaselineSettings", "build_model", "load", "ppo_vec_env", "sac_env", "scaled_parallel_env",
+__all__ = ["ALGORITHMS", "BaselineSettings", "EpisodeAccumulator", "build_model", "load", "ppo_vec_env", "sac_env", "scaled_parallel_env",
            "scaling_for", "train", "write_json"]
