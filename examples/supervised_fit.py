@@ -93,7 +93,7 @@ def main() -> None:
     args = Args(**vars(parser.parse_args()))
     from training import data
 
-    network, metadata = fit(data.load(args.train), args)
+    network, metadata = fit(data.load(args.train, allow_partial=True), args)
     print(f"wrote {checkpoint.save(args.out, network, metadata)}")
 
 

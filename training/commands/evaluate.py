@@ -24,6 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="collision/cost sample points per step (even)")
     parser.add_argument("--autograd", action="store_true", help="costates by torch autograd, not the fast path")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument("--allow-partial", action="store_true", help="evaluate the shards written so far")
 
 
 def write_json(path: Path, payload: dict) -> None:
@@ -39,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from hjgames_env.games import game_from_parameters
     from training import data
 
-    dataset = data.load(args.test_set)
+    dataset = data.load(args.test_set, allow_partial=True) if args.allow_partial else data.load(args.test_set)
     metadata = dataset["metadata"] if isinstance(dataset, dict) else dataset.metadata
     game = game_from_parameters(metadata["game"])
     policy = ValuePolicy.load(args.checkpoint, game=game, fast=not args.autograd)
