@@ -128,3 +128,9 @@ def test_bad_arguments_raise_clear_errors():
 def test_register_envs_is_idempotent_and_lists_four_games():
     assert registration.register_envs() == registration.register_envs()
     assert sorted(registration.ENV_IDS.values()) == sorted(GAMES)
+
+
+def test_make_with_a_module_prefix_imports_the_registration_itself():
+    env = gymnasium.make("hjgames_env.registration:hjgames/TwoDrones-v0", opponent="idle")
+    observation, _ = env.reset(seed=0)
+    assert observation.shape == (13,) and env.unwrapped.game.name == "two_drones"
