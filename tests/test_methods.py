@@ -110,3 +110,22 @@ def test_epigraph_value_returns_b_where_feasible_and_agrees_with_bisection():
 def test_hybrid_preset_has_both_phases():
     settings = HybridSettings.preset("intersection")
     assert settings.pretrain_iterations > 0 and settings.iterations > 0
+
+
+def test_swap_dataset_exchanges_players_and_is_an_involution():
+    from hjgames_env.games import game_parameters
+    from training.methods.common import swap_dataset
+
+    game = make_game("intersection", types=("a", "na"))
+    data = random_dataset(game)
+    data["metadata"] = {"game": game_parameters(game)}
+    swapped = swap_dataset(data)
+    assert swapped["metadata"]["game"]["types"] == ["na", "a"]
+    assert np.allclose(swapped["x"][..., :2], data["x"][..., 2:])
+    assert np.allclose(swapped["value"][..., 0], data["value"][..., 1])
+    # lambda'_1 = d V_2 / d x' : player 2's own block becomes the first block
+    assert np.allclose(swapped["costate"][..., 0, :2], data["costate"][..., 1, 2:])
+    back = swap_dataset(swapped)
+    for name in ("x", "value", "costate", "control", "x0"):
+        assert np.array_equal(back[name], data[name]), name
+    assert back["metadata"]["game"] == game_parameters(game)

@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         from training.evaluation_plots import plot
 
-        figures += [pathlib.Path(f) for f in plot(game, result, out)]
+        figures += [pathlib.Path(f) for f in plot(policy, result, out)]
     except Exception as error:  # plots are a convenience; the report says why one is missing
         print(f"evaluation plots skipped: {error}")
     report = [f"# Pipeline report: {args.game} {types or ''} ({args.method})", "",

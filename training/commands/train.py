@@ -10,6 +10,8 @@ import argparse
 import dataclasses
 import json
 
+import numpy as np
+
 from training.settings import METHODS, add_settings_arguments, settings_from_arguments
 
 
@@ -18,6 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--types", default=None, help="player types for the intersection, e.g. a,na")
     parser.add_argument("--method", required=True, choices=sorted(METHODS))
     parser.add_argument("--data", default=None, help="BVP training dataset (training.data.load); sl/hl need it")
+    parser.add_argument("--swap-players", action="store_true",
+                        help="learn from a dataset of the swapped game (e.g. (na,a) from (a,na) data; exact)")
     parser.add_argument("--out", required=True, help="checkpoint path (state for --resume goes to OUT.train.pt)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--minutes", type=float, default=None, help="training wall-clock budget")
@@ -35,12 +39,26 @@ def make_game_for(name: str, types: str | None):
 
 
 def data_seconds(dataset) -> float | None:
-    """Wall time the dataset took to generate, if its metadata records one."""
+    """Seconds the dataset took to generate: the sum of per-state solver seconds, else a metadata wall time."""
+    seconds = dataset.get("seconds") if isinstance(dataset, dict) else getattr(dataset, "seconds", None)
+    if seconds is not None:
+        return float(np.nansum(np.asarray(seconds, dtype=float)))
     meta = dataset["metadata"] if isinstance(dataset, dict) else getattr(dataset, "metadata", {}) or {}
     for key in ("wall_seconds", "wall_time_s", "wall_s", "seconds", "solve_seconds", "elapsed_s"):
         if isinstance(meta.get(key), (int, float)):
             return float(meta[key])
     return None
+
+
+def check_dataset_game(dataset, game) -> None:
+    """Refuse a dataset whose recorded game differs from the one being trained."""
+    from hjgames_env.games import game_parameters
+
+    meta = dataset["metadata"] if isinstance(dataset, dict) else getattr(dataset, "metadata", {}) or {}
+    stored = meta.get("game")
+    if stored is not None and stored != game_parameters(game):
+        raise ValueError(f"the dataset is for {stored}, not {game_parameters(game)} (use --swap-players for the "
+                         f"swapped types)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,6 +74,11 @@ def run(args: argparse.Namespace) -> int:
         from training.data import load
 
         dataset = load(args.data)
+        if args.swap_players:
+            from training.methods.common import swap_dataset
+
+            dataset = swap_dataset(dataset)
+        check_dataset_game(dataset, game)
     trainer = fit(game, args.method, settings, args.out, dataset, seed=args.seed, minutes=args.minutes,
                   resume=args.resume, progress=not args.quiet, data_seconds=data_seconds(dataset) if dataset else None,
                   data_path=args.data)

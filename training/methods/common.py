@@ -71,3 +71,26 @@ def supervised_weights(settings) -> dict[str, float]:
     if settings.costate_loss:
         weights["costate"] = settings.costate_weight
     return weights
+
+
+def swap_dataset(dataset) -> dict:
+    """The same equilibria seen from the swapped game (players exchanged), exact since V'_i(x') = V_{1-i}(x).
+
+    x' = swap(x); V'_i = V_{1-i}; lambda'_i = swap(lambda_{1-i}); u'_i = u_{1-i}. Metadata's game gets swapped.
+    """
+    from hjgames_env.games import game_from_parameters, game_parameters, swap_players
+
+    swapped = {name: np.asarray(_field(dataset, name)) for name in
+               ("t", "x", "value", "costate", "control", "collision", "converged", "x0")}
+    swapped["x"], swapped["x0"] = swap_players(swapped["x"]), swap_players(swapped["x0"])
+    swapped["value"] = swapped["value"][..., ::-1].copy()
+    swapped["costate"] = swap_players(swapped["costate"][..., ::-1, :])
+    swapped["control"] = swapped["control"][..., ::-1, :].copy()
+    metadata = dict(_field(dataset, "metadata") or {})
+    if "game" in metadata:
+        metadata["game"] = game_parameters(game_from_parameters(metadata["game"]).swapped())
+    metadata["swapped_players"] = True
+    swapped["metadata"] = metadata
+    if isinstance(dataset, dict) and "seconds" in dataset:
+        swapped["seconds"] = np.asarray(dataset["seconds"])
+    return swapped
