@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from typing import ClassVar
 
-from .core import Array, Box, namespace, per_player, sigmoid
+from .core import Array, Box, as_array_like, namespace, per_player, sigmoid
 from .vehicles import acceleration_control, acceleration_effort, both_players, double_integrator_dynamics
 
 #: Player types and their collision-box factor theta (paper: aggressive 1, non-aggressive 5).
@@ -67,11 +67,6 @@ class Intersection:
             (self.road_length + self.car_width) / 2 + self.car_length,
         )
 
-    def _soft_box(self, position: Array, type_factor: float) -> Array:
-        lower, upper = self.box_edges(type_factor)
-        gamma = self.penalty_slope
-        return sigmoid(gamma * (position - lower)) * sigmoid(-gamma * (position - upper))
-
     def _inside(self, position: Array, type_factor: float) -> Array:
         """Signed depth inside the interval (positive inside)."""
         lower, upper = self.box_edges(type_factor)
@@ -84,16 +79,14 @@ class Intersection:
         return acceleration_effort(u)
 
     def penalty(self, x: Array) -> Array:
-        first, second = x[..., 0], x[..., 2]
+        # All four soft boxes in one pass: columns sigma(d1, theta1), sigma(d2, 1), sigma(d2, theta2), sigma(d1, 1).
         theta1, theta2 = self.type_factors
-        b = self.penalty_weight
-        return namespace(x).stack(
-            [
-                b * self._soft_box(first, theta1) * self._soft_box(second, 1.0),
-                b * self._soft_box(second, theta2) * self._soft_box(first, 1.0),
-            ],
-            axis=-1,
-        )
+        lower = as_array_like([self.box_edges(theta)[0] for theta in (theta1, 1.0, theta2, 1.0)], x)
+        upper = self.box_edges(1.0)[1]
+        position = x[..., [0, 2, 2, 0]]
+        gamma = self.penalty_slope
+        soft = sigmoid(gamma * (position - lower)) * sigmoid(-gamma * (position - upper))
+        return self.penalty_weight * soft[..., 0::2] * soft[..., 1::2]
 
     def terminal_cost(self, x: Array) -> Array:
         position, speed = x[..., 0::2], x[..., 1::2]
