@@ -103,6 +103,14 @@ def run_row(value_functions: Mapping, states: TestStates, row: tuple[bool, str, 
                      result.times, time.perf_counter() - start)
 
 
+def complete_information(value_functions: Mapping, states: TestStates, truth: str, method: str,
+                         settings: BeliefExperimentSettings = BeliefExperimentSettings()) -> RowResult:
+    """Reference: the same rollout with certain, true beliefs (prior Pr(a) = 1 or 0 at the truth; smoothing keeps
+    it), i.e. both players on the true pair's value policy at dt: the complete-information closed loop."""
+    certain = dataclasses.replace(settings, confident=1.0)
+    return run_row(value_functions, states, (True, truth, truth), method, certain)
+
+
 def run_experiment(value_sets: Mapping[str, Mapping], test_states: Mapping[str, TestStates],
                    settings: BeliefExperimentSettings = BeliefExperimentSettings(),
                    progress: Callable | None = None) -> list[RowResult]:
@@ -115,6 +123,20 @@ def run_experiment(value_sets: Mapping[str, Mapping], test_states: Mapping[str, 
             if progress is not None:
                 progress(results[-1])
     return results
+
+
+def reference_table(references: list[RowResult], methods: list[str]) -> str:
+    """Collision rates of the complete-information references, one row per true type."""
+    by_key = {(r.method, r.row[2]): r for r in references}
+    lines = ["| True type | " + " | ".join(f"{m.upper()} Col.% (collided / counted)" for m in methods) + " |",
+             "|" + "---|" * (1 + len(methods))]
+    for truth in ("a", "na"):
+        cells = []
+        for method in methods:
+            r = by_key[(method, truth)]
+            cells.append(f"{r.collision_rate:.2f}% ({int(r.collided[r.counted].sum())} / {int(r.counted.sum())})")
+        lines.append(f"| ({truth},{truth}) | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown_table(results: list[RowResult], methods: list[str]) -> str:

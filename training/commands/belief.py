@@ -1,6 +1,6 @@
 """``hjgames belief``: the paper's incomplete-information experiment (Table 4) with belief-update agents.
 
-    hjgames belief --methods hl,sl --test-set a,a=data/intersection_a_a_test --test-set na,na=DIR \\
+    hjgames belief --methods hl,sl --test-set a,a=data/test_a_a_gt --test-set na,na=data/test_na_na_gt \\
         --out results/intersection
 
 For each method, loads the four type pairs' checkpoints (``--checkpoints DIR`` with the shipped file names,
@@ -18,7 +18,7 @@ import shlex
 import sys
 import tempfile
 
-DEFAULT_TEST_SETS = ("data/intersection_{0}_{0}_test", "data/intersection_{0}_{0}_gt", "data/intersection_{0}_{0}")
+DEFAULT_TEST_SETS = ("data/test_{0}_{0}_gt", "data/intersection_{0}_{0}_test", "data/intersection_{0}_{0}_gt")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,7 +61,12 @@ def _test_states(args, settings) -> dict:
             continue
         from training import data
 
-        states[kind] = TestStates.from_dataset(data.load(path), f"BVP test set `{path}`")
+        dataset = data.load(path)
+        types = tuple(dataset["metadata"]["game"].get("types", ()))
+        if types != (kind, kind):
+            raise ValueError(f"test set {path} is for types {types}, not ({kind}, {kind})")
+        states[kind] = TestStates.from_dataset(dataset, f"BVP test set `{path}` ({len(dataset['x0'])} states, "
+                                                        f"{int(dataset['converged'].sum())} converged)")
     return states
 
 
@@ -85,8 +90,8 @@ def _value_sets(methods: list[str], folder: str | None) -> tuple[dict, dict]:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from training.belief_experiment import (ROWS, BeliefExperimentSettings, belief_table, markdown_table,
-                                            plot_beliefs, run_experiment)
+    from training.belief_experiment import (ROWS, BeliefExperimentSettings, belief_table, complete_information,
+                                            markdown_table, plot_beliefs, reference_table, run_experiment)
 
     settings = BeliefExperimentSettings(dt=args.dt, samples=args.samples, confident=args.confident,
                                         smoothing=args.smoothing, temperature=args.temperature, count=args.count,
@@ -94,8 +99,13 @@ def run(args: argparse.Namespace) -> int:
     methods = [m for m in args.methods.split(",") if m]
     value_sets, files = _value_sets(methods, args.checkpoints)
     states = _test_states(args, settings)
-    bar = tqdm(total=len(methods) * len(ROWS), desc="belief grid")
+    bar = tqdm(total=len(methods) * (len(ROWS) + 2), desc="belief grid")
     results = run_experiment(value_sets, states, settings, progress=lambda _: bar.update())
+    references = []
+    for method in methods:
+        for truth in ("a", "na"):
+            references.append(complete_information(value_sets[method], states[truth], truth, method, settings))
+            bar.update()
     bar.close()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -117,9 +127,13 @@ def run(args: argparse.Namespace) -> int:
                                     "counted (collision-free BVP equilibrium)" for k, s in states.items()), "",
         "Checkpoints: " + "; ".join(f"{m}: " + ", ".join(f"`{p}`" for p in files[m].values()) for m in methods), "",
         "Col.% = collided rollouts among counted states.", "", table, "",
-        "## Final beliefs", "", belief_table(results, methods), "",
+        "## Complete-information reference", "",
+        "The same closed loop with certain, true beliefs (both players on the true pair's value policy, same dt):",
+        "", reference_table(references, methods), "",
+        "## Beliefs", "", belief_table(results, methods), "",
         "Figures: " + ", ".join(f"`{f.name}`" for f in figures), "",
-        f"Wall time: {sum(r.wall_s for r in results):.1f} s for {len(results)} grid cells.", "",
+        f"Wall time: {sum(r.wall_s for r in results + references):.1f} s for {len(results) + len(references)} "
+        "closed-loop batches.", "",
     ]
     handle, temporary = tempfile.mkstemp(dir=out, prefix=".belief.md.", suffix=".tmp")
     with os.fdopen(handle, "w") as stream:
