@@ -20,6 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--types", default=None, help="player types for the intersection, e.g. a,na")
     parser.add_argument("--method", required=True, choices=sorted(METHODS))
     parser.add_argument("--data", default=None, help="BVP training dataset (training.data.load); sl/hl need it")
+    parser.add_argument("--trajectories", type=int, default=None,
+                        help="use only the first K trajectories of --data (those shards must exist)")
     parser.add_argument("--swap-players", action="store_true",
                         help="learn from a dataset of the swapped game (e.g. (na,a) from (a,na) data; exact)")
     parser.add_argument("--out", required=True, help="checkpoint path (state for --resume goes to OUT.train.pt)")
@@ -50,6 +52,17 @@ def data_seconds(dataset) -> float | None:
     return None
 
 
+def first_trajectories(dataset: dict, count: int) -> dict:
+    """The first ``count`` trajectories (in dataset order) of a possibly partial dataset."""
+    index = np.asarray(dataset.get("index", np.arange(len(dataset["x0"]))))
+    if not np.array_equal(index[:count], np.arange(min(count, len(index)))) or len(index) < count:
+        raise ValueError(f"the dataset does not yet hold its first {count} trajectories ({len(index)} present)")
+    keep = {key: (value[:count] if isinstance(value, np.ndarray) and len(value) == len(index) else value)
+            for key, value in dataset.items()}
+    keep["metadata"] = {**dataset["metadata"], "trajectories_used": count}
+    return keep
+
+
 def check_dataset_game(dataset, game) -> None:
     """Refuse a dataset whose recorded game differs from the one being trained."""
     from hjgames_env.games import game_parameters
@@ -73,7 +86,9 @@ def run(args: argparse.Namespace) -> int:
     if args.data:
         from training.data import load
 
-        dataset = load(args.data)
+        dataset = load(args.data, allow_partial=args.trajectories is not None)
+        if args.trajectories is not None:
+            dataset = first_trajectories(dataset, args.trajectories)
         if args.swap_players:
             from training.methods.common import swap_dataset
 
