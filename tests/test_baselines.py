@@ -157,3 +157,28 @@ def test_episode_accumulator_resets_only_finished_slots_even_with_integer_dones(
     episodes.update(9, 0.3, [-1.0, -2.0, -3.0], [True, True, False], [False, False, False])
     assert episodes.rows == [(6, 0.2, 8.0, True), (6, 0.2, 12.0, False), (9, 0.3, 6.0, False),
                              (9, 0.3, 4.0, False)]
+
+
+def test_scripted_and_value_opponents_drive_the_single_agent_view():
+    from gymnasium.utils.env_checker import check_env
+
+    from training.commands.baseline import make_opponent
+
+    game = make_game("intersection")
+    check_env(SingleAgentEnv("intersection", opponent=make_opponent("scripted", game, None)))
+    policy = ValuePolicy(ValueNetwork(game))
+    assert make_opponent("value", game, policy) is policy
+    check_env(SingleAgentEnv("intersection", opponent=policy, learner="player_1"))
+    with pytest.raises(ValueError, match="intersection only"):
+        make_opponent("scripted", make_game("two_drones"), None)
+
+
+def test_a_test_set_of_another_type_pair_is_refused():
+    from hjgames_env.games import game_parameters
+    from training.commands.baseline import check_test_set_game
+
+    game = make_game("intersection", types=("a", "na"))
+    test_set = states_only_test_set(game, 2, seed=0)
+    check_test_set_game({**test_set, "metadata": {"game": game_parameters(game)}}, game)
+    with pytest.raises(ValueError, match="--types"):
+        check_test_set_game({**test_set, "metadata": {"game": game_parameters(game)}}, make_game("intersection"))

@@ -107,6 +107,17 @@ def summary_table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def check_test_set_game(dataset, game) -> None:
+    """ValueError unless the test set was solved for ``game`` (same name and parameters, types included)."""
+    from hjgames_env.games import game_from_parameters
+
+    metadata = dataset.get("metadata", {}) if isinstance(dataset, dict) else getattr(dataset, "metadata", {})
+    description = (metadata or {}).get("game")
+    if description is not None and game_from_parameters(description) != game:
+        raise ValueError(f"the test set is for {description}, not for the trained game {game}; "
+                         "pass the matching --game/--types")
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
@@ -119,6 +130,14 @@ def run(args: argparse.Namespace) -> int:
                                 steps=args.steps, seed=args.seed, reward_scale=args.reward_scale,
                                 copies=args.copies, learner=args.learner)
     game = GameEnv(settings.game, **settings.game_kwargs()).game
+    if args.test_set is not None:
+        from training import data
+
+        dataset, test_set = data.load(args.test_set), str(args.test_set)
+    else:
+        dataset = states_only_test_set(game, args.states, 1000 + args.seed)
+        test_set = f"{args.states} X_GT draws, seed {1000 + args.seed} (no BVP: no equilibrium cost)"
+    check_test_set_game(dataset, game)
     value_policy = None if args.value_policy is None else load_value_policy(args.value_policy, game)
     opponent = make_opponent(args.opponent, game, value_policy) if args.algo == "sac" else "idle"
     opponent_name = (f"value:{args.value_policy}" if args.opponent == "value" else args.opponent) \
@@ -135,13 +154,6 @@ def run(args: argparse.Namespace) -> int:
     agent = RLController(model, game, baselines.scaling_for(game))
     agent.learner = settings.learner
 
-    if args.test_set is not None:
-        from training import data
-
-        dataset, test_set = data.load(args.test_set), str(args.test_set)
-    else:
-        dataset = states_only_test_set(game, args.states, 1000 + args.seed)
-        test_set = f"{args.states} X_GT draws, seed {1000 + args.seed} (no BVP: no equilibrium cost)"
     results = {name: evaluate_match(match, dataset).metrics
                for name, match in matches(args.algo, game, agent, opponent, args.opponent, value_policy).items()}
     baselines.write_json(args.out / "evaluation.json", {"test_set": test_set, "value_policy": args.value_policy,
