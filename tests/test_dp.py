@@ -159,11 +159,13 @@ def test_bad_settings_are_refused():
 
 
 def test_dp_agrees_with_bvp_away_from_the_collision_region():
-    """Coarse full-box grid; states whose equilibria pass the box without meeting (BVP collision-free, values
-    small): the DP's feedback value agrees with the BVP's open-loop value within a few cost units."""
+    """Coarse grid (1.5 m, 1.4 m/s) on d in [15, 60]: past 60 m no penalty acts, so each value is affine in d
+    there and the linear ghost cells are exact. For X_GT states whose BVP equilibria pass the box without
+    meeting (collision-free, one a close pass) the DP's feedback values match the BVP's open-loop values."""
     bvp = pytest.importorskip("training.bvp")
     game = make_game("intersection")
-    solution = solve(game, DPSettings(position_step=1.5, speed_step=17 / 12, snapshot_interval=3.0),
+    box = Box((15.0, 15.0, 15.0, 15.0), (60.0, 32.0, 60.0, 32.0))
+    solution = solve(game, DPSettings(position_step=1.5, speed_step=17 / 12, box=box, snapshot_interval=3.0),
                      progress=False)
     states = np.array([[15.0, 18.0, 30.0, 18.0], [20.0, 22.0, 15.0, 19.0], [17.0, 24.0, 15.0, 18.0],
                        [15.0, 20.0, 20.0, 25.0]])
@@ -171,7 +173,7 @@ def test_dp_agrees_with_bvp_away_from_the_collision_region():
     for state, dp_value in zip(states, dp_values):
         equilibrium = bvp.solve_equilibrium(game, state)
         assert equilibrium.converged and not equilibrium.collision
-        np.testing.assert_allclose(dp_value, equilibrium.value0, atol=3.0, err_msg=str(state))
+        np.testing.assert_allclose(dp_value, equilibrium.value0, atol=0.5, err_msg=str(state))
 
 
 def test_command_line_solves_and_saves(tmp_path, capsys):
@@ -186,3 +188,19 @@ def test_command_line_solves_and_saves(tmp_path, capsys):
     assert loaded.game.types == ("a", "na") and loaded.times[-1] == pytest.approx(3.0)
     values, costate = loaded.value_and_costate(np.array([3.0]), np.array([[20.0, 18.0, 20.0, 18.0]]))
     assert values.shape == (1, 2) and costate.shape == (1, 2, 4) and np.isfinite(values).all()
+
+
+def test_example_runs(capsys):
+    import runpy
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "dp_value.py"
+    argv = sys.argv
+    try:
+        sys.argv = [str(script), "--dx", "3"]
+        runpy.run_path(str(script), run_name="__main__")
+    finally:
+        sys.argv = argv
+    output = capsys.readouterr().out
+    assert "solved 16x7x16x7 grid" in output and "rollouts from X_GT" in output

@@ -1,7 +1,10 @@
 """``hjgames dp``: solve the intersection's two coupled HJ values on a grid; save the grid (npz).
 
-Example: ``hjgames dp --types a,a --dx 0.5 --snapshot-interval 3 --output data/dp/aa_dx0.5.npz``
+Solve: ``hjgames dp --types a,a --dx 0.5 --snapshot-interval 3 --output data/dp/aa_dx0.5.npz``
 (resumable: an interrupted run restarts from ``<output>.checkpoint.npz``).
+Compare solved grids with the BVP on the paper's slice (v1 = v2 = 18, t = 0, d in [15, 40]^2), heat maps:
+``hjgames dp --compare data/dp/aa_dx1.npz data/dp/aa_dx0.5.npz --bvp-spacing 1.25 --plots results/intersection``.
+Closed loop of the DP policy on a BVP test set: ``hjgames dp --evaluate data/dp/aa_dx1.npz --test-set DIR``.
 """
 
 from __future__ import annotations
@@ -23,9 +26,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--output", default=None, help="npz path (default data/dp/intersection_<types>_dx<dx>.npz)")
     parser.add_argument("--checkpoint-every", type=float, default=300.0, help="seconds between checkpoints")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--compare", nargs="+", default=None, metavar="GRID",
+                        help="solved grids (npz) to compare with BVP values on the slice; nothing is solved")
+    parser.add_argument("--bvp-spacing", type=float, default=1.25, help="BVP lattice spacing on the slice (m)")
+    parser.add_argument("--bvp-cache", default=None, help="npz cache of BVP slice values (default data/dp/...)")
+    parser.add_argument("--plots", default=None, help="folder for dp_slice_*.png heat maps")
+    parser.add_argument("--evaluate", default=None, metavar="GRID", help="closed-loop test of a solved grid")
+    parser.add_argument("--test-set", default=None, help="BVP test set for --evaluate (training.data.load)")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.compare:
+        return _compare(args)
+    if args.evaluate:
+        return _evaluate(args)
     from hjgames_env.games import make_game
     from training.dp import DPSettings, solve
 
@@ -50,4 +64,48 @@ def run(args: argparse.Namespace) -> int:
                "time_step": solution.metadata["time_step"], "wall_seconds": round(elapsed, 1),
                "slice_speed": float(speed[target]), "slice_value_range": [float(final.min()), float(final.max())]}
     print(json.dumps(summary))
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    """Mean/max |V_BVP - V_DP| on the slice for each grid; heat maps of V_1 (BVP, each DP, |difference|)."""
+    from training.dp_compare import bvp_slice, differences, dp_slice, heat_maps
+    from training.dp_value import DPValue
+
+    solutions = [DPValue.load(path) for path in args.compare]
+    game = solutions[0].game
+    if any(solution.game != game for solution in solutions):
+        raise ValueError("all compared grids must be solved for the same game")
+    positions = np.linspace(15.0, 40.0, int(round(25.0 / args.bvp_spacing)) + 1)
+    types = "_".join(game.types)
+    cache = args.bvp_cache or os.path.join("data", "dp", f"bvp_slice_{types.replace('_', '')}_{args.bvp_spacing:g}.npz")
+    bvp = bvp_slice(game, positions, game.target_speed, cache=cache, progress=not args.no_progress)
+    panels, rows = [("BVP $V_1$", bvp["value"])], []
+    for path, solution in zip(args.compare, solutions):
+        values = dp_slice(solution, positions, game.target_speed)
+        shape = "x".join(str(count) for count in solution.metadata["shape"])
+        row = {"grid": path, "shape": shape, "dx": solution.metadata["settings"]["position_step"],
+               **differences(values, bvp)}
+        rows.append(row)
+        print(json.dumps(row))
+        panels.append((f"DP $V_1$, {shape}", values))
+        panels.append((f"|BVP - DP|, {shape}", np.abs(bvp["value"] - values)))
+    if args.plots:
+        os.makedirs(args.plots, exist_ok=True)
+        heat_maps(os.path.join(args.plots, f"dp_slice_{types}.png"), positions, panels)
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    """Closed-loop metrics (training.evaluation) of the policy u_i* = argmin H_i(x, dV_i/dx from the grid)."""
+    from controllers import ValuePolicy
+    from training.data import load
+    from training.dp_value import DPValue
+    from training.evaluation import evaluate
+
+    if not args.test_set:
+        raise ValueError("--evaluate needs --test-set")
+    solution = DPValue.load(args.evaluate)
+    result = evaluate(ValuePolicy(solution), load(args.test_set, allow_partial=True))
+    print(json.dumps({"grid": args.evaluate, "test_set": args.test_set, **result.metrics}))
     return 0

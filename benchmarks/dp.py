@@ -1,0 +1,63 @@
+"""Wall time and peak memory of the intersection DP solver (training.dp) per grid size, full 3 s horizon.
+
+Each grid runs in its own subprocess so that its peak resident memory (ru_maxrss) is its own. The last line is
+``grid_91x18x91x18_s=<float> peak_gib=<float>`` (the authors' grid, dx = 1 m). Timings on a shared machine
+are upper bounds of the solver's own cost.
+
+    python benchmarks/dp.py                # dx = 3, 2, 1
+    python benchmarks/dp.py --dx 1 0.5     # any list; the dx = 1 line is always printed last
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+
+def measure(dx: float, types: str) -> dict:
+    """Solve once at spacing ``dx``; wall seconds (setup included), peak RSS, grid shape and steps."""
+    from hjgames_env.games import make_game
+    from training.dp import DPSettings, solve
+
+    game = make_game("intersection", types=tuple(types.split(",")))
+    start = time.perf_counter()
+    solution = solve(game, DPSettings(position_step=dx, snapshot_interval=game.horizon), progress=False)
+    seconds = time.perf_counter() - start
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 2**30  # Linux reports KiB
+    return {"dx": dx, "shape": solution.metadata["shape"], "steps": solution.metadata["steps"],
+            "seconds": seconds, "peak_gib": peak, "cpu_seconds": time.process_time()}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dx", type=float, nargs="+", default=[3.0, 2.0, 1.0])
+    parser.add_argument("--types", default="a,a")
+    parser.add_argument("--single", type=float, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.single is not None:
+        print(json.dumps(measure(args.single, args.types)))
+        return 0
+    sizes = [dx for dx in args.dx if dx != 1.0] + [1.0]
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    environment = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    result = None
+    for dx in sizes:
+        output = subprocess.run([sys.executable, os.path.abspath(__file__), "--single", str(dx), "--types",
+                                 args.types], check=True, capture_output=True, text=True, env=environment)
+        result = json.loads(output.stdout.strip().splitlines()[-1])
+        shape = "x".join(str(count) for count in result["shape"])
+        print(f"dx={dx:g} grid={shape} nodes={result['shape'][0] * result['shape'][1] * result['shape'][2] * result['shape'][3]}"
+              f" steps={result['steps']} wall_s={result['seconds']:.1f} cpu_s={result['cpu_seconds']:.1f}"
+              f" peak_gib={result['peak_gib']:.2f}", flush=True)
+    shape = "x".join(str(count) for count in result["shape"])
+    print(f"grid_{shape}_s={result['seconds']:.2f} peak_gib={result['peak_gib']:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
