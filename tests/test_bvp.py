@@ -1,0 +1,261 @@
+"""BVP solver facts: LQ closed form, costate = value gradient, value = cost integral, optimal controls, reference."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from hjgames_env.games import (
+    GAMES, Box, hamiltonian, make_game, namespace, running_cost, sample_states, state_dim, step,
+)
+from training.bvp import BVPSettings, guess_controls, solve_equilibrium
+from training.bvp_system import PontryaginSystem
+
+REFERENCE = Path(__file__).parent / "data" / "intersection_a_a_public.json"  # copy of shared/reference/
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearQuadratic:
+    """Two double integrators, l_i = r u_i^2 + q_i (d_1 - d_2)^2, g_i = s v_i^2 + s d_i^2 (no clipping active)."""
+
+    coupling: tuple[float, float] = (0.5, 1.5)
+    effort: float = 1.0
+    terminal: float = 2.0
+    horizon: float = 2.0
+    control_low: tuple[float, ...] = (-1e6,)
+    control_high: tuple[float, ...] = (1e6,)
+    name: ClassVar[str] = "linear_quadratic"
+    player_state_names: ClassVar[tuple[str, ...]] = ("d", "v")
+    control_names: ClassVar[tuple[str, ...]] = ("acceleration",)
+    symmetric: ClassVar[bool] = False
+
+    @property
+    def domains(self) -> dict[str, Box]:
+        return {"gt": Box((-1.0, -1.0, -1.0, -1.0), (1.0, 1.0, 1.0, 1.0))}
+
+    def dynamics(self, x, u):
+        return namespace(x).stack([x[..., 1], u[..., 0, 0], x[..., 3], u[..., 1, 0]], axis=-1)
+
+    def control_cost(self, u):
+        return self.effort * u[..., 0] ** 2
+
+    def penalty(self, x):
+        gap = (x[..., 0] - x[..., 2]) ** 2
+        return namespace(x).stack([self.coupling[0] * gap, self.coupling[1] * gap], axis=-1)
+
+    def terminal_cost(self, x):
+        return self.terminal * (x[..., 1::2] ** 2 + x[..., 0::2] ** 2)
+
+    def constraint(self, x):
+        return -1.0 + 0.0 * x[..., 0:2]
+
+    def collision_margin(self, x):
+        return 1.0 + 0.0 * x[..., 0]
+
+    def optimal_control(self, x, costate):
+        return namespace(x).stack([-costate[..., 0, 1:2], -costate[..., 1, 3:4]], axis=-2) / (2 * self.effort)
+
+    def swapped(self):
+        return self
+
+
+def lq_closed_form(game: LinearQuadratic, x0: np.ndarray, times: np.ndarray):
+    """Open-loop Nash of the LQ game: z = (x, p_1, p_2), z' = M z, x(0) = x0, p_i(T) = 2 S_i x(T) (transition matrix)."""
+    a = np.array([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [0, 0, 0, 0]], float)
+    b = [np.array([0, 1, 0, 0.0]), np.array([0, 0, 0, 1.0])]
+    e = np.array([1, 0, -1, 0.0])
+    q = [game.coupling[i] * np.outer(e, e) for i in range(2)]
+    s = [game.terminal * np.diag([1, 1, 0, 0.0]), game.terminal * np.diag([0, 0, 1, 1.0])]
+    m = np.zeros((12, 12))
+    m[:4, :4] = a
+    for i in range(2):  # u_i = -b_i . p_i / (2 r); p_i' = -A^T p_i - 2 Q_i x
+        m[:4, 4 + 4 * i : 8 + 4 * i] = -np.outer(b[i], b[i]) / (2 * game.effort)
+        m[4 + 4 * i : 8 + 4 * i, :4] = -2 * q[i]
+        m[4 + 4 * i : 8 + 4 * i, 4 + 4 * i : 8 + 4 * i] = -a.T
+    phi = expm(m * game.horizon)
+    # unknown p(0): p(T) - 2 S x(T) = 0 with z(T) = phi z(0)
+    terminal = np.zeros((8, 12))
+    terminal[:, 4:] = np.eye(8)
+    terminal[:4, :4] = -2 * s[0]
+    terminal[4:, :4] = -2 * s[1]
+    lhs = terminal @ phi
+    p0 = np.linalg.solve(lhs[:, 4:], -lhs[:, :4] @ x0)
+    z0 = np.concatenate([x0, p0])
+    step_matrix = expm(m * (times[1] - times[0]))  # uniform times from 0
+    z = [z0]
+    for _ in times[1:]:
+        z.append(step_matrix @ z[-1])
+    z = np.array(z)
+    x, p = z[:, :4], z[:, 4:].reshape(-1, 2, 4)
+    u = np.stack([-p[:, 0, 1], -p[:, 1, 3]], -1) / (2 * game.effort)
+    rate = np.stack([game.effort * u[:, i] ** 2 + game.coupling[i] * (x[:, 0] - x[:, 2]) ** 2 for i in range(2)], -1)
+    dt = times[1] - times[0]
+    tail = np.cumsum(((rate[1:] + rate[:-1]) / 2 * dt)[::-1], 0)[::-1]
+    value = np.concatenate([tail, np.zeros((1, 2))]) + game.terminal_cost(x[-1])
+    return x, p, value
+
+
+def test_lq_game_matches_closed_form_open_loop_nash():
+    game = LinearQuadratic()
+    x0 = np.array([0.7, -0.3, -0.4, 0.5])
+    equilibrium = solve_equilibrium(game, x0, tolerance=1e-7, coarse_tolerance=1e-5, guess_levels=(2,))
+    assert equilibrium.converged, equilibrium.reason
+    times = np.linspace(0.0, game.horizon, 4001)
+    x, p, value = lq_closed_form(game, x0, times)
+    sampled = equilibrium.sample(times)
+    scale = np.abs(p).max()
+    assert np.abs(sampled["x"] - x).max() < 1e-5
+    assert np.abs(sampled["costate"] - p).max() < 1e-5 * scale
+    assert np.abs(sampled["value"] - value).max() < 1e-5 * np.abs(value).max()
+
+
+@pytest.mark.parametrize("name", sorted(GAMES))
+def test_complex_step_and_torch_derivatives_agree(name):
+    """The numpy complex-step right-hand side equals torch autodiff; difference Jacobian equals autodiff Jacobian."""
+    game = make_game(name)
+    n = state_dim(game)
+    rng = np.random.default_rng(1)
+    x0 = sample_states(game, "gt", 1, rng)[0]
+    fast, exact = PontryaginSystem(game, x0, "numpy"), PontryaginSystem(game, x0, "torch")
+    y = rng.normal(scale=3.0, size=(fast.d, 9))
+    y[:n] = sample_states(game, "hj", 9, rng).T
+    rhs = exact.fun(None, y)
+    assert np.allclose(fast.fun(None, y), rhs, rtol=1e-10, atol=1e-10 * np.abs(rhs).max())
+    jacobian = exact.fun_jac(None, y)
+    assert np.abs(fast.fun_jac_differences(None, y) - jacobian).max() < 1e-4 * max(1.0, np.abs(jacobian).max())
+    assert np.allclose(fast.terminal_gradient(x0), exact.terminal_gradient(x0), atol=1e-12)
+    assert np.allclose(fast.terminal_hessian(x0), exact.terminal_hessian(x0), atol=1e-5)
+
+
+def _reference_rows() -> list[dict]:
+    return json.loads(REFERENCE.read_text())["rows"]
+
+
+@pytest.fixture(scope="module")
+def intersection_solution():
+    row = _reference_rows()[2]
+    game = make_game("intersection", types=tuple(row["types"]))
+    return row, solve_equilibrium(game, row["x0"])
+
+
+def _check_reference(row, equilibrium):
+    assert equilibrium.converged, equilibrium.reason
+    total, reference = equilibrium.value0.sum(), sum(row["J"])
+    assert total <= reference * 1.005, (equilibrium.value0, row["J"])  # same equilibrium or a cheaper one
+    if total > reference * 0.995:
+        assert np.allclose(equilibrium.value0, row["J"], rtol=5e-3)
+        assert equilibrium.collision == row["collision"]
+
+
+def test_reference_equilibrium_reproduced(intersection_solution):
+    _check_reference(*intersection_solution)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("row_index", range(8))
+def test_all_reference_equilibria(row_index):
+    row = _reference_rows()[row_index]
+    _check_reference(row, solve_equilibrium(make_game("intersection", types=tuple(row["types"])), row["x0"]))
+
+
+def _open_loop_cost(game, x0, times, controls):
+    """J_i of a rollout from x0 under fixed open-loop controls (midpoint-held, RK4 + Simpson steps)."""
+    x, total = np.asarray(x0, float), np.zeros(2)
+    for k, dt in enumerate(np.diff(times)):
+        result = step(game, x, controls[k], float(dt))
+        x, total = result.state, total + result.cost
+    return total + game.terminal_cost(x)
+
+
+def test_costate_at_start_is_open_loop_cost_gradient(intersection_solution):
+    """lambda_i(0) = dJ_i/dx0 with both players' open-loop controls u(t) held fixed (envelope theorem).
+
+    This is the open-loop Nash fact. It is NOT the gradient of the equilibrium value V_i(x0): moving x0 also moves
+    the other player's equilibrium control, which changes J_i through p_i . df/du_j (about 40 % here; see
+    test_lq_costate_differs_from_value_gradient_when_coupled).
+    """
+    _, equilibrium = intersection_solution
+    game = equilibrium.game
+    times = np.linspace(0.0, game.horizon, 3001)
+    midpoints = 0.5 * (times[1:] + times[:-1])
+    controls = equilibrium.sample(midpoints)["control"]
+    step_size = 1e-3
+    gradient = np.zeros((2, 4))
+    for k in range(4):
+        shift = np.eye(4)[k] * step_size
+        gradient[:, k] = (_open_loop_cost(game, equilibrium.x0 + shift, times, controls)
+                          - _open_loop_cost(game, equilibrium.x0 - shift, times, controls)) / (2 * step_size)
+    assert np.allclose(equilibrium.costate0, gradient, rtol=2e-3, atol=2e-3 * np.abs(gradient).max())
+
+
+def test_lq_costate_differs_from_value_gradient_when_coupled():
+    """In a coupled LQ game the open-loop Nash costate is not dV_i/dx0; uncoupled, it is (closed form both)."""
+    times = np.linspace(0.0, 2.0, 4001)
+    x0 = np.array([0.7, -0.3, -0.4, 0.5])
+    for coupling, equal in (((0.5, 1.5), False), ((0.0, 0.0), True)):
+        game = LinearQuadratic(coupling=coupling)
+        gradient = np.zeros((2, 4))
+        for k in range(4):
+            shift = np.eye(4)[k] * 1e-4
+            gradient[:, k] = (lq_closed_form(game, x0 + shift, times)[2][0]
+                              - lq_closed_form(game, x0 - shift, times)[2][0]) / 2e-4
+        assert np.allclose(lq_closed_form(game, x0, times)[1][0], gradient, atol=1e-5) == equal
+
+
+def test_value_equals_running_cost_integral_plus_terminal(intersection_solution):
+    _, equilibrium = intersection_solution
+    game = equilibrium.game
+    times = np.linspace(0.0, game.horizon, 6001)
+    sampled = equilibrium.sample(times)
+    rate = running_cost(game, sampled["x"], sampled["control"])
+    weights = np.ones(len(times))
+    weights[1:-1:2], weights[2:-1:2] = 4, 2
+    integral = (weights[:, None] * rate).sum(0) * (times[1] - times[0]) / 3
+    total = integral + game.terminal_cost(sampled["x"][-1])
+    assert np.allclose(sampled["value"][0], total, rtol=2e-4)
+    assert np.allclose(sampled["value"][-1], game.terminal_cost(sampled["x"][-1]), rtol=1e-9)
+
+
+def test_controls_minimise_each_hamiltonian(intersection_solution):
+    """Each player's control minimises its own H over a control grid (the other's control fixed)."""
+    _, equilibrium = intersection_solution
+    game = equilibrium.game
+    trajectory = equilibrium.trajectory(0.25)
+    grid = np.linspace(game.control_low[0], game.control_high[0], 301)
+    for x, costate, control in zip(trajectory["x"], trajectory["costate"], trajectory["control"]):
+        for player in range(2):
+            candidates = np.repeat(control[None], len(grid), 0)
+            candidates[:, player, 0] = grid
+            values = hamiltonian(game, np.repeat(x[None], len(grid), 0), np.repeat(costate[None], len(grid), 0),
+                                 candidates)[:, player]
+            assert hamiltonian(game, x, costate, control)[player] <= values.min() + 1e-9 * (1 + abs(values.min()))
+
+
+def test_non_converging_case_is_reported():
+    game = make_game("intersection")
+    equilibrium = solve_equilibrium(game, [16.0, 24.0, 17.0, 24.0], max_nodes=32, guess_levels=(2,))
+    assert not equilibrium.converged
+    assert "no guess converged" in equilibrium.reason and "mesh nodes" in equilibrium.reason
+    assert all(record.status != 0 for record in equilibrium.guesses) and equilibrium.guesses_tried == 4
+    with pytest.raises(ValueError, match="no equilibrium"):
+        equilibrium.trajectory()
+
+
+def test_guess_grid_is_six_by_six_for_the_intersection():
+    controls = guess_controls(make_game("intersection"))
+    assert controls.shape == (36, 2, 1)
+    assert set(controls[:, 0, 0]) == {-5.0, -2.0, 1.0, 4.0, 7.0, 10.0}
+    assert len({tuple(c.ravel()) for c in controls}) == 36
+
+
+def test_bad_settings_raise():
+    with pytest.raises(ValueError):
+        BVPSettings(search="some")
+    with pytest.raises(ValueError):
+        solve_equilibrium(make_game("intersection"), [1.0, 2.0])

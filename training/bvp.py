@@ -1,0 +1,275 @@
+"""Ground-truth open-loop Nash equilibria by Pontryagin's principle: multi-start ``scipy.integrate.solve_bvp``.
+
+>>> from hjgames_env.games import make_game
+>>> equilibrium = solve_equilibrium(make_game("intersection"), [18.0, 20.0, 17.0, 22.0])
+>>> equilibrium.value0, equilibrium.collision          # doctest: +SKIP
+
+The two-point BVP (see :mod:`training.bvp_system`) is solved from constant-control rollouts on a grid of
+controls (``guess_levels`` per control dimension, the same grid for both players, all pairs). Rather than
+solving every guess, the guesses are grouped by how their rollout interacts (colliding or not, and the sign
+pattern of the collision margin's gradient at the rollout's closest approach: which player passes first, on
+which side); the cheapest rollout of each class is solved at a coarse tolerance, the coarse equilibria within
+``refine_margin`` of the cheapest are refined (warm start) to ``tolerance``, and the converged one with the
+lowest total cost J_1 + J_2 is kept (the paper's Pareto choice). If none converges, the remaining guesses are
+tried. ``search="all"`` solves every guess instead. Every guess tried is reported; a failure carries a reason.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import time
+from typing import Any
+
+import numpy as np
+import torch
+from scipy.integrate import solve_bvp
+
+from hjgames_env.games import control_dim, state_dim, step
+from training.bvp_system import PontryaginSystem
+
+#: Guess levels per control dimension for each game (evenly spaced over the control bounds; 1 = midpoint).
+DEFAULT_GUESS_LEVELS: dict[str, tuple[int, ...]] = {
+    "intersection": (6,),
+    "narrow_road": (3, 3),
+    "lane_change": (3, 3),
+    "two_drones": (1, 1, 3),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class BVPSettings:
+    """Solver settings (all recorded in dataset metadata)."""
+
+    tolerance: float = 1e-4  # solve_bvp relative collocation residual (and boundary residual)
+    coarse_tolerance: float = 1e-2  # screening tolerance before the warm-started refinement
+    max_nodes: int = 20000
+    initial_nodes: int = 31  # uniform mesh of the guesses
+    guess_levels: tuple[int, ...] | None = None  # None: DEFAULT_GUESS_LEVELS[game.name]
+    search: str = "classes"  # "classes" (screened multi-start) or "all" (solve every guess)
+    refine_margin: float = 0.25  # refine coarse equilibria costing up to (1 + margin) x the cheapest
+    jacobian: str = "differences"  # "differences" (batched, fast) or "autodiff" (exact torch.func)
+    derivatives: str = "numpy"  # dH/dx by the complex step in numpy (fast) or "torch" (torch.func.vjp)
+    time_step: float = 0.1  # output grid
+    collision_step: float = 1e-3  # grid on which the collision flag is checked
+
+    def __post_init__(self) -> None:
+        if self.search not in ("classes", "all"):
+            raise ValueError(f"search must be 'classes' or 'all', got {self.search!r}")
+        if self.jacobian not in ("differences", "autodiff"):
+            raise ValueError(f"jacobian must be 'differences' or 'autodiff', got {self.jacobian!r}")
+        if not (self.tolerance > 0 and self.coarse_tolerance >= self.tolerance):
+            raise ValueError("need 0 < tolerance <= coarse_tolerance")
+        if self.time_step <= 0 or self.collision_step <= 0 or self.initial_nodes < 3:
+            raise ValueError("time_step and collision_step must be positive, initial_nodes >= 3")
+
+
+@dataclasses.dataclass(frozen=True)
+class GuessRecord:
+    """What happened to one initial guess."""
+
+    index: int
+    control: tuple  # the constant control pair ((u_1...), (u_2...))
+    stage: str  # "coarse" or "refined"
+    status: int  # solve_bvp status (0 = converged), -1 = not solved
+    message: str
+    iterations: int
+    nodes: int
+    max_residual: float  # max relative collocation residual
+    total_cost: float  # J_1 + J_2 at t = 0 (nan unless converged)
+
+
+@dataclasses.dataclass
+class Equilibrium:
+    """The lowest-cost converged equilibrium from x0, or a failure record (``converged`` False, ``reason``)."""
+
+    game: Any
+    x0: np.ndarray
+    converged: bool
+    reason: str
+    guesses: list[GuessRecord]
+    chosen: int | None = None  # index of the guess that gave the kept equilibrium
+    solution: Any = None  # scipy BVP result (dense .sol over y = (x, p_1, p_2, c))
+    seconds: float = 0.0
+    system: Any = None
+
+    @property
+    def guesses_tried(self) -> int:
+        return len({record.index for record in self.guesses})
+
+    def _terminal_cost(self) -> np.ndarray:
+        return self.game.terminal_cost(self.solution.y[: self.system.n, -1])
+
+    def sample(self, times: np.ndarray) -> dict[str, np.ndarray]:
+        """x (K, n), costate (K, 2, n), value (K, 2) and control (K, 2, m) at physical times ``times (K,)``."""
+        if not self.converged:
+            raise ValueError(f"no equilibrium to sample: {self.reason}")
+        n = self.system.n
+        y = self.solution.sol(np.asarray(times, dtype=np.float64)).T
+        x, costate, carried = y[:, :n], y[:, n : 3 * n].reshape(-1, 2, n), y[:, 3 * n :]
+        value = self.solution.y[3 * n :, -1] + self._terminal_cost() - carried
+        return {"x": x, "costate": costate, "value": value, "control": self.game.optimal_control(x, costate)}
+
+    @property
+    def value0(self) -> np.ndarray:
+        """(J_1, J_2) at t = 0."""
+        return self.sample(np.zeros(1))["value"][0]
+
+    @property
+    def costate0(self) -> np.ndarray:
+        """(dV_1/dx, dV_2/dx) at t = 0: ``(2, n)``."""
+        return self.sample(np.zeros(1))["costate"][0]
+
+    def min_margin(self, collision_step: float = 1e-3) -> float:
+        """Least collision margin over a uniform grid of spacing ``collision_step``."""
+        count = int(round(self.game.horizon / collision_step)) + 1
+        x = self.sample(np.linspace(0.0, self.game.horizon, count))["x"]
+        return float(np.min(self.game.collision_margin(x)))
+
+    @property
+    def collision(self) -> bool:
+        return self.min_margin() < 0
+
+    def trajectory(self, time_step: float = 0.1) -> dict[str, np.ndarray]:
+        """Uniform-grid trajectory: t (K,), x, costate, value, control (as :meth:`sample`)."""
+        count = int(round(self.game.horizon / time_step)) + 1
+        times = np.linspace(0.0, self.game.horizon, count)
+        return {"t": times, **self.sample(times)}
+
+
+def guess_controls(game, levels: tuple[int, ...] | None = None) -> np.ndarray:
+    """Constant-control guesses: every pair of per-player grid controls, ``(G, 2, m)``."""
+    levels = levels or DEFAULT_GUESS_LEVELS.get(game.name) or (3,) * control_dim(game)
+    if len(levels) != control_dim(game) or min(levels) < 1:
+        raise ValueError(f"guess_levels needs {control_dim(game)} positive counts, got {levels}")
+    axes = [
+        np.linspace(low, high, count) if count > 1 else np.array([(low + high) / 2])
+        for low, high, count in zip(game.control_low, game.control_high, levels)
+    ]
+    single = np.array(list(itertools.product(*axes)))  # (S, m)
+    return np.array([[first, second] for first in single for second in single])
+
+
+def rollouts(game, x0: np.ndarray, controls: np.ndarray, nodes: int) -> dict[str, np.ndarray]:
+    """Constant-control rollouts of every guess: times (K,), x (G, K, n), cost (G, K, 2), margin (G, K)."""
+    count = controls.shape[0]
+    times = np.linspace(0.0, game.horizon, nodes)
+    states = [np.repeat(np.asarray(x0, dtype=np.float64)[None], count, 0)]
+    costs = [np.zeros((count, 2))]
+    margins = [game.collision_margin(states[0])]
+    for dt in np.diff(times):
+        result = step(game, states[-1], controls, float(dt))
+        states.append(result.state)
+        costs.append(costs[-1] + result.cost)
+        margins.append(result.margin)
+    x = np.stack(states, 1)
+    total = np.stack(costs, 1)
+    return {"times": times, "x": x, "cost": total, "margin": np.stack(margins, 1),
+            "total": total[:, -1].sum(-1) + game.terminal_cost(x[:, -1]).sum(-1)}
+
+
+def interaction_classes(game, rolled: dict[str, np.ndarray]) -> list[tuple]:
+    """Class key per guess: (rollout collides, sign pattern of d margin/dx at the closest approach)."""
+    closest = rolled["margin"].argmin(1)
+    states = torch.tensor(rolled["x"][np.arange(len(closest)), closest], requires_grad=True)
+    (gradient,) = torch.autograd.grad(game.collision_margin(states).sum(), states)
+    signs = np.sign(np.where(np.abs(gradient.numpy()) > 1e-9, gradient.numpy(), 0.0)).astype(int)
+    collides = rolled["margin"].min(1) < 0
+    return [(bool(hit), tuple(row)) for hit, row in zip(collides, signs)]
+
+
+def _solve_one(system, times, guess, tolerance, settings, jacobian):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return solve_bvp(system.fun, system.bc, times, guess, fun_jac=jacobian, bc_jac=system.bc_jac,
+                         tol=tolerance, bc_tol=tolerance, max_nodes=settings.max_nodes)
+
+
+def _record(system, index, control, stage, result) -> GuessRecord:
+    total = float("nan")
+    if result.status == 0:
+        n = system.n
+        total = float(result.y[3 * n :, -1].sum() + system.game.terminal_cost(result.y[:n, -1]).sum())
+    residual = float(np.max(result.rms_residuals)) if result.rms_residuals.size else float("nan")
+    return GuessRecord(index, tuple(map(tuple, np.asarray(control).tolist())), stage, int(result.status),
+                       str(result.message), int(result.niter), int(result.x.size), residual, total)
+
+
+def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides) -> Equilibrium:
+    """Lowest-total-cost open-loop Nash equilibrium from ``x0 (n,)``; settings as :class:`BVPSettings` fields."""
+    settings = dataclasses.replace(settings or BVPSettings(), **overrides)
+    start = time.perf_counter()
+    system = PontryaginSystem(game, x0, settings.derivatives)
+    jacobian = system.fun_jac if settings.jacobian == "autodiff" else system.fun_jac_differences
+    controls = guess_controls(game, settings.guess_levels)
+    rolled = rollouts(game, system.x0, controls, settings.initial_nodes)
+    order = np.argsort(rolled["total"], kind="stable")
+    if settings.search == "classes":
+        keys = interaction_classes(game, rolled)
+        first, seen = [], set()
+        for index in order:
+            if keys[index] not in seen:
+                seen.add(keys[index])
+                first.append(int(index))
+        stages = [first, [int(i) for i in order if i not in first]]
+    else:
+        stages = [[int(i) for i in order]]
+    records: list[GuessRecord] = []
+    best: tuple[float, int, Any] | None = None
+    for candidates in stages:
+        coarse = []
+        for index in candidates:
+            guess = _initial_guess(system, rolled, controls, index)
+            result = _solve_one(system, rolled["times"], guess, settings.coarse_tolerance, settings, jacobian)
+            records.append(_record(system, index, controls[index], "coarse", result))
+            if result.status == 0:
+                coarse.append((records[-1].total_cost, index, result))
+        if not coarse:
+            continue
+        cheapest = min(cost for cost, _, _ in coarse)
+        for cost, index, result in sorted(coarse, key=lambda item: item[0]):
+            if cost > cheapest + settings.refine_margin * abs(cheapest):
+                continue
+            refined = _solve_one(system, result.x, result.y, settings.tolerance, settings, jacobian)
+            records.append(_record(system, index, controls[index], "refined", refined))
+            if refined.status == 0 and (best is None or records[-1].total_cost < best[0]):
+                best = (records[-1].total_cost, index, refined)
+        if best is not None:
+            break
+    seconds = time.perf_counter() - start
+    if best is None:
+        reasons = sorted({f"{r.stage}: {r.message}" for r in records})
+        reason = f"no guess converged ({len(records)} solves): " + "; ".join(reasons)
+        return Equilibrium(game, system.x0, False, reason, records, seconds=seconds, system=system)
+    return Equilibrium(game, system.x0, True, "", records, best[1], best[2], seconds, system)
+
+
+def _initial_guess(system, rolled, controls, index) -> np.ndarray:
+    """y on the guess mesh: rollout state, stationary costate for the held control, carried rollout cost."""
+    x = rolled["x"][index]
+    held = np.repeat(controls[index][None], x.shape[0], 0)
+    costate = system.stationary_costate(x, held)
+    return np.concatenate([x, costate.reshape(x.shape[0], -1), rolled["cost"][index]], axis=1).T
+
+
+def solve_from(equilibrium: Equilibrium, x0, settings: BVPSettings | None = None, **overrides) -> Equilibrium:
+    """Warm start (continuation): solve from ``x0`` with ``equilibrium``'s converged mesh and solution as guess."""
+    if not equilibrium.converged:
+        raise ValueError(f"cannot warm-start from a failed solve: {equilibrium.reason}")
+    settings = dataclasses.replace(settings or BVPSettings(), **overrides)
+    start = time.perf_counter()
+    game = equilibrium.game
+    system = PontryaginSystem(game, x0, settings.derivatives)
+    jacobian = system.fun_jac if settings.jacobian == "autodiff" else system.fun_jac_differences
+    guess = equilibrium.solution.y.copy()
+    guess[: system.n] += (system.x0 - equilibrium.x0)[:, None]
+    result = _solve_one(system, equilibrium.solution.x, guess, settings.tolerance, settings, jacobian)
+    control = np.asarray(equilibrium.guesses[0].control) if equilibrium.guesses else np.zeros((2, 1))
+    records = [_record(system, -1, control, "warm", result)]
+    seconds = time.perf_counter() - start
+    if result.status != 0:
+        return Equilibrium(game, system.x0, False, f"warm start failed: {result.message}", records,
+                           seconds=seconds, system=system)
+    return Equilibrium(game, system.x0, True, "", records, -1, result, seconds, system)

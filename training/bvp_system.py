@@ -1,0 +1,188 @@
+"""The open-loop Nash Pontryagin system of any game, derived by autodiff of the game's own methods.
+
+Unknown ``y = (x, p_1, p_2, c)`` of size ``d = 3 n + 2`` at every mesh node:
+
+    x'   = f(x, u*(x, p))                      u* = game.optimal_control (closed-form argmin_u H_i)
+    p_i' = -dH_i/dx (x, p_i, u) at u = u*      (each player's Hamiltonian at both players' controls)
+    c_i' = l_i(x, u*)                          (running cost carried along, so V_i(t) = c_i(T) - c_i(t) + g_i)
+
+    x(0) = x0,  p_i(T) = dg_i/dx(x(T)),  c(0) = 0.
+
+Derivatives are exact derivatives of the game's own methods, never re-typed formulas. Two backends:
+
+- ``"numpy"`` (default): ``dH/dx`` by the complex step, Im H(x + i h e_j, p, u) / h with h = 1e-30, all n
+  directions and all mesh nodes in one numpy evaluation of :func:`hjgames_env.games.hamiltonian`. Exact to
+  rounding (no subtractive cancellation) because H is analytic in x at fixed controls (the games' only
+  non-smooth piece, the control clip, acts on u* before H is evaluated). About 20x cheaper per call than torch,
+  whose per-call overhead (about 1.5-9 ms per call for ``torch.func.vjp`` on 2 shared cores) dominates.
+- ``"torch"``: ``torch.func.vjp`` of the Hamiltonian, and the exact Jacobian of the right-hand side as a
+  ``torch.func.jvp`` with all nodes and tangent directions stacked in one batch (used to check the other).
+
+The Jacobian given to :func:`scipy.integrate.solve_bvp` is either that exact torch Jacobian or forward
+differences of the right-hand side, all 3n + 1 evaluations batched in one call (it only steers Newton's
+iteration; the solution is fixed by :meth:`PontryaginSystem.fun` and :meth:`PontryaginSystem.bc`).
+Everything is float64; numpy arrays in SciPy's layout ``(d, m)`` go in and out.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.func import jacfwd, jacrev, jvp, vjp
+
+from hjgames_env.games import hamiltonian, running_cost, state_dim
+
+COMPLEX_STEP = 1e-30  # complex-step size: Im f(x + i h) / h = f'(x) + O(h^2), no cancellation
+
+
+class PontryaginSystem:
+    """Right-hand side, Jacobians and boundary conditions of the PMP boundary-value problem of ``game``."""
+
+    def __init__(self, game, x0: np.ndarray, backend: str = "numpy"):
+        if backend not in ("numpy", "torch"):
+            raise ValueError(f"backend must be 'numpy' or 'torch', got {backend!r}")
+        self.backend = backend
+        self.game = game
+        self.n = state_dim(game)
+        self.d = 3 * self.n + 2
+        self.x0 = np.asarray(x0, dtype=np.float64)
+        if self.x0.shape != (self.n,):
+            raise ValueError(f"x0 must have shape ({self.n},) for game {game.name!r}, got {self.x0.shape}")
+        self._eye = torch.eye(self.d, dtype=torch.float64)
+
+    # -- batched torch pieces: rows are mesh nodes -------------------------------------------------------
+    def split(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(B, d) -> x (B, n), p (B, 2, n), c (B, 2)``."""
+        n = self.n
+        return rows[:, :n], rows[:, n : 3 * n].reshape(-1, 2, n), rows[:, 3 * n :]
+
+    def hamiltonian_gradient(self, x: torch.Tensor, costate: torch.Tensor, control: torch.Tensor) -> torch.Tensor:
+        """dH_i/dx at fixed controls: ``(B, n), (B, 2, n), (B, 2, m) -> (B, 2, n)`` (one vjp, two pulls)."""
+        values, pull = vjp(lambda z: hamiltonian(self.game, z, costate, control), x)
+        ones, zeros = torch.ones_like(values[:, 0]), torch.zeros_like(values[:, 0])
+        first = pull(torch.stack([ones, zeros], -1))[0]
+        second = pull(torch.stack([zeros, ones], -1))[0]
+        return torch.stack([first, second], dim=1)
+
+    def rows_rhs(self, rows: torch.Tensor) -> torch.Tensor:
+        """F(y) for every row: ``(B, d) -> (B, d)``."""
+        x, costate, _ = self.split(rows)
+        control = self.game.optimal_control(x, costate)
+        f = self.game.dynamics(x, control)
+        gradient = self.hamiltonian_gradient(x, costate, control)
+        cost = running_cost(self.game, x, control)
+        return torch.cat([f, -gradient.reshape(-1, 2 * self.n), cost], dim=1)
+
+    def rows_jacobian(self, rows: torch.Tensor) -> torch.Tensor:
+        """dF/dy for every row as ``(J, B, d)`` with ``[j, k, i] = dF_i/dy_j`` at row k (J = 3n: c never enters F)."""
+        count, width = rows.shape
+        columns = 3 * self.n
+        stacked = rows.unsqueeze(0).expand(columns, count, width).reshape(columns * count, width)
+        tangents = self._eye[:columns].unsqueeze(1).expand(columns, count, width).reshape(columns * count, width)
+        return jvp(self.rows_rhs, (stacked,), (tangents,))[1].reshape(columns, count, width)
+
+    # -- SciPy adapters ---------------------------------------------------------------------------------
+    def rows_rhs_numpy(self, rows: np.ndarray) -> np.ndarray:
+        """F(y) for every row with complex-step dH/dx: ``(B, d) -> (B, d)``."""
+        n, count = self.n, rows.shape[0]
+        x, costate = rows[:, :n], rows[:, n : 3 * n].reshape(-1, 2, n)
+        control = self.game.optimal_control(x, costate)
+        f = self.game.dynamics(x, control)
+        cost = running_cost(self.game, x, control)
+        shifted = (x[None] + (1j * COMPLEX_STEP) * np.eye(n)[:, None, :]).reshape(n * count, n)
+        tile = lambda a: np.broadcast_to(a[None], (n,) + a.shape).reshape((n * count,) + a.shape[1:])  # noqa: E731
+        values = hamiltonian(self.game, shifted, tile(costate), tile(control))  # (n B, 2)
+        gradient = (values.imag / COMPLEX_STEP).reshape(n, count, 2).transpose(1, 2, 0)  # (B, 2, n)
+        return np.concatenate([f, -gradient.reshape(count, 2 * n), cost], axis=1)
+
+    def evaluate(self, rows: np.ndarray) -> np.ndarray:
+        """F(y) for every row with the chosen backend: ``(B, d) -> (B, d)``."""
+        if self.backend == "numpy":
+            return self.rows_rhs_numpy(rows)
+        return self.rows_rhs(torch.from_numpy(np.ascontiguousarray(rows))).detach().numpy()
+
+    def fun(self, t: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """solve_bvp right-hand side: ``(m,), (d, m) -> (d, m)``."""
+        return self.evaluate(y.T).T
+
+    def stationary_costate(self, x: np.ndarray, control: np.ndarray) -> np.ndarray:
+        """Least-norm own-block costates making ``control`` stationary for H_i: ``(B, n), (B, 2, m) -> (B, 2, n)``.
+
+        Solves dl_i/du_i + (df/du_i)^T p_i = 0 for p_i over player i's own states (other blocks zero), so a
+        constant-control guess starts with u*(x, p) equal to its control where that control is interior.
+        """
+        states = torch.as_tensor(x, dtype=torch.float64)
+        controls = torch.as_tensor(control, dtype=torch.float64)
+        effort = jacrev(lambda u: self.game.control_cost(u).sum(0))(controls)  # (2, B, 2, m)
+        drift = jacrev(lambda u: self.game.dynamics(states, u).sum(0))(controls)  # (n, B, 2, m)
+        half = self.n // 2
+        costate = torch.zeros(states.shape[0], 2, self.n, dtype=torch.float64)
+        for player in range(2):
+            block = slice(player * half, (player + 1) * half)
+            gradient = effort[player, :, player, :]  # (B, m)
+            matrix = drift[block, :, player, :].permute(1, 2, 0)  # (B, m, n/2): (df_block/du_i)^T
+            costate[:, player, block] = -(torch.linalg.pinv(matrix) @ gradient.unsqueeze(-1)).squeeze(-1)
+        return costate.numpy()
+
+    def fun_jac(self, t: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Exact (autodiff) solve_bvp Jacobian: ``(m,), (d, m) -> (d, d, m)``, ``[i, j, k] = dF_i/dy_j`` at node k."""
+        partial = self.rows_jacobian(torch.from_numpy(np.ascontiguousarray(y.T))).detach().numpy()
+        return self._scipy_layout(partial, y.shape[1])
+
+    def fun_jac_differences(self, t: np.ndarray, y: np.ndarray, step: float = 1e-7) -> np.ndarray:
+        """Forward-difference Jacobian of the autodiff right-hand side, all 3n + 1 evaluations in one batch.
+
+        About 3x cheaper than :meth:`fun_jac` in torch (per-call overhead of nested ``torch.func`` transforms);
+        it only steers Newton's iteration, the solution itself is set by :meth:`fun` and :meth:`bc`.
+        """
+        count = y.shape[1]
+        columns = 3 * self.n
+        rows = y.T
+        steps = step * (1.0 + np.abs(rows[:, :columns]))  # (m, J)
+        shifted = np.repeat(rows[None], columns + 1, axis=0)
+        index = np.arange(columns)
+        shifted[index, :, index] += steps.T
+        out = self.evaluate(shifted.reshape(-1, self.d)).reshape(columns + 1, count, self.d)
+        partial = (out[:columns] - out[columns:]) / steps.T[..., None]
+        return self._scipy_layout(partial, count)
+
+    def _scipy_layout(self, partial: np.ndarray, count: int) -> np.ndarray:
+        jacobian = np.zeros((self.d, self.d, count))
+        jacobian[:, : partial.shape[0], :] = partial.transpose(2, 0, 1)
+        return jacobian
+
+    def terminal_gradient(self, x: np.ndarray) -> np.ndarray:
+        """dg_i/dx at a single state: ``(n,) -> (2, n)``."""
+        if self.backend == "numpy":
+            shifted = np.asarray(x)[None] + (1j * COMPLEX_STEP) * np.eye(self.n)
+            return (self.game.terminal_cost(shifted).imag / COMPLEX_STEP).T
+        return jacrev(self.game.terminal_cost)(torch.as_tensor(x, dtype=torch.float64)).numpy()
+
+    def terminal_hessian(self, x: np.ndarray) -> np.ndarray:
+        """d2 g_i/dx2 at a single state: ``(n,) -> (2, n, n)`` (numpy: forward differences of the complex step)."""
+        if self.backend == "numpy":
+            x = np.asarray(x, dtype=np.float64)
+            steps = 1e-6 * (1.0 + np.abs(x))
+            points = np.concatenate([x[None], x[None] + np.diag(steps)])  # (n + 1, n)
+            shifted = points[:, None, :] + (1j * COMPLEX_STEP) * np.eye(self.n)[None]
+            gradient = self.game.terminal_cost(shifted).imag / COMPLEX_STEP  # (n + 1, n, 2): [., j, i] dg_i/dx_j
+            return ((gradient[1:] - gradient[0]) / steps[:, None, None]).transpose(2, 1, 0)
+        return jacfwd(jacrev(self.game.terminal_cost))(torch.as_tensor(x, dtype=torch.float64)).numpy()
+
+    def bc(self, ya: np.ndarray, yb: np.ndarray) -> np.ndarray:
+        """Residuals (x(0) - x0, p(T) - dg/dx(x(T)), c(0)): ``(d,), (d,) -> (d,)``."""
+        n = self.n
+        return np.concatenate(
+            [ya[:n] - self.x0, yb[n : 3 * n] - self.terminal_gradient(yb[:n]).reshape(-1), ya[3 * n :]]
+        )
+
+    def bc_jac(self, ya: np.ndarray, yb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(d bc/d ya, d bc/d yb), each ``(d, d)``."""
+        n, d = self.n, self.d
+        at_start = np.zeros((d, d))
+        at_start[:n, :n] = np.eye(n)
+        at_start[3 * n :, 3 * n :] = np.eye(2)
+        at_end = np.zeros((d, d))
+        at_end[n : 3 * n, :n] = -self.terminal_hessian(yb[:n]).reshape(2 * n, n)
+        at_end[n : 3 * n, n : 3 * n] = np.eye(2 * n)
+        return at_start, at_end

@@ -1,0 +1,70 @@
+"""``hjgames data``: BVP ground-truth datasets (training sets and the paper's test sets).
+
+    hjgames data --game intersection --types a,a --n 1000 --domain gt --seed 0 --out data/train_a_a
+    hjgames data --game intersection --types a,na --test-set --out data/test_a_na_gt          # 600 X_GT
+    hjgames data --game intersection --types a,a --test-set --domain xp --out data/test_a_a_xp  # 500 X_XP
+    hjgames data --game narrow_road --states my_states.npy --out data/mine
+
+``--test-set`` means: 600 states from X_GT (500 from X_XP with ``--domain xp``), seed 1000 unless ``--seed``
+is given, output grid 0.02 s unless ``--time-step`` is given. Rerunning a command resumes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+TEST_SET_COUNTS = {"gt": 600, "xp": 500}
+TEST_SET_SEED = 1000
+TEST_SET_TIME_STEP = 0.02
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--game", default="intersection", help="intersection, narrow_road, lane_change, two_drones")
+    parser.add_argument("--types", default=None, help="intersection player types, e.g. a,na")
+    parser.add_argument("--n", type=int, default=None, help="number of initial states (default 1000)")
+    parser.add_argument("--domain", default="gt", help="sampling domain: gt, hj, or xp (intersection)")
+    parser.add_argument("--method", default="uniform", choices=("uniform", "lhs"), help="state sampling")
+    parser.add_argument("--seed", type=int, default=None, help="sampling seed (default 0; test sets 1000)")
+    parser.add_argument("--states", default=None, help="explicit initial states, a .npy file of shape (N, n)")
+    parser.add_argument("--test-set", action="store_true", help="the paper's test set (600 GT / 500 XP, 0.02 s)")
+    parser.add_argument("--time-step", type=float, default=None, help="output time grid (default 0.1 s)")
+    parser.add_argument("--out", required=True, help="output directory (resumable)")
+    parser.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    parser.add_argument("--backend", default="process", choices=("process", "ray"), help="parallel backend")
+    parser.add_argument("--shard-size", type=int, default=25, help="states per shard file")
+    parser.add_argument("--search", default="classes", choices=("classes", "all"), help="multi-start strategy")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from hjgames_env.games import make_game
+    from training.bvp import BVPSettings
+    from training.data import generate, initial_states, load
+
+    parameters = {}
+    if args.types is not None:
+        if args.game != "intersection":
+            raise ValueError("--types applies to the intersection only")
+        parameters["types"] = tuple(part.strip() for part in args.types.split(","))
+    game = make_game(args.game, **parameters)
+    time_step = args.time_step or (TEST_SET_TIME_STEP if args.test_set else 0.1)
+    seed = args.seed if args.seed is not None else (TEST_SET_SEED if args.test_set else 0)
+    if args.states is not None:
+        states = np.load(args.states)
+        origin = {"states_file": str(args.states)}
+    else:
+        count = args.n or (TEST_SET_COUNTS.get(args.domain, 600) if args.test_set else 1000)
+        states = initial_states(game, count, args.domain, seed, args.method)
+        origin = {"domain": args.domain, "method": args.method, "seed": seed}
+    settings = BVPSettings(time_step=time_step, search=args.search)
+    metadata = {**origin, "test_set": bool(args.test_set)}
+    directory = generate(game, states, args.out, settings, shard_size=args.shard_size, workers=args.workers,
+                         backend=args.backend, metadata=metadata, progress=not args.quiet)
+    dataset = load(directory)
+    converged = dataset["converged"]
+    print(f"{directory}: {len(converged)} states, {int(converged.sum())} converged, "
+          f"{int(dataset['collision'][converged].sum())} colliding equilibria, "
+          f"{float(dataset['seconds'].sum()):.1f} s solver time")
+    return 0 if converged.all() else 1
