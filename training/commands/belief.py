@@ -1,7 +1,9 @@
 """``hjgames belief``: the paper's incomplete-information experiment (Table 4) with belief-update agents.
 
-    hjgames belief --methods hl,sl --test-set a,a=data/test_a_a_gt --test-set na,na=data/test_na_na_gt \\
-        --out results/intersection
+    hjgames belief --methods hl,sl --out results/intersection \\
+        --test-set a,a=data/intersection_a_a_test_gt --test-set na,na=data/intersection_na_na_test_gt
+
+(those two test sets are also the defaults when present).
 
 For each method, loads the four type pairs' checkpoints (``--checkpoints DIR`` with the shipped file names,
 default ``controllers/pretrained``), runs the grid of :mod:`training.belief_experiment` and writes
@@ -18,7 +20,7 @@ import shlex
 import sys
 import tempfile
 
-DEFAULT_TEST_SETS = ("data/test_{0}_{0}_gt", "data/intersection_{0}_{0}_test", "data/intersection_{0}_{0}_gt")
+DEFAULT_TEST_SETS = ("data/intersection_{0}_{0}_test_gt", "data/test_{0}_{0}_gt")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--smoothing", type=float, default=defaults.smoothing, help="eps of the belief smoothing")
     parser.add_argument("--count", type=int, default=defaults.count, help="X_GT draws without a test set")
     parser.add_argument("--seed", type=int, default=defaults.seed, help="seed of the X_GT draws")
+    parser.add_argument("--partial", action="store_true",
+                        help="use the finished shards of a test set still being generated (the report says so)")
     parser.add_argument("--plot-states", type=int, default=4, help="states per panel in the belief plots")
 
 
@@ -61,11 +65,13 @@ def _test_states(args, settings) -> dict:
             continue
         from training import data
 
-        dataset = data.load(path)
+        dataset = data.load(path, allow_partial=args.partial)
         types = tuple(dataset["metadata"]["game"].get("types", ()))
         if types != (kind, kind):
             raise ValueError(f"test set {path} is for types {types}, not ({kind}, {kind})")
-        states[kind] = TestStates.from_dataset(dataset, f"BVP test set `{path}` ({len(dataset['x0'])} states, "
+        total = dataset["metadata"]["count"]
+        partial = f" of {total} (partial: run still going)" if len(dataset["x0"]) < total else ""
+        states[kind] = TestStates.from_dataset(dataset, f"BVP test set `{path}` ({len(dataset['x0'])} states{partial}, "
                                                         f"{int(dataset['converged'].sum())} converged)")
     return states
 
@@ -123,10 +129,11 @@ def run(args: argparse.Namespace) -> int:
         f"{settings.confident} for a belief 'a' and {1 - settings.confident:.2f} for 'na', smoothing eps "
         f"{settings.smoothing}, Boltzmann temperature {settings.temperature} over u in {{-5, ..., 10}}; players act "
         "greedily on their true type and the other's most likely type.", "",
-        "Test states: " + "; ".join(f"true ({k},{k}): {s.source}, {len(s.x0)} states, {int(s.counted.sum())} "
-                                    "counted (collision-free BVP equilibrium)" for k, s in states.items()), "",
+        "Test states: " + "; ".join(f"true ({k},{k}): {s.source}, {len(s.x0)} used, {int(s.counted.sum())} counted"
+                                    for k, s in states.items()), "",
         "Checkpoints: " + "; ".join(f"{m}: " + ", ".join(f"`{p}`" for p in files[m].values()) for m in methods), "",
-        "Col.% = collided rollouts among counted states.", "", table, "",
+        "Col.% = collided rollouts among counted states (converged BVP states whose equilibrium is "
+        "collision-free; all states for X_GT draws).", "", table, "",
         "## Complete-information reference", "",
         "The same closed loop with certain, true beliefs (both players on the true pair's value policy, same dt):",
         "", reference_table(references, methods), "",
