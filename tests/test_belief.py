@@ -231,9 +231,10 @@ def small_checkpoints(folder, method: str = "hl") -> None:
         checkpoint.save(folder / file_name("intersection", pair, method), network, {"note": "test"})
 
 
-def test_belief_command_writes_the_table_and_plots(tmp_path):
+def test_belief_command_writes_the_table_and_plots(tmp_path, monkeypatch):
     from training.cli import main
 
+    monkeypatch.chdir(tmp_path)  # no default test sets under ./data: X_GT draws
     small_checkpoints(tmp_path)
     out = tmp_path / "results"
     assert main(["belief", "--methods", "hl", "--checkpoints", str(tmp_path), "--count", "3", "--out", str(out),
