@@ -21,7 +21,7 @@ def rolling_mean(values: np.ndarray, window: int) -> np.ndarray:
     return (cumulative[ends] - cumulative[starts]) / (ends - starts)
 
 
-def plot_curves(runs: dict, path: str | os.PathLike, window: int = 100) -> Path:
+def plot_curves(runs: dict, path: str | os.PathLike, window: int = 100, title: str | None = None) -> Path:
     """Two panels (mean episode cost, log scale; collision fraction) over ``window`` episodes; saves ``path``."""
     import matplotlib
 
@@ -40,6 +40,8 @@ def plot_curves(runs: dict, path: str | os.PathLike, window: int = 100) -> Path:
     collision_axis.set(xlabel="timesteps (agent transitions)", ylabel="collided", ylim=(-0.02, 1.02),
                        title=f"collision fraction, last {window} episodes")
     cost_axis.legend(fontsize=8)
+    if title:
+        figure.suptitle(title)
     figure.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -31,6 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=defaults.seed, help="seed of training and of drawn states")
     parser.add_argument("--out", type=Path, required=True, help="run folder")
     parser.add_argument("--test-set", default=None, help="BVP test set (training.data.load); default: X_GT draws")
+    parser.add_argument("--allow-partial", action="store_true",
+                        help="evaluate on the finished shards of a test set still being solved (recorded)")
     parser.add_argument("--states", type=int, default=600, help="drawn initial states when no --test-set")
     parser.add_argument("--opponent", choices=OPPONENTS, default="idle",
                         help="SAC's fixed opponent: idle (zero-cost control), random, scripted (intersection "
@@ -133,7 +135,10 @@ def run(args: argparse.Namespace) -> int:
     if args.test_set is not None:
         from training import data
 
-        dataset, test_set = data.load(args.test_set), str(args.test_set)
+        dataset = data.load(args.test_set, allow_partial=args.allow_partial)
+        shards = "" if not args.allow_partial else \
+            f" (partial: {len(dataset['x0'])} of {dataset['metadata'].get('count', '?')} states solved)"
+        test_set = f"{args.test_set}{shards}"
     else:
         dataset = states_only_test_set(game, args.states, 1000 + args.seed)
         test_set = f"{args.states} X_GT draws, seed {1000 + args.seed} (no BVP: no equilibrium cost)"
