@@ -15,6 +15,8 @@ import json
 import pathlib
 import sys
 
+import numpy as np
+
 HERE = pathlib.Path(__file__).resolve().parent
 ROWS = HERE / "rows"
 PAPER = {  # paper Table 2 (HL) and Table 3, complete information, case 1: collision rate GT / XP, value MAE GT
@@ -44,14 +46,18 @@ def evaluate_row(args) -> dict:
     row = {"label": args.label, "command": args.command, "checkpoint": args.checkpoint, "tests": {}}
     for spec in args.test:
         name, path = spec.split("=", 1)
-        dataset = data.load(path)
+        dataset = data.load(path, allow_partial=args.allow_partial)
+        if args.max_states:
+            count = len(dataset["x0"])
+            dataset = {key: (value[:args.max_states] if isinstance(value, np.ndarray) and len(value) == count else value)
+                       for key, value in dataset.items()}
         metadata = dataset["metadata"] if isinstance(dataset, dict) else dataset.metadata
         game = game_from_parameters(metadata["game"])
         policy = policy_for(args.checkpoint, game)
         metrics = evaluate(policy, dataset).metrics
         row["tests"][name] = {"path": path, **{key: metrics[key] for key in (
             "collision_rate", "value_mae", "control_mae", "n_states", "n_collision_free_equilibria",
-            "n_closed_loop_collision", "raw_collision_fraction")}}
+            "n_closed_loop_collision", "raw_collision_fraction", "n_test_states")}}
         row["types"] = list(game.types)
     meta = policy.metadata
     row.update({"method": meta.get("method"), "seed": meta.get("seed"), "iteration": meta.get("iteration"),
@@ -76,14 +82,15 @@ def write_tables() -> pathlib.Path:
         paper = PAPER.get(types, {}).get("hl", "n/a")
         lines += [f"## Types {types[0]},{types[1]} (paper HL: {paper})", "",
                   "| label | method | seed | iters | data min | train min (CPU) | GT col. | GT value MAE | GT control MAE | "
-                  "XP col. | XP value MAE | XP control MAE | command |", "|" + "---|" * 13]
+                  "XP col. | XP value MAE | XP control MAE | test states GT/XP | command |", "|" + "---|" * 14]
         for row in (r for r in rows if tuple(r["types"]) == types):
             gt, xp = row["tests"].get("gt", {}), row["tests"].get("xp", {})
             show = lambda d, k: "n/a" if d.get(k) is None else f"{d[k]:.3g}"  # noqa: E731
             lines.append(f"| {row['label']} | {row['method']} | {row['seed']} | {row['iteration']} | "
                          f"{row['data_minutes']} | {row['training_minutes']} ({row.get('training_cpu_minutes')}) | {percent(gt.get('collision_rate'))} | "
                          f"{show(gt, 'value_mae')} | {show(gt, 'control_mae')} | {percent(xp.get('collision_rate'))} | "
-                         f"{show(xp, 'value_mae')} | {show(xp, 'control_mae')} | `{row['command']}` |")
+                         f"{show(xp, 'value_mae')} | {show(xp, 'control_mae')} | {gt.get('n_test_states', '-')}/"
+                         f"{xp.get('n_test_states', '-')} | `{row['command']}` |")
         lines.append("")
     path = HERE / "tables.md"
     path.write_text("\n".join(lines))
@@ -96,6 +103,8 @@ def main(argv=None) -> int:
     parser.add_argument("--label", help="row label, e.g. hl, sl, hl-relu")
     parser.add_argument("--command", default="", help="the command that trained the checkpoint")
     parser.add_argument("--test", action="append", default=[], help="NAME=PATH of a test set (gt, xp)")
+    parser.add_argument("--allow-partial", action="store_true", help="evaluate on the shards a test set has so far")
+    parser.add_argument("--max-states", type=int, default=None, help="evaluate on the first N test states only")
     parser.add_argument("--tables-only", action="store_true")
     args = parser.parse_args(argv)
     if not args.tables_only:
