@@ -63,13 +63,13 @@ GAMES = ("intersection", "narrow_road", "lane_change", "two_drones")
 class SupervisedSettings(Common):
     """SL: |V_hat - V| + C2 ||dV_hat/dx - lambda|| on BVP trajectory points."""
 
-    iterations: int = 20000
+    iterations: int = 10000
     batch_size: int = 512  # trajectory points per step
     value_weight: float = 1.0  # C_value
     costate_weight: float = 1.0  # C2
     costate_loss: bool = True  # include the costate term (ablation switch)
 
-    PRESETS: typing.ClassVar[dict] = {name: {} for name in GAMES}
+    PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,8 +91,8 @@ class PinnSettings(Common):
 class HybridSettings(Common):
     """HL: SL pretraining, then SL + PINN losses together with the growing tau-window."""
 
-    pretrain_iterations: int = 10000  # supervised-only steps
-    iterations: int = 15000  # supervised + residual + boundary steps
+    pretrain_iterations: int = 4000  # supervised-only steps
+    iterations: int = 6000  # supervised + residual + boundary steps
     growth_fraction: float = 0.5
     batch_size: int = 512
     collocation_size: int = 512
@@ -100,10 +100,10 @@ class HybridSettings(Common):
     costate_weight: float = 1.0
     costate_loss: bool = True
     boundary_weight: float = 1.0
-    residual_weight: float = 0.01
+    residual_weight: float = 0.1
     boundary_norm: str = "l1"
 
-    PRESETS: typing.ClassVar[dict] = {name: {} for name in GAMES}
+    PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -21,8 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", default="hl", choices=("sl", "hl", "pinn", "vh", "el"))
     parser.add_argument("--train-states", type=int, default=200, help="BVP training trajectories")
     parser.add_argument("--test-states", type=int, default=100, help="BVP test states from X_GT")
-    parser.add_argument("--minutes", type=float, default=3.0, help="training budget in minutes")
-    parser.add_argument("--iterations", type=int, default=None, help="override the preset's iteration count")
+    parser.add_argument("--minutes", type=float, default=5.0, help="training wall-clock cap in minutes")
+    parser.add_argument("--iterations", type=int, default=1500, help="training iterations (hl: after pretraining)")
+    parser.add_argument("--pretrain-iterations", type=int, default=1500, help="hl/pinn/vh/el pretraining iterations")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="runs/pipeline", help="folder for data, checkpoint and report")
     parser.add_argument("--threads", type=int, default=1, help="torch threads for training")
@@ -98,8 +99,9 @@ def run(args: argparse.Namespace) -> int:
                   "--seed", str(args.seed), "--minutes", str(args.minutes), "--threads", str(args.threads)]
     if args.method in ("sl", "hl"):
         train_argv += ["--data", str(train_dir)]
-    if args.iterations:
-        train_argv += ["--iterations", str(args.iterations)]
+    train_argv += ["--iterations", str(args.iterations)]
+    if args.method != "sl":
+        train_argv += ["--pretrain-iterations", str(args.pretrain_iterations)]
     if pathlib.Path(str(checkpoint) + ".train.pt").exists():
         train_argv.append("--resume")
     commands.append("hjgames " + shlex.join(train_argv))
