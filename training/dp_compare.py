@@ -77,21 +77,37 @@ def differences(dp: np.ndarray, bvp: dict[str, np.ndarray]) -> dict[str, float]:
     return summary
 
 
-def heat_maps(path: str, positions: np.ndarray, panels: list[tuple[str, np.ndarray]], player: int = 0) -> None:
-    """One heat map per (title, values (P, P, 2)) of player ``player``'s value over (d1, d2)."""
+def heat_maps(path: str, positions: np.ndarray, bvp: np.ndarray, grids: list[tuple[str, np.ndarray]],
+              player: int = 0) -> None:
+    """Row 1: player ``player``'s BVP value and each DP value ``(P, P, 2)`` over (d1, d2), one colour scale;
+    row 2: |V_BVP - V_DP| per grid, one colour scale."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), squeeze=False)
+    columns = len(grids) + 1
+    figure, axes = plt.subplots(2, columns, figsize=(3.3 * columns, 6.2), squeeze=False)
     extent = (positions[0], positions[-1], positions[0], positions[-1])
-    for axis, (title, values) in zip(axes[0], panels):
-        image = axis.imshow(values[:, :, player], origin="lower", extent=extent, aspect="equal", cmap="viridis")
+    top = max([np.nanmax(bvp[:, :, player])] + [np.nanmax(values[:, :, player]) for _, values in grids])
+    errors = [np.abs(bvp[:, :, player] - values[:, :, player]) for _, values in grids]
+    worst = max(np.nanmax(error) for error in errors)
+
+    def draw(axis, image, title, vmax, cmap):
+        shown = axis.imshow(image, origin="lower", extent=extent, aspect="equal", cmap=cmap, vmin=0, vmax=vmax)
         axis.set_xlabel("d2 (m)")
         axis.set_ylabel("d1 (m)")
         axis.set_title(title, fontsize=9)
-        figure.colorbar(image, ax=axis, fraction=0.046)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
+        return shown
+
+    shown = draw(axes[0, 0], bvp[:, :, player], f"BVP $V_{player + 1}$", top, "viridis")
+    for column, ((label, values), error) in enumerate(zip(grids, errors), start=1):
+        draw(axes[0, column], values[:, :, player], f"DP $V_{player + 1}$, {label}", top, "viridis")
+        difference = draw(axes[1, column], error, f"|BVP - DP|, {label}", worst, "magma")
+    figure.colorbar(shown, ax=list(axes[0]), fraction=0.02)
+    figure.colorbar(difference, ax=list(axes[1]), fraction=0.02)
+    axes[1, 0].axis("off")
+    axes[1, 0].text(0.5, 0.5, f"slice v1 = v2 = 18 m/s, t = 0\nBVP lattice {positions[1] - positions[0]:g} m",
+                    ha="center", va="center", transform=axes[1, 0].transAxes, fontsize=9)
+    figure.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(figure)

@@ -36,7 +36,7 @@ def pad_linear(values: np.ndarray, axis: int, before: int, after: int, constant:
 
 def minmod(first: np.ndarray, second: np.ndarray) -> np.ndarray:
     """The argument of least magnitude when both have the same sign, else 0 (elementwise)."""
-    return np.clip(first, np.minimum(second, 0), np.maximum(second, 0))
+    return np.minimum(np.maximum(first, np.minimum(second, 0)), np.maximum(second, 0))  # clip(), but faster
 
 
 def eno2_derivatives(values: np.ndarray, axis: int, spacing: float, constant: bool = False

@@ -80,7 +80,7 @@ def _compare(args: argparse.Namespace) -> int:
     types = "_".join(game.types)
     cache = args.bvp_cache or os.path.join("data", "dp", f"bvp_slice_{types.replace('_', '')}_{args.bvp_spacing:g}.npz")
     bvp = bvp_slice(game, positions, game.target_speed, cache=cache, progress=not args.no_progress)
-    panels, rows = [("BVP $V_1$", bvp["value"])], []
+    panels, rows = [], []
     for path, solution in zip(args.compare, solutions):
         values = dp_slice(solution, positions, game.target_speed)
         shape = "x".join(str(count) for count in solution.metadata["shape"])
@@ -88,11 +88,10 @@ def _compare(args: argparse.Namespace) -> int:
                **differences(values, bvp)}
         rows.append(row)
         print(json.dumps(row))
-        panels.append((f"DP $V_1$, {shape}", values))
-        panels.append((f"|BVP - DP|, {shape}", np.abs(bvp["value"] - values)))
+        panels.append((shape, values))
     if args.plots:
         os.makedirs(args.plots, exist_ok=True)
-        heat_maps(os.path.join(args.plots, f"dp_slice_{types}.png"), positions, panels)
+        heat_maps(os.path.join(args.plots, f"dp_slice_{types}.png"), positions, bvp["value"], panels)
     return 0
 
 
