@@ -33,11 +33,13 @@ class Args:
     learning_rate: float = 2e-3  # Adam, decayed 10x over the budget
     costate_weight: float = 1.0  # C2 in |V_hat - V| + C2 ||dV_hat/dx - lambda||
     seed: int = 0
+    threads: int = 1  # torch threads (more spin-wait and slow down on a shared CPU)
 
 
 def fit(dataset, args: Args) -> tuple[ValueNetwork, dict]:
     """Adam on random minibatches of the converged BVP trajectory points for ``args.seconds``."""
     torch.manual_seed(args.seed)
+    torch.set_num_threads(args.threads)
     rng = np.random.default_rng(args.seed)
     metadata = dataset["metadata"] if isinstance(dataset, dict) else dataset.metadata
     game = game_from_parameters(metadata["game"])
@@ -69,7 +71,7 @@ def fit(dataset, args: Args) -> tuple[ValueNetwork, dict]:
             loss.backward()
             optimizer.step()
             steps += 1
-            if steps % 100 == 1:
+            if steps % 20 == 1:
                 history.append({"step": steps, "value_l1": float(losses["value"].detach()),
                                 "costate_l2": float(losses["costate"].detach())})
                 bar.set_postfix(value=f"{history[-1]['value_l1']:.2f}", costate=f"{history[-1]['costate_l2']:.2f}")
