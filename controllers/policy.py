@@ -84,6 +84,14 @@ class ValuePolicy:
         policy.metadata = metadata
         return policy
 
+    @classmethod
+    def pretrained(cls, game: str | Game, types: tuple[str, str] | str | None = None, method: str = "hl",
+                   fast: bool = True) -> "ValuePolicy":
+        """The shipped checkpoint of ``game`` (name or object), ``types`` (intersection) and ``method``."""
+        from . import pretrained
+
+        return cls.load(pretrained.path(game, types, method), None if isinstance(game, str) else game, fast)
+
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The value function's (V (B, 2), p (B, 2, n))."""
         return self.value_function.value_and_costate(time_to_go, state)
