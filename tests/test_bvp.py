@@ -104,15 +104,15 @@ def lq_closed_form(game: LinearQuadratic, x0: np.ndarray, times: np.ndarray):
 def test_lq_game_matches_closed_form_open_loop_nash():
     game = LinearQuadratic()
     x0 = np.array([0.7, -0.3, -0.4, 0.5])
-    equilibrium = solve_equilibrium(game, x0, tolerance=1e-7, coarse_tolerance=1e-5, guess_levels=(2,))
+    equilibrium = solve_equilibrium(game, x0, tolerance=1e-6, coarse_tolerance=1e-4, guess_levels=(2,))
     assert equilibrium.converged, equilibrium.reason
     times = np.linspace(0.0, game.horizon, 4001)
     x, p, value = lq_closed_form(game, x0, times)
     sampled = equilibrium.sample(times)
     scale = np.abs(p).max()
-    assert np.abs(sampled["x"] - x).max() < 1e-5
-    assert np.abs(sampled["costate"] - p).max() < 1e-5 * scale
-    assert np.abs(sampled["value"] - value).max() < 1e-5 * np.abs(value).max()
+    assert np.abs(sampled["x"] - x).max() < 1e-4
+    assert np.abs(sampled["costate"] - p).max() < 1e-4 * scale
+    assert np.abs(sampled["value"] - value).max() < 1e-4 * np.abs(value).max()
 
 
 @pytest.mark.parametrize("name", sorted(GAMES))

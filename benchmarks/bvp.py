@@ -1,0 +1,62 @@
+"""BVP solver benchmark: seconds per initial state on one core, success rate and mean guesses tried, per game.
+
+    python benchmarks/bvp.py                 # 20 X_GT states per game, seed 0
+    python benchmarks/bvp.py --count 5 --games intersection
+
+Single process, one torch thread. Timings on a shared machine are lower bounds on speed (upper bounds on time).
+The last line is ``intersection_s_per_state=... narrow_road_s_per_state=... lane_change_s_per_state=...
+two_drones_s_per_state=...`` (``nan`` for a game not run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from hjgames_env.games import GAMES, make_game, sample_states
+from training.bvp import solve_equilibrium
+
+
+def benchmark(name: str, count: int, seed: int) -> dict:
+    """Solve ``count`` seeded X_GT states of game ``name``; timing, success and guesses tried."""
+    game = make_game(name)
+    states = sample_states(game, "gt", count, np.random.default_rng(seed))
+    converged, guesses, collisions, failures = 0, [], 0, []
+    start = time.perf_counter()
+    for x0 in states:
+        equilibrium = solve_equilibrium(game, x0)
+        guesses.append(equilibrium.guesses_tried)
+        if equilibrium.converged:
+            converged += 1
+            collisions += equilibrium.collision
+        else:
+            failures.append(equilibrium.reason[:120])
+    seconds = (time.perf_counter() - start) / count
+    return {"seconds": seconds, "success": converged / count, "guesses": float(np.mean(guesses)),
+            "collisions": collisions, "failures": failures}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--count", type=int, default=20, help="initial states per game")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--games", default=",".join(GAMES), help="comma-separated game names")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    seconds = {}
+    for name in args.games.split(","):
+        result = benchmark(name, args.count, args.seed)
+        seconds[name] = result["seconds"]
+        print(f"{name}: {result['seconds']:.3f} s/state, success {100 * result['success']:.1f}% "
+              f"of {args.count}, mean guesses tried {result['guesses']:.2f}, colliding equilibria "
+              f"{result['collisions']}", flush=True)
+        for reason in result["failures"]:
+            print(f"  failed: {reason}")
+    print(" ".join(f"{name}_s_per_state={seconds.get(name, float('nan')):.4f}" for name in GAMES))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,104 @@
+"""Dataset generation: shapes, resume after interruption, failures stored, clear errors, CLI smoke run."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+
+import numpy as np
+import pytest
+
+from hjgames_env.games import make_game
+from training.bvp import BVPSettings
+from training.data import generate, initial_states, load
+
+FAST = BVPSettings(guess_levels=(2,), time_step=0.5)  # 4 guesses, coarse output grid: a test, not ground truth
+
+
+@pytest.fixture(scope="module")
+def game():
+    return make_game("intersection")
+
+
+@pytest.fixture(scope="module")
+def states(game):
+    return initial_states(game, 2, "gt", seed=3)
+
+
+@pytest.fixture(scope="module")
+def dataset_directory(tmp_path_factory, game, states):
+    directory = tmp_path_factory.mktemp("dataset")
+    generate(game, states, directory, FAST, shard_size=1, workers=1, progress=False, metadata={"seed": 3})
+    return directory
+
+
+def test_initial_states_are_seeded_and_in_domain(game):
+    first, second = initial_states(game, 20, "gt", 5), initial_states(game, 20, "gt", 5)
+    assert np.array_equal(first, second) and game.domains["gt"].contains(first).all()
+    assert not np.array_equal(first, initial_states(game, 20, "gt", 6))
+    assert game.domains["xp"].contains(initial_states(game, 20, "xp", 5, "lhs")).all()
+
+
+def test_load_returns_common_shapes(dataset_directory, states):
+    data = load(dataset_directory)
+    count, steps = 2, 7  # T = 3 s on a 0.5 s grid
+    assert data["t"].shape == (count, steps) and np.allclose(data["t"][0], np.linspace(0, 3, steps))
+    assert data["x"].shape == (count, steps, 4) and data["value"].shape == (count, steps, 2)
+    assert data["costate"].shape == (count, steps, 2, 4) and data["control"].shape == (count, steps, 2, 1)
+    assert data["collision"].shape == (count,) and data["converged"].all()
+    assert np.array_equal(data["x0"], states) and np.allclose(data["x"][:, 0], states)
+    metadata = data["metadata"]
+    assert metadata["game"]["types"] == ["a", "a"] and metadata["seed"] == 3
+    assert metadata["settings"]["guess_levels"] == [2] and "scipy" in metadata["versions"]
+
+
+def test_resume_keeps_finished_shards(dataset_directory, game, states):
+    shards = sorted(dataset_directory.glob("shard_*.npz"))
+    assert len(shards) == 2
+    before = {path.name: path.stat().st_mtime_ns for path in shards}
+    shards[1].unlink()  # an interrupted run: shard 1 never got written, a temporary file was left behind
+    (dataset_directory / ".shard_00001.npz.999.tmp").write_bytes(b"partial")
+    with pytest.raises(FileNotFoundError, match="incomplete"):
+        load(dataset_directory)
+    generate(game, states, dataset_directory, FAST, shard_size=1, workers=1, progress=False, metadata={"seed": 3})
+    after = {path.name: path.stat().st_mtime_ns for path in dataset_directory.glob("shard_*.npz")}
+    assert after.keys() == before.keys()
+    assert after["shard_00000.npz"] == before["shard_00000.npz"]
+    assert load(dataset_directory)["converged"].all()
+
+
+def test_different_dataset_in_same_directory_is_refused(dataset_directory, game, states):
+    with pytest.raises(ValueError, match="different"):
+        generate(game, states + 0.1, dataset_directory, FAST, shard_size=1, workers=1, progress=False)
+
+
+def test_failures_are_stored_not_dropped(tmp_path, game, states):
+    failing = BVPSettings(guess_levels=(2,), time_step=0.5, max_nodes=32)
+    generate(game, states[:1], tmp_path, failing, shard_size=1, workers=1, progress=False)
+    data = load(tmp_path)
+    assert data["x0"].shape == (1, 4) and not data["converged"][0]
+    assert "no guess converged" in data["reason"][0] and np.isnan(data["value"]).all()
+
+
+def test_process_pool_writes_every_shard(tmp_path, game, states):
+    generate(game, states[:1], tmp_path, FAST, shard_size=1, workers=2, progress=False)
+    assert load(tmp_path)["converged"].all()
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray installed")
+def test_ray_backend_without_ray_says_how_to_install(tmp_path, game, states):
+    with pytest.raises(RuntimeError, match="pip install"):
+        generate(game, states[:1], tmp_path, FAST, backend="ray", progress=False)
+
+
+def test_cli_explicit_states(tmp_path, game, states):
+    from training.cli import main
+
+    path = tmp_path / "states.npy"
+    np.save(path, states[:1])
+    out = tmp_path / "out"
+    code = main(["data", "--game", "intersection", "--types", "a,a", "--states", str(path), "--out", str(out),
+                 "--workers", "1", "--time-step", "0.5", "--quiet"])
+    assert code == 0 and load(out)["x"].shape == (1, 7, 4)
+    assert os.path.exists(out / "manifest.json")
