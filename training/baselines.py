@@ -209,11 +209,13 @@ def train(settings: BaselineSettings, out: str | os.PathLike, opponent: Any = "i
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    for stale in ("run.json", "evaluation.json"):  # never leave a record that describes another model
+        (out / stale).unlink(missing_ok=True)
     model = build_model(settings, opponent)
     log = _episode_log()(settings.reward_scale, settings.steps, progress)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=settings.steps, callback=log)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     model.save(out / "model.zip")
     curve = np.array(log.rows, dtype=np.float64).reshape(-1, 4)
     np.savetxt(out / "curve.csv", curve, delimiter=",", header="timesteps,wall_s,episode_cost,collided",
@@ -227,6 +229,7 @@ def train(settings: BaselineSettings, out: str | os.PathLike, opponent: Any = "i
         "opponent": None if settings.algo == "ppo" else opponent_name if opponent_name is not None
         else opponent if isinstance(opponent, str) else type(opponent).__name__,
         "timesteps": int(model.num_timesteps), "episodes": int(len(curve)), "train_wall_s": wall,
+        "train_cpu_s": cpu,
         "torch_threads": torch.get_num_threads(), "versions": {"stable_baselines3": stable_baselines3.__version__,
                                                                "torch": torch.__version__},
         "model": "model.zip", "curve": "curve.csv",
@@ -245,5 +248,5 @@ def load(out: str | os.PathLike) -> tuple[Any, dict]:
     return algorithm.load(out / "model.zip", device="cpu"), record
 
 
-__all__ = ["ALGORITHMS", "BaselineSettings", "EpisodeAccumulator", "build_model", "load", "ppo_vec_env", "sac_env", "scaled_parallel_env",
-           "scaling_for", "train", "write_json"]
+__all__ = ["ALGORITHMS", "BaselineSettings", "EpisodeAccumulator", "build_model", "load", "ppo_vec_env", "sac_env",
+           "scaled_parallel_env", "scaling_for", "train", "write_json"]
