@@ -1,33 +1,31 @@
-"""Shipped checkpoints load through ValuePolicy.pretrained and are for the game and types they claim."""
+"""Shipped checkpoints: each file loads, matches the game/types/method of its name, and drives a policy."""
 
+import numpy as np
 import pytest
 
-from controllers import ValuePolicy, pretrained
+from controllers import pretrained
+from controllers.checkpoint import load
+from hjgames_env.games import make_game, sample_states
 
 SHIPPED = pretrained.available()
 
 
-def test_missing_checkpoint_names_what_is_shipped():
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_checkpoint_matches_its_name_and_acts(name):
+    stem = name.removesuffix(".pt").split("_")
+    method = stem[-1]
+    game = make_game("intersection", types=(stem[1], stem[2]))
+    path = pretrained.path("intersection", types=(stem[1], stem[2]), method=method)
+    network, metadata = load(path, game=game)
+    assert metadata["method"] == method and metadata["completed"]
+    from controllers.policy import ValuePolicy
+
+    controls = ValuePolicy(network).controls(np.full(4, 3.0), sample_states(game, "gt", 4, 0))
+    assert controls.shape == (4, 2, 1) and np.all(np.isfinite(controls))
+
+
+def test_missing_checkpoint_lists_what_exists():
     with pytest.raises(FileNotFoundError, match="shipped"):
-        ValuePolicy.pretrained("intersection", types=("a", "a"), method="no_such_method")
+        pretrained.path("intersection", types=("a", "a"), method="nonexistent")
     with pytest.raises(ValueError, match="types"):
-        pretrained.path("intersection", method="hl")
-
-
-@pytest.mark.parametrize("name", SHIPPED or [pytest.param("none", marks=pytest.mark.skip("no checkpoints shipped"))])
-def test_shipped_checkpoint_loads_for_its_game(name):
-    stem = name[: -len(".pt")]
-    method = stem.rsplit("_", 1)[1]
-    if stem.startswith("intersection_"):
-        types = tuple(stem.split("_")[1:3])
-        policy = ValuePolicy.pretrained("intersection", types=types, method=method)
-        assert policy.game.types == types
-    else:
-        game = stem.rsplit("_", 1)[0]
-        policy = ValuePolicy.pretrained(game, method=method)
-        assert policy.game.name == game
-    import numpy as np
-
-    box = policy.game.domains["gt"]
-    controls = policy.controls(np.full(3, policy.game.horizon), np.tile(box.center, (3, 1)))
-    assert np.isfinite(controls).all()
+        pretrained.path("intersection")
