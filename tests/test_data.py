@@ -80,6 +80,7 @@ def test_failures_are_stored_not_dropped(tmp_path, game, states):
     assert "no guess converged" in data["reason"][0] and np.isnan(data["value"]).all()
 
 
+@pytest.mark.slow  # spawn + import + one solve: minutes on a loaded 2-core machine
 def test_process_pool_writes_every_shard(tmp_path, game, states):
     generate(game, states[:1], tmp_path, FAST, shard_size=1, workers=2, progress=False)
     assert load(tmp_path)["converged"].all()
@@ -92,6 +93,7 @@ def test_ray_backend_without_ray_says_how_to_install(tmp_path, game, states):
         generate(game, states[:1], tmp_path, FAST, backend="ray", progress=False)
 
 
+@pytest.mark.slow
 def test_cli_explicit_states(tmp_path, game, states):
     from training.cli import main
 
