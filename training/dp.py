@@ -121,9 +121,10 @@ def _penalty_integral(game, axes, duration: float, nodes: int) -> np.ndarray:
 def _speed_rate(game, values: np.ndarray, states: np.ndarray, steps: tuple[float, float]) -> np.ndarray:
     """S-part rate of both values on a chunk of d1 slabs: ``values (2, C, M1, N2, M2) -> same shape``.
 
-    Local Lax-Friedrichs flux (see :func:`training.dp_schemes.lax_friedrichs`) of H_i = control_cost_i(u) +
-    p_i,v1 u_1 + p_i,v2 u_2 (v_j' = u_j, checked at setup) at the central derivatives, u = game.optimal_control
-    of the own central derivatives; LF speeds alpha_ii = max |u_i*| over [p^-, p^+], alpha_ij = |u_j|.
+    Local Lax-Friedrichs flux in time-to-go form, V_tau = H(p_bar) + sum_k alpha_k (p^+_k - p^-_k) / 2 (the LF
+    flux of -H, so a diffusion that vanishes at second order where V is smooth), of H_i = control_cost_i(u) +
+    p_i,v1 u_1 + p_i,v2 u_2 (v_j' = u_j, checked at setup) at the central derivatives p_bar, u =
+    game.optimal_control of the own central derivatives; alpha_ii = max |u_i*| over [p^-, p^+], alpha_ij = |u_j|.
     """
     speed_axes = (1, 3)  # v1, v2 axes of a chunk (C, M1, N2, M2)
     minus, plus = {}, {}

@@ -57,18 +57,6 @@ def eno2_derivatives(values: np.ndarray, axis: int, spacing: float, constant: bo
     return np.moveaxis(minus, 0, axis), np.moveaxis(plus, 0, axis)
 
 
-def lax_friedrichs(hamiltonian: np.ndarray, speeds, minus, plus) -> np.ndarray:
-    """Local Lax-Friedrichs flux in time-to-go form: H(x, (p^- + p^+)/2) + sum_k alpha_k (p^+_k - p^-_k)/2.
-
-    ``V_tau = H`` is ``V_tau + (-H) = 0``; the LF flux of -H subtracts alpha (p^+ - p^-)/2, so V_tau gains it
-    (a diffusion alpha h V_xx / 2 that vanishes at second order where V is smooth). alpha_k >= |dH/dp_k|.
-    """
-    total = hamiltonian.copy()
-    for alpha, low, high in zip(speeds, minus, plus):
-        total += 0.5 * alpha * (high - low)
-    return total
-
-
 def cubic_weights(fraction: np.ndarray) -> np.ndarray:
     """Lagrange weights ``(..., 4)`` on nodes -1, 0, 1, 2 for evaluation at ``fraction`` in [0, 1)."""
     t = np.asarray(fraction, dtype=np.float64)[..., None]
