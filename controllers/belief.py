@@ -127,6 +127,44 @@ def decision_pairs(beliefs: np.ndarray, true_types: np.ndarray) -> np.ndarray:
     return np.stack([2 * true_types[:, 0] + likely[:, 1], 2 * likely[:, 0] + true_types[:, 1]], axis=1)
 
 
+class SwappedValueFunction:
+    """The same value function with the players' roles exchanged: V'_i(x) = V_{1-i}(swap_players(x)).
+
+    So a (na, a) value function is the (a, na) one seen from the other side (its game is ``game.swapped()``).
+    """
+
+    def __init__(self, value_function) -> None:
+        self.inner = _as_value_function(value_function)
+        self.game = self.inner.game.swapped()
+        n = state_dim(self.game)
+        self.permutation = np.r_[n // 2:n, 0:n // 2]  # an involution: x[permutation] = swap_players(x)
+
+    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(V' (B, 2), p' (B, 2, n)) with p'_i = (dV_{1-i}/dz)[permutation] at z = swap_players(x)."""
+        values, costate = self.inner.value_and_costate(time_to_go, np.asarray(state)[:, self.permutation])
+        return values[:, ::-1].copy(), costate[:, ::-1][:, :, self.permutation]
+
+    def costate_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
+        """p' (2, n) at one state (batch-1 path of a FastValueFunction inside)."""
+        return self.inner.costate_single(time_to_go, state[self.permutation])[::-1][:, self.permutation]
+
+
+def complete_pairs(value_functions: Mapping) -> dict:
+    """{pair: value function}, a missing mixed pair filled by its mirror's :class:`SwappedValueFunction`."""
+    pairs = {tuple(k.split(",")) if isinstance(k, str) else tuple(k): v for k, v in value_functions.items()}
+    for pair in (("a", "na"), ("na", "a")):
+        mirror = pair[::-1]
+        if pair not in pairs and mirror in pairs:
+            pairs[pair] = SwappedValueFunction(pairs[mirror])
+    return pairs
+
+
+def _single_path(value_function) -> bool:
+    if isinstance(value_function, SwappedValueFunction):
+        return _single_path(value_function.inner)
+    return isinstance(value_function, FastValueFunction)
+
+
 def _as_value_function(value_function) -> ValueFunction:
     if isinstance(value_function, ValuePolicy):
         return value_function.value_function
@@ -148,7 +186,8 @@ class BeliefAgents:
     def __init__(self, value_functions: Mapping, settings: BeliefSettings = BeliefSettings()) -> None:
         keys = {tuple(k.split(",")) if isinstance(k, str) else tuple(k): v for k, v in value_functions.items()}
         if set(keys) != set(TYPE_PAIRS):
-            raise ValueError(f"need value functions for the type pairs {TYPE_PAIRS}, got {sorted(keys)}")
+            raise ValueError(f"need value functions for the type pairs {TYPE_PAIRS}, got {sorted(keys)} "
+                             "(complete_pairs fills a mixed pair from its mirror)")
         self.value_functions = [_as_value_function(keys[pair]) for pair in TYPE_PAIRS]
         self.games = [vf.game for vf in self.value_functions]
         for pair, game in zip(TYPE_PAIRS, self.games):
@@ -180,7 +219,7 @@ class BeliefAgents:
 
     def costates(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Every pair's costates at (tau, x): ``(B,), (B, n) -> (B, 4, 2, n)`` (batch-1 fast path when possible)."""
-        if len(state) == 1 and all(isinstance(vf, FastValueFunction) for vf in self.value_functions):
+        if len(state) == 1 and all(_single_path(vf) for vf in self.value_functions):
             return np.stack([vf.costate_single(float(time_to_go[0]), state[0]) for vf in self.value_functions])[None]
         return np.stack([vf.value_and_costate(time_to_go, state)[1] for vf in self.value_functions], axis=1)
 

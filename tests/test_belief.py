@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from belief_values import TARGETS, quadratic_values
 
-from controllers.belief import (TYPE_PAIRS, BeliefAgents, BeliefSettings, action_log_likelihoods, decision_pairs,
-                                update_beliefs)
+from controllers.belief import (TYPE_PAIRS, BeliefAgents, BeliefSettings, SwappedValueFunction,
+                                action_log_likelihoods, complete_pairs, decision_pairs, update_beliefs)
 from hjgames_env.simulator import rollout
 
 STATE = np.array([[17.0, 20.0, 16.0, 19.0]])
@@ -266,3 +266,37 @@ def test_example_runs(tmp_path, capsys, monkeypatch):
     runpy.run_path(str(script), run_name="__main__")
     printed = capsys.readouterr().out
     assert "true types (na, na); final beliefs" in printed and "non-empathetic:" in printed
+
+
+def test_swapped_value_function_is_the_mirror_pair():
+    values = quadratic_values()
+    mirrored = complete_pairs({pair: values[pair] for pair in TYPE_PAIRS if pair != ("na", "a")})[("na", "a")]
+    assert isinstance(mirrored, SwappedValueFunction) and mirrored.game.types == ("na", "a")
+    state = np.random.default_rng(0).uniform(15, 25, (6, 4))
+    expected = values[("na", "a")].value_and_costate(None, state)
+    for got, want in zip(mirrored.value_and_costate(None, state), expected):
+        np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+def test_swapped_network_costates_are_value_gradients_and_batch_one_agrees():
+    import torch
+
+    from controllers import FastValueFunction, ValueNetwork
+    from hjgames_env.games import make_game
+
+    torch.manual_seed(0)
+    network = ValueNetwork(make_game("intersection", types=("a", "na")), value_scale=50.0).double()
+    mirrored = SwappedValueFunction(FastValueFunction(network))
+    rng = np.random.default_rng(1)
+    state, tau = rng.uniform(15, 30, (4, 4)), rng.uniform(0, 3, 4)
+    values, costate = mirrored.value_and_costate(tau, state)
+    original, _ = FastValueFunction(network).value_and_costate(tau, state[:, [2, 3, 0, 1]])
+    np.testing.assert_allclose(values, original[:, ::-1], rtol=1e-12)
+    step = 1e-5
+    for k in range(4):
+        shift = np.zeros(4)
+        shift[k] = step
+        upper = mirrored.value_and_costate(tau, state + shift)[0]
+        lower = mirrored.value_and_costate(tau, state - shift)[0]
+        np.testing.assert_allclose(costate[:, :, k], (upper - lower) / (2 * step), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(mirrored.costate_single(tau[0], state[0]), costate[0], rtol=1e-9, atol=1e-10)

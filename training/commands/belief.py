@@ -65,7 +65,10 @@ def _test_states(args, settings) -> dict:
             continue
         from training import data
 
-        dataset = data.load(path, allow_partial=args.partial)
+        try:
+            dataset = data.load(path, allow_partial=args.partial)
+        except FileNotFoundError as error:
+            raise FileNotFoundError(f"{error}; or pass --partial to use its finished shards") from None
         types = tuple(dataset["metadata"]["game"].get("types", ()))
         if types != (kind, kind):
             raise ValueError(f"test set {path} is for types {types}, not ({kind}, {kind})")
@@ -77,20 +80,23 @@ def _test_states(args, settings) -> dict:
 
 
 def _value_sets(methods: list[str], folder: str | None) -> tuple[dict, dict]:
+    """Each method's {pair: value policy} and {pair: source}; a missing mixed pair is its mirror, swapped."""
     from controllers import ValuePolicy
-    from controllers.belief import TYPE_PAIRS
+    from controllers.belief import TYPE_PAIRS, complete_pairs
     from controllers.pretrained import FOLDER, file_name
 
     root = pathlib.Path(folder) if folder else FOLDER
-    value_sets, files = {}, {}
+    value_sets, sources = {}, {}
     for method in methods:
         paths = {pair: root / file_name("intersection", pair, method) for pair in TYPE_PAIRS}
-        missing = [p.name for p in paths.values() if not p.is_file()]
+        loaded = {pair: ValuePolicy.load(p) for pair, p in paths.items() if p.is_file()}
+        value_sets[method] = complete_pairs(loaded)
+        missing = [paths[pair].name for pair in TYPE_PAIRS if pair not in value_sets[method]]
         if missing:
             raise FileNotFoundError(f"missing {method} checkpoints in {root}: {', '.join(missing)}")
-        value_sets[method] = {pair: ValuePolicy.load(p) for pair, p in paths.items()}
-        files[method] = {pair: p for pair, p in paths.items()}
-    return value_sets, files
+        sources[method] = {pair: f"`{paths[pair]}`" if pair in loaded else
+                           f"`{paths[pair[::-1]].name}` with the roles swapped" for pair in TYPE_PAIRS}
+    return value_sets, sources
 
 
 def run(args: argparse.Namespace) -> int:
@@ -131,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
         "greedily on their true type and the other's most likely type.", "",
         "Test states: " + "; ".join(f"true ({k},{k}): {s.source}, {len(s.x0)} used, {int(s.counted.sum())} counted"
                                     for k, s in states.items()), "",
-        "Checkpoints: " + "; ".join(f"{m}: " + ", ".join(f"`{p}`" for p in files[m].values()) for m in methods), "",
+        "Checkpoints: " + "; ".join(f"{m}: " + ", ".join(f"{','.join(pair)}: {source}"
+                                                          for pair, source in files[m].items()) for m in methods), "",
         "Col.% = collided rollouts among counted states (converged BVP states whose equilibrium is "
         "collision-free; all states for X_GT draws).", "", table, "",
         "## Complete-information reference", "",
