@@ -40,6 +40,8 @@ def plot_curves(runs: dict, path: str | os.PathLike, window: int = 100, title: s
     collision_axis.set(xlabel="timesteps (agent transitions)", ylabel="collided", ylim=(-0.02, 1.02),
                        title=f"collision fraction, last {window} episodes")
     cost_axis.legend(fontsize=8)
+    for axis in (cost_axis, collision_axis):
+        axis.ticklabel_format(axis="x", style="sci", scilimits=(3, 3))
     if title:
         figure.suptitle(title)
     figure.tight_layout()
