@@ -47,6 +47,14 @@ def evaluate_row(args) -> dict:
     for spec in args.test:
         name, path = spec.split("=", 1)
         dataset = data.load(path, allow_partial=args.allow_partial)
+        if args.skip_states:
+            count = len(dataset["x0"])
+            dataset = {key: (value[args.skip_states:] if isinstance(value, np.ndarray) and len(value) == count
+                             else value) for key, value in dataset.items()}
+        if args.swap_players:
+            from training.methods.common import swap_dataset
+
+            dataset = swap_dataset(dataset)
         if args.max_states:
             count = len(dataset["x0"])
             dataset = {key: (value[:args.max_states] if isinstance(value, np.ndarray) and len(value) == count else value)
@@ -55,7 +63,7 @@ def evaluate_row(args) -> dict:
         game = game_from_parameters(metadata["game"])
         policy = policy_for(args.checkpoint, game)
         metrics = evaluate(policy, dataset).metrics
-        row["tests"][name] = {"path": path, **{key: metrics[key] for key in (
+        row["tests"][name] = {"path": path, "skip_states": args.skip_states, "swap_players": args.swap_players, **{key: metrics[key] for key in (
             "collision_rate", "value_mae", "control_mae", "n_states", "n_collision_free_equilibria",
             "n_closed_loop_collision", "raw_collision_fraction", "n_test_states")}}
         row["types"] = list(game.types)
@@ -70,6 +78,16 @@ def evaluate_row(args) -> dict:
 
 def percent(value) -> str:
     return "n/a" if value is None else f"{100 * value:.2f}%"
+
+
+def describe(test: dict) -> str:
+    """Test-set size, marked when it is a held-out slice of a training set."""
+    if not test:
+        return "-"
+    text = str(test.get("n_test_states", "-"))
+    if test.get("skip_states"):
+        text += f" held-out (after #{test['skip_states']} of `{pathlib.Path(test['path']).name}`)"
+    return text + (" swapped" if test.get("swap_players") else "")
 
 
 def write_tables() -> pathlib.Path:
@@ -89,8 +107,8 @@ def write_tables() -> pathlib.Path:
             lines.append(f"| {row['label']} | {row['method']} | {row['seed']} | {row['iteration']} | "
                          f"{row['data_minutes']} | {row['training_minutes']} ({row.get('training_cpu_minutes')}) | {percent(gt.get('collision_rate'))} | "
                          f"{show(gt, 'value_mae')} | {show(gt, 'control_mae')} | {percent(xp.get('collision_rate'))} | "
-                         f"{show(xp, 'value_mae')} | {show(xp, 'control_mae')} | {gt.get('n_test_states', '-')}/"
-                         f"{xp.get('n_test_states', '-')} | `{row['command']}` |")
+                         f"{show(xp, 'value_mae')} | {show(xp, 'control_mae')} | {describe(gt)}/{describe(xp)} | "
+                         f"`{row['command']}` |")
         lines.append("")
     path = HERE / "tables.md"
     path.write_text("\n".join(lines))
@@ -105,6 +123,9 @@ def main(argv=None) -> int:
     parser.add_argument("--test", action="append", default=[], help="NAME=PATH of a test set (gt, xp)")
     parser.add_argument("--allow-partial", action="store_true", help="evaluate on the shards a test set has so far")
     parser.add_argument("--max-states", type=int, default=None, help="evaluate on the first N test states only")
+    parser.add_argument("--skip-states", type=int, default=0,
+                        help="drop the first N states (held-out evaluation on a training set's later trajectories)")
+    parser.add_argument("--swap-players", action="store_true", help="evaluate on the players-swapped test set")
     parser.add_argument("--tables-only", action="store_true")
     args = parser.parse_args(argv)
     if not args.tables_only:

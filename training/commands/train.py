@@ -28,6 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--minutes", type=float, default=None, help="training wall-clock budget")
     parser.add_argument("--resume", action="store_true", help="continue from OUT.train.pt")
+    parser.add_argument("--init", default=None, help="start from this value-network checkpoint's weights")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_settings_arguments(parser)
@@ -96,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         check_dataset_game(dataset, game)
     trainer = fit(game, args.method, settings, args.out, dataset, seed=args.seed, minutes=args.minutes,
                   resume=args.resume, progress=not args.quiet, data_seconds=data_seconds(dataset) if dataset else None,
-                  data_path=args.data)
+                  data_path=args.data, init=args.init)
     summary = {"out": str(args.out), "iteration": trainer.iteration, "total": trainer.total,
                "training_seconds": round(trainer.elapsed, 1), "stopped_early": trainer.stopped_early,
                "final_terms": trainer.last_terms, "settings": dataclasses.asdict(settings)}

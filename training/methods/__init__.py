@@ -37,8 +37,12 @@ def exporter(method: str, modules: dict):
 
 def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None, *, seed: int = 0,
         minutes: float | None = None, resume: bool = False, progress: bool = True,
-        data_seconds: float | None = None, data_path: str | None = None) -> Trainer:
-    """Train ``method`` on ``game`` (BVP ``dataset`` for sl/hl), writing the checkpoint ``out``; return the trainer."""
+        data_seconds: float | None = None, data_path: str | None = None, init: str | None = None) -> Trainer:
+    """Train ``method`` on ``game`` (BVP ``dataset`` for sl/hl), writing the checkpoint ``out``; return the trainer.
+
+    ``init``: a value-network checkpoint whose weights start the run (e.g. HL's supervised phase taken from an SL
+    run: ``--init sl.pt --pretrain-iterations 0``); its metadata is kept under ``init``.
+    """
     import torch
 
     module = method_module(method)
@@ -46,9 +50,19 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None,
         raise ValueError(f"method {method!r} needs a BVP dataset (--data)")
     torch.manual_seed(seed)  # network initialisation
     modules = module.networks(game, settings)
+    initial = None
+    if init is not None and not resume:
+        from controllers.checkpoint import load
+
+        network, initial = load(init, game=game)
+        modules["value"].load_state_dict(network.state_dict())
     metadata = {"method": method, "seed": seed, "game": game_parameters(game), "data_path": data_path,
                 "data_seconds": data_seconds, "torch_threads": torch.get_num_threads(),
                 "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    if initial is not None:
+        metadata["init"] = {"path": str(init), "method": initial.get("method"), "iteration": initial.get("iteration"),
+                            "training_seconds": initial.get("training_seconds"),
+                            "training_cpu_seconds": initial.get("training_cpu_seconds")}
     if dataset is not None:
         metadata["data_metadata"] = _data_summary(dataset)
     trainer = Trainer(modules, settings, pathlib.Path(out), export=exporter(method, modules), metadata=metadata,
