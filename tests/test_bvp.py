@@ -182,7 +182,7 @@ def test_costate_at_start_is_open_loop_cost_gradient(intersection_solution):
     """
     _, equilibrium = intersection_solution
     game = equilibrium.game
-    times = np.linspace(0.0, game.horizon, 3001)
+    times = np.linspace(0.0, game.horizon, 751)
     midpoints = 0.5 * (times[1:] + times[:-1])
     controls = equilibrium.sample(midpoints)["control"]
     step_size = 1e-3
@@ -239,7 +239,8 @@ def test_controls_minimise_each_hamiltonian(intersection_solution):
 
 def test_non_converging_case_is_reported():
     game = make_game("intersection")
-    equilibrium = solve_equilibrium(game, [16.0, 24.0, 17.0, 24.0], max_nodes=32, guess_levels=(2,))
+    equilibrium = solve_equilibrium(game, [16.0, 24.0, 17.0, 24.0], max_nodes=20, coarse_tolerance=1e-4,
+                                    guess_levels=(2,))
     assert not equilibrium.converged
     assert "no guess converged" in equilibrium.reason and "mesh nodes" in equilibrium.reason
     assert all(record.status != 0 for record in equilibrium.guesses) and equilibrium.guesses_tried == 4

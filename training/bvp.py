@@ -42,12 +42,14 @@ class BVPSettings:
     """Solver settings (all recorded in dataset metadata)."""
 
     tolerance: float = 1e-4  # solve_bvp relative collocation residual (and boundary residual)
-    coarse_tolerance: float = 1e-2  # screening tolerance before the warm-started refinement
+    coarse_tolerance: float = 5e-2  # screening tolerance before the warm-started refinement
     max_nodes: int = 20000
-    initial_nodes: int = 31  # uniform mesh of the guesses
+    coarse_max_nodes: int = 1000  # mesh cap while screening (a guess needing more is retried uncapped if none fit)
+    initial_nodes: int = 16  # uniform mesh of the guesses
     guess_levels: tuple[int, ...] | None = None  # None: DEFAULT_GUESS_LEVELS[game.name]
     search: str = "classes"  # "classes" (screened multi-start) or "all" (solve every guess)
-    refine_margin: float = 0.25  # refine coarse equilibria costing up to (1 + margin) x the cheapest
+    refine_margin: float = 0.02  # refine coarse equilibria costing up to (1 + margin) x the best refined one
+    skip_colliding: bool = True  # classes: skip colliding-rollout classes once a collision-free equilibrium converged
     jacobian: str = "differences"  # "differences" (batched, fast) or "autodiff" (exact torch.func)
     derivatives: str = "numpy"  # dH/dx by the complex step in numpy (fast) or "torch" (torch.func.vjp)
     time_step: float = 0.1  # output grid
@@ -178,13 +180,51 @@ def interaction_classes(game, rolled: dict[str, np.ndarray]) -> list[tuple]:
     return [(bool(hit), tuple(row)) for hit, row in zip(collides, signs)]
 
 
-def _solve_one(system, times, guess, tolerance, settings, jacobian):
+def _refine(system, controls, coarse, settings, jacobian, records) -> tuple[float, int, Any] | None:
+    """Refine coarse equilibria (cheapest first) to ``tolerance``; skip those that cannot beat the best refined.
+
+    A coarse equilibrium is refined unless its coarse cost exceeds the best refined cost by more than
+    ``refine_margin`` x |best| plus twice the largest coarse-to-refined cost change seen so far.
+    """
+    best, error, kept = None, 0.0, []
+    for cost, index, result in coarse:
+        if best is not None and cost - 2.0 * error > best[0] + settings.refine_margin * abs(best[0]):
+            continue
+        if any(_same_equilibrium(system, result, other, cost, other_cost) for other_cost, other in kept):
+            continue  # another guess already reached this equilibrium
+        kept.append((cost, result))
+        refined = _solve_one(system, result.x, result.y, settings.tolerance, settings, jacobian)
+        records.append(_record(system, index, controls[index], "refined", refined))
+        if refined.status != 0:
+            continue
+        error = max(error, abs(records[-1].total_cost - cost))
+        if best is None or records[-1].total_cost < best[0]:
+            best = (records[-1].total_cost, index, refined)
+    return best
+
+
+def _collision_free(game, result, count: int = 301) -> bool:
+    """The solution's state path stays outside the collision set on ``count`` uniform times."""
+    times = np.linspace(result.x[0], result.x[-1], count)
+    return bool(np.min(game.collision_margin(result.sol(times)[: state_dim(game)].T)) >= 0)
+
+
+def _same_equilibrium(system, first, second, first_cost, second_cost, tolerance: float = 1e-3) -> bool:
+    """Two coarse solutions with equal total cost and state paths (relative ``tolerance``) are one equilibrium."""
+    if abs(first_cost - second_cost) > tolerance * (1.0 + abs(first_cost)):
+        return False
+    times = np.linspace(first.x[0], first.x[-1], 61)
+    a, b = first.sol(times)[: system.n], second.sol(times)[: system.n]
+    return bool(np.max(np.abs(a - b)) <= 10 * tolerance * (1.0 + np.max(np.abs(a))))
+
+
+def _solve_one(system, times, guess, tolerance, settings, jacobian, max_nodes=None):
     import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return solve_bvp(system.fun, system.bc, times, guess, fun_jac=jacobian, bc_jac=system.bc_jac,
-                         tol=tolerance, bc_tol=tolerance, max_nodes=settings.max_nodes)
+                         tol=tolerance, bc_tol=tolerance, max_nodes=max_nodes or settings.max_nodes)
 
 
 def _record(system, index, control, stage, result) -> GuessRecord:
@@ -206,36 +246,38 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
     controls = guess_controls(game, settings.guess_levels)
     rolled = rollouts(game, system.x0, controls, settings.initial_nodes)
     order = np.argsort(rolled["total"], kind="stable")
+    cap = min(settings.coarse_max_nodes, settings.max_nodes)
     if settings.search == "classes":
         keys = interaction_classes(game, rolled)
         first, seen = [], set()
-        for index in order:
+        for index in sorted(order, key=lambda i: keys[i][0]):  # collision-free rollouts first (stable)
             if keys[index] not in seen:
                 seen.add(keys[index])
                 first.append(int(index))
-        stages = [first, [int(i) for i in order if i not in first]]
+        rest = [int(i) for i in order if i not in first]
+        stages = [(first, cap), (rest, cap)]
     else:
-        stages = [[int(i) for i in order]]
+        keys = [(False,)] * len(controls)
+        stages = [([int(i) for i in order], cap)]
+    skip = settings.skip_colliding and settings.search == "classes"
+    if cap < settings.max_nodes:  # nothing fit the screening cap: retry uncapped
+        stages.append((stages[0][0], settings.max_nodes))
     records: list[GuessRecord] = []
     best: tuple[float, int, Any] | None = None
-    for candidates in stages:
+    for candidates, cap in stages:
         coarse = []
         for index in candidates:
+            if skip and keys[index][0] and any(free for _, _, _, free in coarse):
+                continue
             guess = _initial_guess(system, rolled, controls, index)
-            result = _solve_one(system, rolled["times"], guess, settings.coarse_tolerance, settings, jacobian)
+            result = _solve_one(system, rolled["times"], guess, settings.coarse_tolerance, settings, jacobian, cap)
             records.append(_record(system, index, controls[index], "coarse", result))
             if result.status == 0:
-                coarse.append((records[-1].total_cost, index, result))
+                coarse.append((records[-1].total_cost, index, result, _collision_free(game, result)))
         if not coarse:
             continue
-        cheapest = min(cost for cost, _, _ in coarse)
-        for cost, index, result in sorted(coarse, key=lambda item: item[0]):
-            if cost > cheapest + settings.refine_margin * abs(cheapest):
-                continue
-            refined = _solve_one(system, result.x, result.y, settings.tolerance, settings, jacobian)
-            records.append(_record(system, index, controls[index], "refined", refined))
-            if refined.status == 0 and (best is None or records[-1].total_cost < best[0]):
-                best = (records[-1].total_cost, index, refined)
+        ranked = [item[:3] for item in sorted(coarse, key=lambda item: item[0])]
+        best = _refine(system, controls, ranked, settings, jacobian, records)
         if best is not None:
             break
     seconds = time.perf_counter() - start
