@@ -6,7 +6,7 @@ on the single-agent view (:mod:`training.baselines`), then scores matches with t
 states drawn from X_GT with seed 1000 + S, where no equilibrium cost exists). Matches: the RL agent against
 itself, SAC's learner against its training opponent, both players idle (reference), and with
 ``--value-policy`` the value policy against itself and against the RL agent on either side.
-Writes DIR/model.zip, run.json, curve.csv, curve.png, evaluation.json, evaluation.md.
+Writes DIR/model.zip, run.json, curve.csv, curve.png, evaluation.json, evaluation.md (``--evaluation-name``).
 """
 
 from __future__ import annotations
@@ -42,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reward-scale", type=float, default=defaults.reward_scale, help="reward = -scale * cost")
     parser.add_argument("--copies", type=int, default=defaults.copies, help="PPO parallel env copies")
     parser.add_argument("--learner", choices=("player_0", "player_1"), default=defaults.learner, help="SAC learner")
+    parser.add_argument("--evaluation-name", default="evaluation",
+                        help="write DIR/<name>.json and .md (keep several evaluations of one model)")
     parser.add_argument("--retrain", action="store_true", help="train even if DIR holds a run with these settings")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--no-plots", action="store_true", help="skip curve.png")
@@ -161,12 +163,12 @@ def run(args: argparse.Namespace) -> int:
 
     results = {name: evaluate_match(match, dataset).metrics
                for name, match in matches(args.algo, game, agent, opponent, args.opponent, value_policy).items()}
-    baselines.write_json(args.out / "evaluation.json", {"test_set": test_set, "value_policy": args.value_policy,
-                                                        "run": record, "matches": results})
+    report = {"test_set": test_set, "value_policy": args.value_policy, "run": record, "matches": results}
+    baselines.write_json(args.out / f"{args.evaluation_name}.json", report)
     table = summary_table(results)
     header = (f"# {args.algo} on {game.name} ({settings.steps} steps, seed {settings.seed}, "
               f"{record['train_wall_s'] / 60:.1f} min training)\n\ntest set: {test_set}\n\n")
-    (args.out / "evaluation.md").write_text(header + table)
+    (args.out / f"{args.evaluation_name}.md").write_text(header + table)
     if not args.no_plots:
         from training.baseline_plots import plot_curves
 
