@@ -130,20 +130,28 @@ class PontryaginSystem:
         return self._scipy_layout(partial, y.shape[1])
 
     def fun_jac_differences(self, t: np.ndarray, y: np.ndarray, step: float = 1e-7) -> np.ndarray:
-        """Forward-difference Jacobian of the autodiff right-hand side, all 3n + 1 evaluations in one batch.
+        """Forward-difference Jacobian of the right-hand side, compressed by the sparsity pattern (one batch).
 
-        About 3x cheaper than :meth:`fun_jac` in torch (per-call overhead of nested ``torch.func`` transforms);
-        it only steers Newton's iteration, the solution itself is set by :meth:`fun` and :meth:`bc`.
+        Columns with disjoint row supports (:func:`column_groups`) are perturbed together, so a call costs
+        groups + 1 evaluations instead of 3n + 1 (intersection 4 instead of 13). Cheaper than :meth:`fun_jac`
+        in torch (per-call overhead of nested ``torch.func`` transforms); it only steers Newton's iteration,
+        the solution itself is set by :meth:`fun` and :meth:`bc`.
         """
         count = y.shape[1]
         columns = 3 * self.n
+        pattern, groups = column_groups(self.game)
         rows = y.T
         steps = step * (1.0 + np.abs(rows[:, :columns]))  # (m, J)
-        shifted = np.repeat(rows[None], columns + 1, axis=0)
-        index = np.arange(columns)
-        shifted[index, :, index] += steps.T
-        out = self.evaluate(shifted.reshape(-1, self.d)).reshape(columns + 1, count, self.d)
-        partial = (out[:columns] - out[columns:]) / steps.T[..., None]
+        shifted = np.repeat(rows[None], len(groups) + 1, axis=0)
+        for slot, group in enumerate(groups):
+            shifted[slot][:, group] += steps[:, group]
+        out = self.evaluate(shifted.reshape(-1, self.d)).reshape(len(groups) + 1, count, self.d)
+        change = out[: len(groups)] - out[len(groups) :]  # (G, m, d)
+        partial = np.zeros((columns, count, self.d))
+        for slot, group in enumerate(groups):
+            for column in group:
+                support = pattern[:, column]
+                partial[column][:, support] = change[slot][:, support] / steps[:, column : column + 1]
         return self._scipy_layout(partial, count)
 
     def _scipy_layout(self, partial: np.ndarray, count: int) -> np.ndarray:
@@ -186,3 +194,43 @@ class PontryaginSystem:
         at_end[n : 3 * n, :n] = -self.terminal_hessian(yb[:n]).reshape(2 * n, n)
         at_end[n : 3 * n, n : 3 * n] = np.eye(2 * n)
         return at_start, at_end
+
+
+_GROUPS: dict = {}
+
+
+def column_groups(game, samples: int = 16) -> tuple[np.ndarray, list[list[int]]]:
+    """Sparsity pattern ``(d, d)`` (``[i, j]``: F_i depends on y_j) and columns grouped with disjoint supports.
+
+    The pattern is the union of nonzeros of the exact torch Jacobian at random states of the hj box and random
+    costates on three scales (interior and saturated controls); computed once per game and cached. A missed
+    entry would only slow Newton's iteration, never change the solution.
+    """
+    try:
+        return _GROUPS[game]
+    except (KeyError, TypeError):
+        pass
+    from hjgames_env.games import sample_states
+
+    rng = np.random.default_rng(0)
+    n = state_dim(game)
+    system = PontryaginSystem(game, np.zeros(n), "torch")
+    pattern = np.zeros((system.d, system.d), dtype=bool)
+    for name in game.domains:  # every domain: saturating penalties are exactly flat far from contact
+        for scale in (1e-2, 1.0, 30.0):
+            y = rng.normal(scale=scale, size=(system.d, samples))
+            y[:n] = sample_states(game, name, samples, rng).T
+            pattern |= (np.abs(system.fun_jac(None, y)) > 0).any(-1)
+    groups: list[list[int]] = []
+    for column in range(3 * n):
+        for group in groups:
+            if not (pattern[:, group].any(1) & pattern[:, column]).any():
+                group.append(column)
+                break
+        else:
+            groups.append([column])
+    try:
+        _GROUPS[game] = (pattern, groups)
+    except TypeError:
+        pass
+    return pattern, groups
