@@ -3,8 +3,9 @@
     python benchmarks/bvp.py                 # 20 X_GT states per game, seed 0
     python benchmarks/bvp.py --count 5 --games intersection
 
-Single process, one torch thread. Timings on a shared machine are lower bounds on speed (upper bounds on time).
-The last line is ``intersection_s_per_state=... narrow_road_s_per_state=... lane_change_s_per_state=...
+Single process, one torch thread. Both wall-clock and process CPU seconds are printed; the last line reports CPU
+seconds per state (= seconds per state per core, robust to other jobs sharing the cores; on a loaded machine
+even CPU time is inflated by cache contention, so it is an upper bound). The last line is ``intersection_s_per_state=... narrow_road_s_per_state=... lane_change_s_per_state=...
 two_drones_s_per_state=...`` (``nan`` for a game not run).
 """
 
@@ -25,7 +26,7 @@ def benchmark(name: str, count: int, seed: int) -> dict:
     game = make_game(name)
     states = sample_states(game, "gt", count, np.random.default_rng(seed))
     converged, guesses, collisions, failures = 0, [], 0, []
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for x0 in states:
         equilibrium = solve_equilibrium(game, x0)
         guesses.append(equilibrium.guesses_tried)
@@ -35,7 +36,7 @@ def benchmark(name: str, count: int, seed: int) -> dict:
         else:
             failures.append(equilibrium.reason[:120])
     seconds = (time.perf_counter() - start) / count
-    return {"seconds": seconds, "success": converged / count, "guesses": float(np.mean(guesses)),
+    return {"seconds": seconds, "cpu": (time.process_time() - cpu) / count, "success": converged / count, "guesses": float(np.mean(guesses)),
             "collisions": collisions, "failures": failures}
 
 
@@ -46,11 +47,12 @@ def main() -> None:
     parser.add_argument("--games", default=",".join(GAMES), help="comma-separated game names")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    solve_equilibrium(make_game("intersection"), [18.0, 20.0, 17.0, 22.0])  # imports and caches out of the timing
     seconds = {}
     for name in args.games.split(","):
         result = benchmark(name, args.count, args.seed)
-        seconds[name] = result["seconds"]
-        print(f"{name}: {result['seconds']:.3f} s/state, success {100 * result['success']:.1f}% "
+        seconds[name] = result["cpu"]
+        print(f"{name}: {result['cpu']:.3f} CPU s/state ({result['seconds']:.3f} wall), success {100 * result['success']:.1f}% "
               f"of {args.count}, mean guesses tried {result['guesses']:.2f}, colliding equilibria "
               f"{result['collisions']}", flush=True)
         for reason in result["failures"]:

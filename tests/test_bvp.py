@@ -260,3 +260,31 @@ def test_bad_settings_raise():
         BVPSettings(search="some")
     with pytest.raises(ValueError):
         solve_equilibrium(make_game("intersection"), [1.0, 2.0])
+
+
+def _totals(game, states, **settings):
+    return np.array([solve_equilibrium(game, x0, **settings).value0.sum() for x0 in states])
+
+
+def test_screened_search_finds_the_full_search_optimum_small_grid():
+    """Classes (deduplicated, colliding classes skipped once a collision-free one converged) = solving every guess."""
+    game = make_game("intersection")
+    states = sample_states(game, "gt", 1, np.random.default_rng(4))
+    screened, full = _totals(game, states, guess_levels=(3,)), _totals(game, states, guess_levels=(3,), search="all")
+    assert np.all(screened <= full * (1 + 1e-3))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("types", [("a", "a"), ("a", "na")])
+def test_screened_search_finds_the_full_search_optimum(types):
+    game = make_game("intersection", types=types)
+    states = sample_states(game, "gt", 6, np.random.default_rng(7))
+    assert np.all(_totals(game, states) <= _totals(game, states, search="all") * (1 + 1e-3))
+
+
+def test_equal_coarse_equilibria_are_refined_once():
+    game = make_game("intersection")
+    equilibrium = solve_equilibrium(game, sample_states(game, "gt", 1, np.random.default_rng(11))[0])
+    refined = sorted(record.total_cost for record in equilibrium.guesses if record.stage == "refined")
+    assert equilibrium.converged and all(b - a > 1e-3 * abs(a) for a, b in zip(refined, refined[1:]))
+    assert len([record for record in equilibrium.guesses if record.stage == "coarse"]) > len(refined)
