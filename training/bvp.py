@@ -44,7 +44,7 @@ class BVPSettings:
     tolerance: float = 1e-4  # solve_bvp relative collocation residual (and boundary residual)
     coarse_tolerance: float = 5e-2  # screening tolerance before the warm-started refinement
     max_nodes: int = 20000
-    coarse_max_nodes: int = 400  # mesh cap while screening (a guess needing more is retried uncapped if none fit)
+    coarse_max_nodes: int = 200  # mesh cap while screening (a guess needing more is retried uncapped if none fit)
     initial_nodes: int = 16  # uniform mesh of the guesses
     guess_levels: tuple[int, ...] | None = None  # None: DEFAULT_GUESS_LEVELS[game.name]
     search: str = "classes"  # "classes" (screened multi-start) or "all" (solve every guess)
