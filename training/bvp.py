@@ -37,6 +37,15 @@ DEFAULT_GUESS_LEVELS: dict[str, tuple[int, ...]] = {
 }
 
 
+#: Screening mesh cap per game (verified against search="all"); other games screen uncapped because some of
+#: their cheapest equilibria need > 1000 nodes even at the coarse tolerance (narrow road).
+DEFAULT_COARSE_MAX_NODES: dict[str, int] = {"intersection": 200}
+
+#: Games whose interaction classes are too coarse to screen by (drones: 2 classes of 9 guesses missed the
+#: cheapest equilibrium): every guess is its own class there (coarse-solved, duplicates refined once).
+EVERY_GUESS_GAMES: frozenset[str] = frozenset({"two_drones"})
+
+
 @dataclasses.dataclass(frozen=True)
 class BVPSettings:
     """Solver settings (all recorded in dataset metadata)."""
@@ -44,7 +53,8 @@ class BVPSettings:
     tolerance: float = 1e-4  # solve_bvp relative collocation residual (and boundary residual)
     coarse_tolerance: float = 5e-2  # screening tolerance before the warm-started refinement
     max_nodes: int = 20000
-    coarse_max_nodes: int = 200  # mesh cap while screening (a guess needing more is retried uncapped if none fit)
+    coarse_max_nodes: int | None = None  # screening mesh cap (None: DEFAULT_COARSE_MAX_NODES, else max_nodes);
+    # if no guess fits the cap, the class representatives are retried uncapped
     initial_nodes: int = 16  # uniform mesh of the guesses
     guess_levels: tuple[int, ...] | None = None  # None: DEFAULT_GUESS_LEVELS[game.name]
     search: str = "classes"  # "classes" (screened multi-start) or "all" (solve every guess)
@@ -246,9 +256,12 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
     controls = guess_controls(game, settings.guess_levels)
     rolled = rollouts(game, system.x0, controls, settings.initial_nodes)
     order = np.argsort(rolled["total"], kind="stable")
-    cap = min(settings.coarse_max_nodes, settings.max_nodes)
+    cap = min(settings.coarse_max_nodes or DEFAULT_COARSE_MAX_NODES.get(game.name, settings.max_nodes),
+              settings.max_nodes)
     if settings.search == "classes":
         keys = interaction_classes(game, rolled)
+        if game.name in EVERY_GUESS_GAMES:
+            keys = [(key[0], index) for index, key in enumerate(keys)]
         first, seen = [], set()
         for index in sorted(order, key=lambda i: keys[i][0]):  # collision-free rollouts first (stable)
             if keys[index] not in seen:
