@@ -8,10 +8,15 @@ The two-point BVP (see :mod:`training.bvp_system`) is solved from constant-contr
 controls (``guess_levels`` per control dimension, the same grid for both players, all pairs). Rather than
 solving every guess, the guesses are grouped by how their rollout interacts (colliding or not, and the sign
 pattern of the collision margin's gradient at the rollout's closest approach: which player passes first, on
-which side); the cheapest rollout of each class is solved at a coarse tolerance, the coarse equilibria within
-``refine_margin`` of the cheapest are refined (warm start) to ``tolerance``, and the converged one with the
-lowest total cost J_1 + J_2 is kept (the paper's Pareto choice). If none converges, the remaining guesses are
-tried. ``search="all"`` solves every guess instead. Every guess tried is reported; a failure carries a reason.
+which side; every guess is its own class in :data:`EVERY_GUESS_GAMES`). The cheapest rollout of each class is
+solved at a coarse tolerance on a small mesh (collision-free rollouts first; once a collision-free equilibrium
+has converged, classes whose rollout collides are skipped; the screening mesh is capped per game by
+:data:`DEFAULT_COARSE_MAX_NODES`). Coarse equilibria are refined (warm start) to ``tolerance`` cheapest first:
+one that another guess already reached (same cost and path) is refined once, and one whose coarse cost exceeds
+the best refined cost by more than ``refine_margin`` plus the observed coarse-to-fine cost change is skipped.
+The converged one with the lowest total cost J_1 + J_2 is kept (the paper's Pareto choice). If none converges,
+the remaining guesses are tried, then the classes again without the mesh cap. ``search="all"`` coarse-solves
+every guess instead. Every solve is reported; a failure carries a reason.
 """
 
 from __future__ import annotations
