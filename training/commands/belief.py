@@ -79,6 +79,16 @@ def _test_states(args, settings) -> dict:
     return states
 
 
+def _describe(path: pathlib.Path, policy) -> str:
+    """A checkpoint's path, content hash and training record."""
+    import hashlib
+
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+    record = policy.metadata
+    return (f"`{path}` (sha256 {digest}, {record.get('method', '?')}, iteration {record.get('iteration', '?')}, "
+            f"{record.get('training_seconds', float('nan')):.0f} s training)")
+
+
 def _value_sets(methods: list[str], folder: str | None) -> tuple[dict, dict]:
     """Each method's {pair: value policy} and {pair: source}; a missing mixed pair is its mirror, swapped."""
     from controllers import ValuePolicy
@@ -94,7 +104,7 @@ def _value_sets(methods: list[str], folder: str | None) -> tuple[dict, dict]:
         missing = [paths[pair].name for pair in TYPE_PAIRS if pair not in value_sets[method]]
         if missing:
             raise FileNotFoundError(f"missing {method} checkpoints in {root}: {', '.join(missing)}")
-        sources[method] = {pair: f"`{paths[pair]}`" if pair in loaded else
+        sources[method] = {pair: _describe(paths[pair], loaded[pair]) if pair in loaded else
                            f"`{paths[pair[::-1]].name}` with the roles swapped" for pair in TYPE_PAIRS}
     return value_sets, sources
 
