@@ -91,8 +91,8 @@ class PinnSettings(Common):
 class HybridSettings(Common):
     """HL: SL pretraining, then SL + PINN losses together with the growing tau-window."""
 
-    pretrain_iterations: int = 4000  # supervised-only steps
-    iterations: int = 6000  # supervised + residual + boundary steps
+    pretrain_iterations: int = 10000  # supervised-only steps
+    iterations: int = 3000  # supervised + residual + boundary steps
     growth_fraction: float = 0.5
     batch_size: int = 512
     collocation_size: int = 512
@@ -100,7 +100,7 @@ class HybridSettings(Common):
     costate_weight: float = 1.0
     costate_loss: bool = True
     boundary_weight: float = 1.0
-    residual_weight: float = 0.1
+    residual_weight: float = 0.01  # 0.1 measured worse on (a,a) (results/intersection)
     boundary_norm: str = "l1"
 
     PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
