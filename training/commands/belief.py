@@ -85,7 +85,8 @@ def _describe(path: pathlib.Path, policy) -> str:
 
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
     record = policy.metadata
-    return (f"`{path}` (sha256 {digest}, {record.get('method', '?')}, iteration {record.get('iteration', '?')}, "
+    shown = path.relative_to(pathlib.Path.cwd()) if path.is_relative_to(pathlib.Path.cwd()) else path
+    return (f"`{shown}` (sha256 {digest}, {record.get('method', '?')}, iteration {record.get('iteration', '?')}, "
             f"{record.get('training_seconds', float('nan')):.0f} s training)")
 
 
