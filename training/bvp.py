@@ -42,9 +42,9 @@ DEFAULT_GUESS_LEVELS: dict[str, tuple[int, ...]] = {
 }
 
 
-#: Screening mesh cap per game (verified against search="all"); other games screen uncapped because some of
-#: their cheapest equilibria need > 1000 nodes even at the coarse tolerance (narrow road).
-DEFAULT_COARSE_MAX_NODES: dict[str, int] = {"intersection": 200}
+#: Screening mesh cap per game (checked against search="all"; uncapped screening costs 30-80 s per state on the
+#: car games). Narrow road keeps 1500: one cheapest equilibrium checked needs 1256 nodes even when coarse.
+DEFAULT_COARSE_MAX_NODES: dict[str, int] = {"intersection": 200, "lane_change": 200, "narrow_road": 1500}
 
 #: Games whose interaction classes are too coarse to screen by (drones: 2 classes of 9 guesses missed the
 #: cheapest equilibrium): every guess is its own class there (coarse-solved, duplicates refined once).
