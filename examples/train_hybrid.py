@@ -2,7 +2,7 @@
 
     python examples/train_hybrid.py          # writes runs/example_hybrid/
 
-A tiny budget (60 trajectories, ~1 minute of training) to show the steps; `hjgames pipeline` is the full story and
+A tiny budget (40 trajectories, ~1 minute of training) to show the steps; `hjgames pipeline` is the full story and
 `controllers.pretrained` ships properly trained checkpoints.
 """
 
@@ -19,21 +19,27 @@ from training.evaluation import evaluate
 from training.methods import fit
 from training.settings import HybridSettings
 
-torch.set_num_threads(1)
-out = pathlib.Path("runs/example_hybrid")
-game = make_game("intersection", types=("a", "a"))
 
-# 1. Ground truth: open-loop Nash equilibria from initial states in X_GT (Pontryagin BVPs).
-hjgames(["data", "--game", "intersection", "--types", "a,a", "--n", "60", "--domain", "gt", "--seed", "0",
-         "--out", str(out / "train")])
-hjgames(["data", "--game", "intersection", "--types", "a,a", "--n", "30", "--domain", "gt", "--seed", "1",
-         "--out", str(out / "test")])
+def main() -> None:
+    torch.set_num_threads(1)
+    out = pathlib.Path("runs/example_hybrid")
+    game = make_game("intersection", types=("a", "a"))
 
-# 2. Hybrid learning: supervised pretraining, then supervised + HJI residual with a growing time window.
-settings = dataclasses.replace(HybridSettings.preset("intersection"), pretrain_iterations=1500, iterations=1500)
-trainer = fit(game, "hl", settings, out / "hl.pt", data.load(out / "train"), seed=0, minutes=1.0)
-print(f"trained {trainer.iteration} iterations in {trainer.elapsed:.0f} s; last losses {trainer.last_terms}")
+    # 1. Ground truth: open-loop Nash equilibria from initial states in X_GT (Pontryagin BVPs).
+    hjgames(["data", "--game", "intersection", "--types", "a,a", "--n", "40", "--domain", "gt", "--seed", "0",
+             "--out", str(out / "train")])
+    hjgames(["data", "--game", "intersection", "--types", "a,a", "--n", "20", "--domain", "gt", "--seed", "1",
+             "--out", str(out / "test")])
 
-# 3. Both players act from the value network; score against the BVP test set.
-metrics = evaluate(ValuePolicy.load(out / "hl.pt", game=game), data.load(out / "test")).metrics
-print({key: metrics[key] for key in ("collision_rate", "value_mae", "control_mae", "n_states")})
+    # 2. Hybrid learning: supervised pretraining, then supervised + HJI residual with a growing time window.
+    settings = dataclasses.replace(HybridSettings.preset("intersection"), pretrain_iterations=1000, iterations=500)
+    trainer = fit(game, "hl", settings, out / "hl.pt", data.load(out / "train"), seed=0, minutes=1.0)
+    print(f"trained {trainer.iteration} iterations in {trainer.elapsed:.0f} s; last losses {trainer.last_terms}")
+
+    # 3. Both players act from the value network; score against the BVP test set.
+    metrics = evaluate(ValuePolicy.load(out / "hl.pt", game=game), data.load(out / "test")).metrics
+    print({key: metrics[key] for key in ("collision_rate", "value_mae", "control_mae", "n_states")})
+
+
+if __name__ == "__main__":  # the BVP data step spawns worker processes, which re-import this file
+    main()
