@@ -6,14 +6,14 @@ Each function acts on one player's block: state ``(..., n/2)``, control ``(..., 
 
 from __future__ import annotations
 
-from .core import Array, namespace
+from .core import Array, namespace, stack_last
 
 GRAVITY = 9.81
 
 
 def double_integrator_dynamics(state: Array, control: Array) -> Array:
     """(d, v), (a,) -> (v, a)."""
-    return namespace(state).stack([state[..., 1], control[..., 0]], axis=-1)
+    return namespace(state).concatenate([state[..., 1:2], control[..., 0:1]], axis=-1)
 
 
 def acceleration_effort(control: Array) -> Array:
@@ -30,9 +30,7 @@ def unicycle_dynamics(state: Array, control: Array) -> Array:
     """(px, py, psi, v), (a, omega) -> (v cos psi, v sin psi, omega, a)."""
     xp = namespace(state)
     heading, speed = state[..., 2], state[..., 3]
-    return xp.stack(
-        [speed * xp.cos(heading), speed * xp.sin(heading), control[..., 1], control[..., 0]], axis=-1
-    )
+    return stack_last([speed * xp.cos(heading), speed * xp.sin(heading), control[..., 1], control[..., 0]])
 
 
 def unicycle_effort(control: Array, turn_weight: float) -> Array:
@@ -45,21 +43,15 @@ def unicycle_control(own_costate: Array, turn_weight: float, low: tuple, high: t
     xp = namespace(own_costate)
     acceleration = xp.clip(-0.5 * own_costate[..., 3], low[0], high[0])
     turn_rate = xp.clip(-own_costate[..., 2] / (2.0 * turn_weight), low[1], high[1])
-    return xp.stack([acceleration, turn_rate], axis=-1)
+    return stack_last([acceleration, turn_rate])
 
 
 def drone_dynamics(state: Array, control: Array) -> Array:
     """(p, v), (theta, phi, thrust) -> (v, g tan theta, -g tan phi, thrust - g)."""
     xp = namespace(state)
-    return xp.stack(
-        [
-            state[..., 3],
-            state[..., 4],
-            state[..., 5],
-            GRAVITY * xp.tan(control[..., 0]),
-            -GRAVITY * xp.tan(control[..., 1]),
-            control[..., 2] - GRAVITY,
-        ],
+    return namespace(state).concatenate(
+        [state[..., 3:6], stack_last([GRAVITY * xp.tan(control[..., 0]), -GRAVITY * xp.tan(control[..., 1]),
+                                      control[..., 2] - GRAVITY])],
         axis=-1,
     )
 
@@ -83,7 +75,7 @@ def drone_control(own_costate: Array, tilt_weight: float, low: tuple, high: tupl
     pitch = xp.clip(xp.atan(-GRAVITY * own_costate[..., 3] / (2.0 * tilt_weight)), low[0], high[0])
     roll = xp.clip(xp.atan(GRAVITY * own_costate[..., 4] / (2.0 * tilt_weight)), low[1], high[1])
     thrust = xp.clip(GRAVITY - 0.5 * own_costate[..., 5], low[2], high[2])
-    return xp.stack([pitch, roll, thrust], axis=-1)
+    return stack_last([pitch, roll, thrust])
 
 
 def own_blocks(costate: Array) -> tuple[Array, Array]:
