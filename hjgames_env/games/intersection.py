@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import ClassVar
+
+import numpy as np
 
 from .core import Array, Box, as_array_like, namespace, per_player, sigmoid
 from .vehicles import acceleration_control, acceleration_effort, both_players, double_integrator_dynamics
@@ -78,10 +81,15 @@ class Intersection:
     def control_cost(self, u: Array) -> Array:
         return acceleration_effort(u)
 
+    @functools.cached_property
+    def _penalty_lower_edges(self) -> np.ndarray:
+        """Lower box edges of the penalty's four soft boxes (d1, theta1), (d2, 1), (d2, theta2), (d1, 1)."""
+        theta1, theta2 = self.type_factors
+        return np.array([self.box_edges(theta)[0] for theta in (theta1, 1.0, theta2, 1.0)])
+
     def penalty(self, x: Array) -> Array:
         # All four soft boxes in one pass: columns sigma(d1, theta1), sigma(d2, 1), sigma(d2, theta2), sigma(d1, 1).
-        theta1, theta2 = self.type_factors
-        lower = as_array_like([self.box_edges(theta)[0] for theta in (theta1, 1.0, theta2, 1.0)], x)
+        lower = self._penalty_lower_edges if namespace(x) is np else as_array_like(self._penalty_lower_edges, x)
         upper = self.box_edges(1.0)[1]
         position = x[..., [0, 2, 2, 0]]
         gamma = self.penalty_slope
