@@ -62,6 +62,13 @@ def save(path: str | os.PathLike, network: ValueNetwork, metadata: dict | None =
         "state_dict": {key: value.detach().cpu().clone() for key, value in network.state_dict().items()},
         "metadata": plain(dict(metadata or {})),
     }
+    return write_atomically(payload, path)
+
+
+def write_atomically(payload: dict, path: str | os.PathLike) -> Path:
+    """torch.save ``payload`` to a temporary file beside ``path``, fsync, then rename over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(handle, "wb") as stream:

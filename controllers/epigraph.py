@@ -11,7 +11,6 @@ dB_i/dx where the constraint branch is inactive, else dA_i/dx scaled by 1/floor 
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Callable
 
@@ -20,7 +19,7 @@ import torch
 
 from hjgames_env.games import Game, game_from_parameters, game_parameters
 
-from .checkpoint import plain
+from .checkpoint import plain, write_atomically
 from .network import ValueNetwork
 
 FORMAT = "hjgames-epigraph/1"
@@ -85,15 +84,7 @@ def save(path: str | os.PathLike, a: ValueNetwork, b: ValueNetwork, metadata: di
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"format": FORMAT, "game": game_parameters(b.game), "a": _payload(a), "b": _payload(b),
                "metadata": plain(dict(metadata or {}))}
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            torch.save(payload, stream)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomically(payload, path)
 
 
 def is_epigraph(path: str | os.PathLike) -> bool:
