@@ -75,6 +75,7 @@ def write_atomically(payload: dict, path: str | os.PathLike) -> Path:
             torch.save(payload, stream)
             stream.flush()
             os.fsync(stream.fileno())
+        os.chmod(temporary, 0o644)  # mkstemp makes 0600; checkpoints are shared and shipped as package data
         os.replace(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
