@@ -76,8 +76,9 @@ def _road(x0: float, x1: float, y0: float, y1: float, lanes: tuple[float, ...]) 
 
 
 def _narrow_road(game, x: np.ndarray, collided: bool) -> _Canvas:
-    first = (x[0], x[1], x[2])
-    second = (game.road_length - x[4], x[5], math.pi - x[6])
+    (px1, py1), (px2, py2) = game.global_positions(x)
+    first = (px1, py1, x[2])
+    second = (px2, py2, math.pi - x[6])  # the mirrored frame reverses player 2's heading
     centre = 0.5 * (first[0] + second[0])
     canvas = _road(centre - 20.0, centre + 20.0, 0.0, 6.0, (3.0,))
     for (px, py, heading), speed, colour in zip((first, second), (x[3], x[7]), COLOURS):
@@ -98,7 +99,8 @@ def _lane_change(game, x: np.ndarray, collided: bool) -> _Canvas:
 
 def _two_drones(game, x: np.ndarray, collided: bool) -> _Canvas:
     canvas = _Canvas(-2.0, 16.0, -2.0, 16.0)
-    positions = [(x[0], x[1], x[2], x[3], x[4]), (game.offset_x - x[6], game.offset_y - x[7], x[8], -x[9], -x[10])]
+    places = game.global_positions(x)
+    positions = [(*places[0], x[3], x[4]), (*places[1], -x[9], -x[10])]  # mirrored frame: player 2's vx, vy flip
     for (px, py, pz, vx, vy), colour in zip(positions, COLOURS):
         radius = game.threshold / 2 * (1.0 + 0.5 * math.tanh(pz))  # higher drones look bigger
         (a, b), (c, d) = canvas.point(px - radius, py + radius), canvas.point(px + radius, py - radius)

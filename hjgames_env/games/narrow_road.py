@@ -9,7 +9,7 @@ import dataclasses
 import math
 from typing import ClassVar
 
-from .core import Array, Box, both, namespace, norm, per_player, separation_penalty
+from .core import Array, Box, both, norm, per_player, separation_penalty, stack_last
 from .vehicles import both_players, unicycle_control, unicycle_dynamics, unicycle_effort
 
 
@@ -45,10 +45,15 @@ class NarrowRoad:
         hj = Box((15.0, 0.0, -0.15, 18.0), (90.0, 6.0, 0.18, 25.0))
         return {"gt": Box.product(gt, gt), "hj": Box.product(hj, hj)}
 
+    def global_positions(self, x: Array) -> tuple[Array, Array]:
+        """Both cars' positions in player 1's road frame, (px1, py1) and (R - px2, py2): ``(..., 8) -> ((..., 2), (..., 2))``."""
+        second = stack_last([self.road_length - x[..., 4], x[..., 5]])
+        return x[..., 0:2], second
+
     def separation(self, x: Array) -> Array:
         """||(R - px2 - px1, py2 - py1)||: ``(..., 8) -> (...)``."""
-        xp = namespace(x)
-        return norm(xp.stack([self.road_length - x[..., 4] - x[..., 0], x[..., 5] - x[..., 1]], axis=-1))
+        first, second = self.global_positions(x)
+        return norm(second - first)
 
     def dynamics(self, x: Array, u: Array) -> Array:
         return per_player(unicycle_dynamics, x, u)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import dataclasses
 from typing import ClassVar
 
-from .core import Array, Box, both, namespace, norm, per_player, separation_penalty
+from .core import Array, Box, both, norm, per_player, separation_penalty, stack_last
 from .vehicles import GRAVITY, both_players, drone_control, drone_dynamics, drone_effort
 
 
@@ -42,14 +42,15 @@ class TwoDrones:
         hj = Box((0.0, 0.0, -1.8, 0.3, 0.3, -1.8), (15.5, 15.5, 2.0, 4.5, 4.5, 1.8))
         return {"gt": Box.product(gt, gt), "hj": Box.product(hj, hj)}
 
+    def global_positions(self, x: Array) -> tuple[Array, Array]:
+        """Both drones' positions in player 1's frame, p1 and (Rx - px2, Ry - py2, pz2): ``(..., 12) -> ((..., 3), (..., 3))``."""
+        second = stack_last([self.offset_x - x[..., 6], self.offset_y - x[..., 7], x[..., 8]])
+        return x[..., 0:3], second
+
     def separation(self, x: Array) -> Array:
         """||(Rx - px2 - px1, Ry - py2 - py1, pz2 - pz1)||: ``(..., 12) -> (...)``."""
-        xp = namespace(x)
-        gap = xp.stack(
-            [self.offset_x - x[..., 6] - x[..., 0], self.offset_y - x[..., 7] - x[..., 1], x[..., 8] - x[..., 2]],
-            axis=-1,
-        )
-        return norm(gap)
+        first, second = self.global_positions(x)
+        return norm(second - first)
 
     def dynamics(self, x: Array, u: Array) -> Array:
         return per_player(drone_dynamics, x, u)
