@@ -53,3 +53,19 @@ def test_benchmark_prints_its_machine_readable_last_line():
     match = re.fullmatch(r"intersection_parallel_steps_per_s=([\d.]+) intersection_batched_agent_steps_per_s=([\d.]+)",
                          last)
     assert match and float(match[1]) > 0 and float(match[2]) > 0
+
+
+def test_pipeline_runs_the_two_stage_hl_recipe_and_resumes(tmp_path, capsys):
+    """Tiny pipeline: SL stage then HL from its weights, a report naming both commands; a rerun resumes."""
+    from training.cli import main
+
+    argv = ["pipeline", "--game", "intersection", "--out", str(tmp_path), "--train-states", "3", "--test-states",
+            "3", "--iterations", "4", "--pretrain-iterations", "4", "--quiet-training"]
+    assert main(argv) == 0
+    report = (tmp_path / "report.md").read_text()
+    assert "--method sl" in report and "--method hl" in report and "--init" in report
+    assert "--activation sin" in report
+    assert (tmp_path / "intersection_a_a_sl_stage.pt").exists() and (tmp_path / "intersection_a_a_hl.pt").exists()
+    assert "collision_rate" in (tmp_path / "metrics.json").read_text()
+    assert main(argv) == 0  # finished stages resume instead of retraining
+    assert (tmp_path / "report.md").read_text().count("--resume") == 2

@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "dp": ("training.commands.dp", "grid dynamic programming for the intersection"),
     "belief": ("training.commands.belief", "incomplete-information belief-update experiment"),
     "baseline": ("training.commands.baseline", "RL baselines (PPO, SAC) on the same games"),
+    "record": ("training.record", "evaluate a checkpoint into a results row; regenerate the results tables"),
 }
 
 

@@ -1,151 +1,20 @@
-"""Evaluate a trained checkpoint on the intersection test sets and (re)write the results tables.
+"""Evaluate a trained checkpoint on the intersection test sets and (re)write ``tables.md`` here.
 
     python results/intersection/record.py --checkpoint runs/hl_a_a.pt --label hl --command "hjgames train ..." \\
         --test gt=data/intersection_a_a_test_gt --test xp=data/intersection_a_a_test_xp
 
-Each call stores one row (``rows/<label>_<types>_seed<seed>.json``: metrics per test set, the training command,
-seed, data and training minutes from the checkpoint) and regenerates ``tables.md`` from every stored row.
-EL checkpoints are evaluated through :class:`controllers.epigraph.EpigraphValue`.
+The same as ``hjgames record --results results/intersection ...`` (see :mod:`training.record`).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import pathlib
 import sys
 
-import numpy as np
-
 HERE = pathlib.Path(__file__).resolve().parent
-ROWS = HERE / "rows"
-PAPER = {  # paper Table 2 (HL) and Table 3, complete information, case 1: collision rate GT / XP, value MAE GT
-    ("a", "a"): {"hl": "0.00% / 0.20%, MAE 0.46"}, ("a", "na"): {"hl": "3.50% / 0.10%, MAE 9.43"},
-    ("na", "na"): {"hl": "1.33% / 0.00%, MAE 1.00"},
-}
-
-
-def policy_for(path: str, game):
-    """A ValuePolicy for a value-network or EL checkpoint."""
-    from controllers import epigraph
-    from controllers.policy import ValuePolicy
-
-    if epigraph.is_epigraph(path):
-        value_function = epigraph.load(path, game)
-        policy = ValuePolicy(value_function)
-        policy.metadata = value_function.metadata
-        return policy
-    return ValuePolicy.load(path, game=game)
-
-
-def evaluate_row(args) -> dict:
-    from hjgames_env.games import game_from_parameters
-    from training import data
-    from training.evaluation import evaluate
-
-    row = {"label": args.label, "command": args.command, "checkpoint": args.checkpoint, "tests": {}}
-    for spec in args.test:
-        name, path = spec.split("=", 1)
-        dataset = data.load(path, allow_partial=args.allow_partial)
-        if args.skip_states:
-            count = len(dataset["x0"])
-            dataset = {key: (value[args.skip_states:] if isinstance(value, np.ndarray) and len(value) == count
-                             else value) for key, value in dataset.items()}
-        if args.swap_players:
-            from training.methods.common import swap_dataset
-
-            dataset = swap_dataset(dataset)
-        if args.max_states:
-            count = len(dataset["x0"])
-            dataset = {key: (value[:args.max_states] if isinstance(value, np.ndarray) and len(value) == count else value)
-                       for key, value in dataset.items()}
-        metadata = dataset["metadata"] if isinstance(dataset, dict) else dataset.metadata
-        game = game_from_parameters(metadata["game"])
-        policy = policy_for(args.checkpoint, game)
-        metrics = evaluate(policy, dataset).metrics
-        row["tests"][name] = {"path": path, "skip_states": args.skip_states, "swap_players": args.swap_players, **{key: metrics[key] for key in (
-            "collision_rate", "value_mae", "control_mae", "n_states", "n_collision_free_equilibria",
-            "n_closed_loop_collision", "raw_collision_fraction", "n_test_states")}}
-        row["types"] = list(game.types)
-    meta = policy.metadata
-    row.update({"method": meta.get("method"), "seed": meta.get("seed"), "iteration": meta.get("iteration"),
-                # a run started from another checkpoint (--init) is charged that run's time too
-                "training_minutes": round((meta.get("training_seconds", 0.0)
-                                           + (meta.get("init") or {}).get("training_seconds", 0.0)) / 60, 2),
-                "training_cpu_minutes": round((meta.get("training_cpu_seconds", 0.0)
-                                               + (meta.get("init") or {}).get("training_cpu_seconds", 0.0)) / 60, 2),
-                "iterations_including_init": (meta.get("iteration") or 0) + ((meta.get("init") or {}).get("iteration")
-                                                                             or 0),
-                "data_minutes": None if meta.get("data_seconds") is None else round(meta["data_seconds"] / 60, 2),
-                "settings": meta.get("settings")})
-    return row
-
-
-def percent(value) -> str:
-    return "n/a" if value is None else f"{100 * value:.2f}%"
-
-
-def describe(test: dict) -> str:
-    """Test-set size, marked when it is a held-out slice of a training set."""
-    if not test:
-        return "-"
-    text = str(test.get("n_test_states", "-"))
-    if test.get("skip_states"):
-        text += f" held-out (after #{test['skip_states']} of `{pathlib.Path(test['path']).name}`)"
-    return text + (" swapped" if test.get("swap_players") else "")
-
-
-def write_tables() -> pathlib.Path:
-    rows = [json.loads(path.read_text()) for path in sorted(ROWS.glob("*.json"))]
-    lines = ["# Intersection results (generated by record.py from rows/*.json)", "",
-             "Collision rate: among test states whose BVP equilibrium is collision-free, the share of closed-loop "
-             "rollouts (dt 0.02 s, 1 ms collision checks) that collide. MAEs along the BVP test trajectories. "
-             "Minutes are wall-clock on the shared 2-core CPU (1 torch thread, load 6-10 from other jobs), so upper "
-             "bounds on cost; CPU minutes (process time) in brackets. Data minutes: the sum of per-state BVP wall "
-             "seconds of the trajectories used (also inflated by the load). Runs started from another checkpoint "
-             "(--init) include that run's iterations and minutes.", ""]
-    for types in sorted({tuple(row["types"]) for row in rows}):
-        paper = PAPER.get(types, {}).get("hl", "n/a")
-        lines += [f"## Types {types[0]},{types[1]} (paper HL: {paper})", "",
-                  "| label | method | seed | iters | data min | train min (CPU) | GT col. | GT value MAE | GT control MAE | "
-                  "XP col. | XP value MAE | XP control MAE | test states GT/XP | command |", "|" + "---|" * 14]
-        for row in (r for r in rows if tuple(r["types"]) == types):
-            gt, xp = row["tests"].get("gt", {}), row["tests"].get("xp", {})
-            show = lambda d, k: "n/a" if d.get(k) is None else f"{d[k]:.3g}"  # noqa: E731
-            lines.append(f"| {row['label']} | {row['method']} | {row['seed']} | {row.get('iterations_including_init', row['iteration'])} | "
-                         f"{row['data_minutes']} | {row['training_minutes']} ({row.get('training_cpu_minutes')}) | {percent(gt.get('collision_rate'))} | "
-                         f"{show(gt, 'value_mae')} | {show(gt, 'control_mae')} | {percent(xp.get('collision_rate'))} | "
-                         f"{show(xp, 'value_mae')} | {show(xp, 'control_mae')} | {describe(gt)}/{describe(xp)} | "
-                         f"`{row['command']}` |")
-        lines.append("")
-    path = HERE / "tables.md"
-    path.write_text("\n".join(lines))
-    return path
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoint")
-    parser.add_argument("--label", help="row label, e.g. hl, sl, hl-relu")
-    parser.add_argument("--command", default="", help="the command that trained the checkpoint")
-    parser.add_argument("--test", action="append", default=[], help="NAME=PATH of a test set (gt, xp)")
-    parser.add_argument("--allow-partial", action="store_true", help="evaluate on the shards a test set has so far")
-    parser.add_argument("--max-states", type=int, default=None, help="evaluate on the first N test states only")
-    parser.add_argument("--skip-states", type=int, default=0,
-                        help="drop the first N states (held-out evaluation on a training set's later trajectories)")
-    parser.add_argument("--swap-players", action="store_true", help="evaluate on the players-swapped test set")
-    parser.add_argument("--tables-only", action="store_true")
-    args = parser.parse_args(argv)
-    if not args.tables_only:
-        row = evaluate_row(args)
-        ROWS.mkdir(parents=True, exist_ok=True)
-        name = f"{args.label}_{'_'.join(row['types'])}_seed{row['seed']}.json"
-        (ROWS / name).write_text(json.dumps(row, indent=1))
-        print(json.dumps({k: row[k] for k in ("label", "types", "tests")}, indent=1))
-    print(f"wrote {write_tables()}")
-    return 0
-
 
 if __name__ == "__main__":
     sys.path.insert(0, str(HERE.parents[1]))
-    sys.exit(main())
+    from training.cli import main
+
+    sys.exit(main(["record", "--results", str(HERE), *sys.argv[1:]]))

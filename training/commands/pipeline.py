@@ -1,7 +1,10 @@
 """``hjgames pipeline``: BVP data -> training (HL by default) -> closed-loop evaluation -> markdown report + plots.
 
-    hjgames pipeline --game intersection --types a,a --out runs/pipeline   # a few minutes on a small default
+    hjgames pipeline --game intersection --types a,a --out runs/pipeline   # about 6 minutes on 2 cores
 
+The default is the measured recipe of the shipped (a,a) checkpoint: 1000 BVP trajectories, sin activations, and
+for HL two stages: supervised learning (``--pretrain-iterations`` at ``--pretrain-learning-rate``), then the
+hybrid loss from those weights (``--iterations`` at ``--learning-rate``, residual weight ``--residual-weight``).
 Every step is resumable: existing datasets are reused (``hjgames data`` resumes its shards), training resumes
 from its saved state, and the report is rewritten at the end. The report states every command and seed.
 """
@@ -19,14 +22,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--game", default="intersection")
     parser.add_argument("--types", default=None, help="intersection types (default a,a)")
     parser.add_argument("--method", default="hl", choices=("sl", "hl", "pinn", "vh", "el"))
-    parser.add_argument("--train-states", type=int, default=200, help="BVP training trajectories")
+    parser.add_argument("--train-states", type=int, default=1000, help="BVP training trajectories")
     parser.add_argument("--test-states", type=int, default=100, help="BVP test states from X_GT")
-    parser.add_argument("--minutes", type=float, default=5.0, help="training wall-clock cap in minutes")
-    parser.add_argument("--iterations", type=int, default=1500, help="training iterations (hl: after pretraining)")
-    parser.add_argument("--pretrain-iterations", type=int, default=1500, help="hl/pinn/vh/el pretraining iterations")
+    parser.add_argument("--minutes", type=float, default=15.0, help="wall-clock cap per training stage, minutes")
+    parser.add_argument("--iterations", type=int, default=3000, help="training iterations (hl: the hybrid stage)")
+    parser.add_argument("--pretrain-iterations", type=int, default=None,
+                        help="hl: supervised stage (default 10000); pinn/vh/el: pretraining (default: preset)")
+    parser.add_argument("--learning-rate", type=float, default=None,
+                        help="learning rate (default: hl 5e-4 for the hybrid stage, else the method's preset)")
+    parser.add_argument("--pretrain-learning-rate", type=float, default=2e-3, help="hl: supervised-stage rate")
+    parser.add_argument("--residual-weight", type=float, default=None,
+                        help="HJI residual weight (default: the method's preset; hl 0.01)")
+    parser.add_argument("--activation", default="sin", help="tanh, relu, sin or gelu")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="runs/pipeline", help="folder for data, checkpoint and report")
     parser.add_argument("--threads", type=int, default=1, help="torch threads for training")
+    parser.add_argument("--quiet-training", action="store_true", help="no training progress bars")
 
 
 def _cli(argv: list[str]) -> float:
@@ -95,17 +106,38 @@ def run(args: argparse.Namespace) -> int:
         data_seconds.append(_cli(argv))
 
     checkpoint = out / f"{label}_{args.method}.pt"
-    train_argv = ["train", "--game", args.game, *type_flags, "--method", args.method, "--out", str(checkpoint),
-                  "--seed", str(args.seed), "--minutes", str(args.minutes), "--threads", str(args.threads)]
-    if args.method in ("sl", "hl"):
-        train_argv += ["--data", str(train_dir)]
-    train_argv += ["--iterations", str(args.iterations)]
-    if args.method != "sl":
-        train_argv += ["--pretrain-iterations", str(args.pretrain_iterations)]
-    if pathlib.Path(str(checkpoint) + ".train.pt").exists():
-        train_argv.append("--resume")
-    commands.append("hjgames " + shlex.join(train_argv))
-    train_seconds = _cli(train_argv)
+    common = ["--game", args.game, *type_flags, "--seed", str(args.seed), "--minutes", str(args.minutes),
+              "--threads", str(args.threads), "--activation", args.activation]
+    stages = []
+    if args.method == "hl":  # the measured recipe: SL first, then HL from its weights
+        supervised = out / f"{label}_sl_stage.pt"
+        stages.append(["train", *common, "--method", "sl", "--data", str(train_dir), "--out", str(supervised),
+                       "--iterations", str(args.pretrain_iterations or 10000),
+                       "--learning-rate", str(args.pretrain_learning_rate)])
+        stages.append(["train", *common, "--method", "hl", "--data", str(train_dir), "--out", str(checkpoint),
+                       "--init", str(supervised), "--pretrain-iterations", "0",
+                       "--iterations", str(args.iterations),
+                       "--learning-rate", str(args.learning_rate if args.learning_rate is not None else 5e-4)])
+        if args.residual_weight is not None:
+            stages[-1] += ["--residual-weight", str(args.residual_weight)]
+    else:
+        argv = ["train", *common, "--method", args.method, "--out", str(checkpoint), "--iterations", str(args.iterations)]
+        if args.learning_rate is not None:
+            argv += ["--learning-rate", str(args.learning_rate)]
+        if args.method == "sl":
+            argv += ["--data", str(train_dir)]
+        elif args.pretrain_iterations is not None:
+            argv += ["--pretrain-iterations", str(args.pretrain_iterations)]
+        if args.residual_weight is not None and args.method != "sl":
+            argv += ["--residual-weight", str(args.residual_weight)]
+        stages.append(argv)
+    train_seconds = 0.0
+    for argv in stages:
+        target = pathlib.Path(argv[argv.index("--out") + 1])
+        if pathlib.Path(str(target) + ".train.pt").exists():
+            argv.append("--resume")
+        commands.append("hjgames " + shlex.join(argv))
+        train_seconds += _cli(argv + (["--quiet"] if args.quiet_training else []))
 
     torch.set_num_threads(args.threads)
     if args.method == "el":
@@ -128,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
     report = [f"# Pipeline report: {args.game} {types or ''} ({args.method})", "",
               f"- BVP data: {args.train_states} training trajectories in {data_seconds[0] / 60:.2f} min, "
               f"{args.test_states} test states in {data_seconds[1] / 60:.2f} min",
-              f"- training: {train_seconds / 60:.2f} min (budget {args.minutes} min), seed {args.seed}",
+              f"- training: {train_seconds / 60:.2f} min in {len(stages)} stage(s) (cap {args.minutes} min each), "
+              f"seed {args.seed}, activation {args.activation}",
               f"- checkpoint: `{checkpoint}`", "", "## Commands", "",
               *[f"    {command}" for command in commands], "", "## Closed-loop metrics on the test set", "",
               markdown_table(result.metrics), "## Figures", "",

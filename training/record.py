@@ -1,0 +1,216 @@
+"""Results tables: evaluate a checkpoint on test sets, store one JSON row, regenerate ``<results>/tables.md``.
+
+    hjgames record --checkpoint runs/lane_change/hl_tanh.pt --label hl-tanh --results results/lane_change \\
+        --command "hjgames train ..." --test gt=data/lane_change_test_gt [--figures]
+
+A row (``<results>/rows/<label>[_<types>]_seed<seed>.json``) holds the metrics per test set, the training command,
+seed, and the data and training minutes read from the checkpoint (a run started from another checkpoint with
+``--init`` is charged that run's iterations and minutes too). ``tables.md`` has the paper-style grid (collision
+rate on X_GT per method x activation, the paper's figure beside ours) and every row in full. EL checkpoints are
+evaluated through :class:`controllers.epigraph.EpigraphValue`.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+
+#: Paper collision rates on X_GT (Tables 2, 5, 6, 7): game -> activation -> method -> percent.
+PAPER_GRID: dict[str, dict[str, dict[str, float]]] = {
+    "narrow_road": {"tanh": {"hl": 1.67, "vh": 95.2, "el": 48.3, "sl": 2.17, "pinn": 81.3},
+                    "relu": {"hl": 65.2, "vh": 98.2, "el": 70.5, "sl": 67.7, "pinn": 83.8},
+                    "sin": {"hl": 1.67, "vh": 98.5, "el": 69.7, "sl": 3.17, "pinn": 98.3}},
+    "lane_change": {"tanh": {"hl": 0.00, "vh": 23.0, "el": 46.2, "sl": 0.33, "pinn": 30.2},
+                    "relu": {"hl": 1.33, "vh": 40.3, "el": 61.0, "sl": 0.00, "pinn": 52.5},
+                    "sin": {"hl": 0.50, "vh": 11.2, "el": 48.5, "sl": 1.00, "pinn": 17.3}},
+    "two_drones": {"tanh": {"hl": 0.00, "sl": 0.17, "pinn": 75.8},
+                   "relu": {"hl": 34.0, "sl": 0.67, "pinn": 76.2},
+                   "sin": {"hl": 0.00, "sl": 0.17, "pinn": 75.7}},
+}
+#: Paper HL figures for the intersection type pairs (Table 2): collision GT / XP, value MAE on X_GT.
+PAPER_INTERSECTION = {("a", "a"): "0.00% / 0.20%, MAE 0.46", ("a", "na"): "3.50% / 0.10%, MAE 9.43",
+                      ("na", "na"): "1.33% / 0.00%, MAE 1.00"}
+METHOD_ORDER = ("hl", "vh", "el", "sl", "pinn")
+ACTIVATIONS = ("tanh", "relu", "sin", "gelu")
+METRIC_KEYS = ("collision_rate", "value_mae", "control_mae", "n_states", "n_collision_free_equilibria",
+               "n_closed_loop_collision", "raw_collision_fraction", "n_test_states")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--checkpoint", help="value-network or EL checkpoint")
+    parser.add_argument("--label", help="row label, e.g. hl-tanh")
+    parser.add_argument("--results", required=True, help="results folder (rows/ and tables.md go here)")
+    parser.add_argument("--command", default="", help="the commands that made the data and trained the checkpoint")
+    parser.add_argument("--test", action="append", default=[], help="NAME=PATH of a test set (gt, xp)")
+    parser.add_argument("--allow-partial", action="store_true", help="evaluate on the shards a test set has so far")
+    parser.add_argument("--max-states", type=int, default=None, help="evaluate on the first N test states only")
+    parser.add_argument("--skip-states", type=int, default=0,
+                        help="drop the first N states (held-out evaluation on a training set's later trajectories)")
+    parser.add_argument("--swap-players", action="store_true", help="evaluate on the players-swapped test set")
+    parser.add_argument("--figures", action="store_true", help="also save the distance-against-time plot per test")
+    parser.add_argument("--tables-only", action="store_true", help="only regenerate tables.md from the rows")
+
+
+def policy_for(path: str, game):
+    """A ValuePolicy for a value-network or EL checkpoint."""
+    from controllers import epigraph
+    from controllers.policy import ValuePolicy
+
+    if epigraph.is_epigraph(path):
+        value_function = epigraph.load(path, game)
+        policy = ValuePolicy(value_function)
+        policy.metadata = value_function.metadata
+        return policy
+    return ValuePolicy.load(path, game=game)
+
+
+def _slice(dataset: dict, start: int = 0, stop: int | None = None) -> dict:
+    count = len(dataset["x0"])
+    return {key: (value[start:stop] if isinstance(value, np.ndarray) and len(value) == count else value)
+            for key, value in dataset.items()}
+
+
+def evaluate_row(args) -> dict:
+    """Evaluate ``args.checkpoint`` on every ``args.test`` set; the row as a JSON-ready dict."""
+    from hjgames_env.games import game_from_parameters
+    from training import data
+    from training.evaluation import evaluate
+
+    if not args.test:
+        raise SystemExit("give at least one --test NAME=PATH")
+    row = {"label": args.label, "command": args.command, "checkpoint": args.checkpoint, "tests": {}}
+    for spec in args.test:
+        if "=" not in spec:
+            raise SystemExit(f"--test takes NAME=PATH (e.g. gt=data/lane_change_test_gt), got {spec!r}")
+        name, path = spec.split("=", 1)
+        dataset = data.load(path, allow_partial=args.allow_partial)
+        dataset = _slice(dataset, args.skip_states)
+        if args.swap_players:
+            from training.methods.common import swap_dataset
+
+            dataset = swap_dataset(dataset)
+        if args.max_states:
+            dataset = _slice(dataset, 0, args.max_states)
+        game = game_from_parameters(dataset["metadata"]["game"])
+        policy = policy_for(args.checkpoint, game)
+        result = evaluate(policy, dataset)
+        row["tests"][name] = {"path": path, "skip_states": args.skip_states, "swap_players": args.swap_players,
+                              **{key: result.metrics[key] for key in METRIC_KEYS}}
+        if args.figures:
+            from training.evaluation_plots import separation_against_time
+
+            figure = pathlib.Path(args.results) / f"distance_{args.label}_{name}.png"
+            figure.parent.mkdir(parents=True, exist_ok=True)
+            separation_against_time(policy, result, figure)
+            row["tests"][name]["figure"] = figure.name
+        row["game"] = game.name
+        row["types"] = list(getattr(game, "types", ()))
+    meta = policy.metadata
+    init = meta.get("init") or {}
+    settings = meta.get("settings") or {}
+    row.update({"method": meta.get("method"), "activation": settings.get("activation"), "seed": meta.get("seed"),
+                "iteration": meta.get("iteration"),
+                "training_minutes": round((meta.get("training_seconds", 0.0) + init.get("training_seconds", 0.0)) / 60, 2),
+                "training_cpu_minutes": round((meta.get("training_cpu_seconds", 0.0)
+                                               + init.get("training_cpu_seconds", 0.0)) / 60, 2),
+                "iterations_including_init": (meta.get("iteration") or 0) + (init.get("iteration") or 0),
+                "data_minutes": None if meta.get("data_seconds") is None else round(meta["data_seconds"] / 60, 2),
+                "settings": settings})
+    return row
+
+
+def row_path(results: pathlib.Path, row: dict) -> pathlib.Path:
+    types = f"_{'_'.join(row['types'])}" if row.get("types") else ""
+    return results / "rows" / f"{row['label']}{types}_seed{row['seed']}.json"
+
+
+def percent(value) -> str:
+    return "n/a" if value is None else f"{100 * value:.2f}%"
+
+
+def describe(test: dict) -> str:
+    """Test-set size, marked when it is a held-out slice of a training set."""
+    if not test:
+        return "-"
+    text = str(test.get("n_test_states", "-"))
+    if test.get("skip_states"):
+        text += f" held-out (after #{test['skip_states']} of `{pathlib.Path(test['path']).name}`)"
+    return text + (" swapped" if test.get("swap_players") else "")
+
+
+def grid_table(game: str, rows: list[dict]) -> list[str]:
+    """The paper-style grid: X_GT collision rate per activation x method, ours (paper's in brackets)."""
+    paper = PAPER_GRID.get(game, {})
+    methods = [m for m in METHOD_ORDER if any(r.get("method") == m for r in rows) or any(m in p for p in paper.values())]
+    activations = [a for a in ACTIVATIONS if a in paper or any(r.get("activation") == a for r in rows)]
+    lines = ["| activation | " + " | ".join(m.upper() for m in methods) + " |", "|---|" + "---|" * len(methods)]
+    for activation in activations:
+        cells = []
+        for method in methods:
+            found = [r for r in rows if r.get("method") == method and r.get("activation") == activation
+                     and r["tests"].get("gt", {}).get("collision_rate") is not None]
+            ours = min((r["tests"]["gt"]["collision_rate"] for r in found), default=None)
+            theirs = paper.get(activation, {}).get(method)
+            cells.append(("-" if ours is None else percent(ours))
+                         + ("" if theirs is None else f" ({theirs:.2f}%)"))
+        lines.append(f"| {activation} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def write_tables(results: pathlib.Path) -> pathlib.Path:
+    """Regenerate ``results/tables.md`` from every stored row."""
+    rows = [json.loads(path.read_text()) for path in sorted((results / "rows").glob("*.json"))]
+    game = next((row.get("game") for row in rows if row.get("game")), results.name)
+    lines = [f"# {game.replace('_', ' ').capitalize()} results (generated by `hjgames record` from rows/*.json)", "",
+             "Collision rate: among test states whose BVP equilibrium is collision-free, the share of closed-loop "
+             "rollouts (dt 0.02 s, 1 ms collision checks) that collide. MAEs along the BVP test trajectories. "
+             "Minutes are wall-clock on a shared 2-core CPU (1 torch thread), CPU minutes (process time) in "
+             "brackets; rows trained while other jobs shared the machine took longer than they would alone. Data minutes: the sum of per-state BVP seconds of the trajectories used. Runs started from "
+             "another checkpoint (--init) include that run's iterations and minutes.", ""]
+    if game in PAPER_GRID:
+        lines += ["## Collision rate on X_GT, method x activation (paper's figure in brackets)", "",
+                  "The best row per cell; a dash: not run.", "", *grid_table(game, rows), ""]
+    groups = sorted({tuple(row.get("types") or ()) for row in rows})
+    for types in groups:
+        if types:
+            paper = PAPER_INTERSECTION.get(types, "n/a")
+            lines += [f"## Types {types[0]},{types[1]} (paper HL: {paper})", ""]
+        else:
+            lines += ["## Every row", ""]
+        lines += ["| label | method | activation | seed | iters | data min | train min (CPU) | GT col. | GT value MAE | "
+                  "GT control MAE | XP col. | XP value MAE | XP control MAE | test states GT/XP | command |", "|" + "---|" * 15]
+        for row in (r for r in rows if tuple(r.get("types") or ()) == types):
+            gt, xp = row["tests"].get("gt", {}), row["tests"].get("xp", {})
+            show = lambda d, k: "n/a" if d.get(k) is None else f"{d[k]:.3g}"  # noqa: E731
+            activation = row.get("activation") or (row.get("settings") or {}).get("activation", "n/a")
+            lines.append(f"| {row['label']} | {row['method']} | {activation} | {row['seed']} | "
+                         f"{row.get('iterations_including_init', row['iteration'])} | {row['data_minutes']} | "
+                         f"{row['training_minutes']} ({row.get('training_cpu_minutes')}) | "
+                         f"{percent(gt.get('collision_rate'))} | {show(gt, 'value_mae')} | {show(gt, 'control_mae')} | "
+                         f"{percent(xp.get('collision_rate'))} | {show(xp, 'value_mae')} | {show(xp, 'control_mae')} | "
+                         f"{describe(gt)}/{describe(xp)} | `{row['command']}` |")
+        lines.append("")
+    figures = sorted({(row["label"], name, test["figure"]) for row in rows for name, test in row["tests"].items()
+                      if test.get("figure")})
+    if figures:
+        lines += ["## Distance between the players against time (red: closed-loop collisions)", ""]
+        lines += [f"![{label} on {name}]({figure})" for label, name, figure in figures] + [""]
+    path = results / "tables.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def run(args) -> int:
+    results = pathlib.Path(args.results)
+    if not args.tables_only:
+        if not (args.checkpoint and args.label):
+            raise SystemExit("give --checkpoint and --label (or --tables-only)")
+        row = evaluate_row(args)
+        path = row_path(results, row)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(row, indent=1))
+        print(json.dumps({key: row[key] for key in ("label", "types", "tests")}, indent=1))
+    print(f"wrote {write_tables(results)}")
+    return 0
