@@ -202,8 +202,7 @@ class GameEnv(ParallelEnv):
         collision = margin < 0
         self._last_collision = collision
         running = result.cost.tolist()
-        control = self.game.control_cost(applied).tolist()
-        control = [self.dt * control[0], self.dt * control[1]]
+        control = result.control_cost.tolist()
         at_horizon = self._cycle >= self.horizon_steps
         terminal = self.game.terminal_cost(state).tolist() if at_horizon else [0.0, 0.0]
         terminated = collision and self.terminate_on_collision

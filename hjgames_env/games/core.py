@@ -198,6 +198,7 @@ class Step(NamedTuple):
     state: Array  # (..., n)
     cost: Array  # (..., 2): int_t^{t+dt} l_i dt
     margin: Array  # (...): least collision margin over the step's sample points
+    control_cost: Array  # (..., 2): dt * control cost of the held u (the part of ``cost`` that is not penalty)
 
 
 def step(game: Game, x: Array, u: Array, dt: float, samples: int = 8) -> Step:
@@ -224,11 +225,12 @@ def step(game: Game, x: Array, u: Array, dt: float, samples: int = 8) -> Step:
     nodes = np.array((x, k1, x_next, f_next)) if xp is np else xp.stack([x, k1, x_next, f_next])
     points = (hermite @ nodes.reshape(4, -1)).reshape((samples + 1,) + tuple(x.shape))
     penalty = game.penalty(points)  # (K, ..., 2)
-    cost = (simpson @ penalty.reshape(samples + 1, -1)).reshape(penalty.shape[1:]) + dt * game.control_cost(u)
+    control_cost = dt * game.control_cost(u)
+    cost = (simpson @ penalty.reshape(samples + 1, -1)).reshape(penalty.shape[1:]) + control_cost
     margin = game.collision_margin(points).min(0)
     if xp is not np:
         margin = margin.values
-    return Step(x_next, cost, margin)
+    return Step(x_next, cost, margin, control_cost)
 
 
 @functools.lru_cache(maxsize=64)
