@@ -37,3 +37,20 @@ def test_record_writes_a_row_and_the_method_activation_grid(tmp_path):
 def test_record_refuses_a_test_flag_without_a_path(tmp_path):
     with pytest.raises(SystemExit, match="NAME=PATH"):
         main(["record", "--checkpoint", "x.pt", "--label", "x", "--results", str(tmp_path), "--test", "data/x"])
+
+
+def test_ship_writes_the_checkpoint_with_its_metrics_for_pretrained(tmp_path, monkeypatch):
+    from controllers import ValuePolicy, pretrained
+
+    monkeypatch.setattr(pretrained, "FOLDER", tmp_path / "shipped")
+    game = make_game("intersection", types=("a", "na"))
+    test_set = tmp_path / "test"
+    assert main(["data", "--game", "intersection", "--types", "a,na", "--n", "2", "--out", str(test_set),
+                 "--workers", "1", "--quiet"]) == 0
+    model = checkpoint.save(tmp_path / "m.pt", ValueNetwork(game), {"method": "sl", "seed": 0})
+    assert main(["record", "--checkpoint", str(model), "--label", "sl", "--results", str(tmp_path / "results"),
+                 "--command", "hjgames train --method sl", "--test", f"gt={test_set}", "--ship"]) == 0
+    policy = ValuePolicy.pretrained("intersection", ("a", "na"), "sl")
+    metrics = policy.metadata["metrics"]["gt"]
+    assert metrics["n_test_states"] == 2 and metrics["test_set"] == "test" and "collision_rate" in metrics
+    assert policy.metadata["command"] == "hjgames train --method sl"

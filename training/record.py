@@ -51,6 +51,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--swap-players", action="store_true", help="evaluate on the players-swapped test set")
     parser.add_argument("--figures", action="store_true", help="also save the distance-against-time plot per test")
     parser.add_argument("--tables-only", action="store_true", help="only regenerate tables.md from the rows")
+    parser.add_argument("--ship", action="store_true",
+                        help="also copy the checkpoint into controllers/pretrained with the row's metrics and command "
+                             "in its metadata (ValuePolicy.pretrained loads it)")
 
 
 def policy_for(path: str, game):
@@ -119,6 +122,21 @@ def evaluate_row(args) -> dict:
                 "data_minutes": None if meta.get("data_seconds") is None else round(meta["data_seconds"] / 60, 2),
                 "settings": settings})
     return row
+
+
+def ship(row: dict) -> pathlib.Path:
+    """Write the row's checkpoint as package data, its metadata extended by the row's metrics and command."""
+    from controllers import pretrained
+    from controllers.checkpoint import read, write_atomically
+
+    payload = read(row["checkpoint"])  # refuses EL and anything else that is not a value-network checkpoint
+    metrics = {name: {key: value for key, value in test.items() if key not in ("path", "figure")} | {
+        "test_set": pathlib.Path(test["path"]).name} for name, test in row["tests"].items()}
+    payload["metadata"] = {**payload.get("metadata", {}), "metrics": metrics, "command": row["command"],
+                           "label": row["label"], "shipped": True}
+    types = tuple(row["types"]) if row.get("types") else None
+    target = pretrained.FOLDER / pretrained.file_name(row["game"], types, row["method"])
+    return write_atomically(payload, target)
 
 
 def row_path(results: pathlib.Path, row: dict) -> pathlib.Path:
@@ -212,5 +230,7 @@ def run(args) -> int:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(row, indent=1))
         print(json.dumps({key: row[key] for key in ("label", "types", "tests")}, indent=1))
+        if args.ship:
+            print(f"shipped {ship(row)}")
     print(f"wrote {write_tables(results)}")
     return 0
