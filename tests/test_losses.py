@@ -70,3 +70,22 @@ def test_lq_dataset_is_consistent(game):
     data = exact_dataset(game)
     assert np.allclose(data["costate"][..., 0, 0], 2 * data["value"][..., 0] / data["x"][..., 0])
     assert math.isclose(np.tanh(math.atanh(0.5)), 0.5)
+
+
+def test_costate_normalisation_weighs_each_component_by_its_spread(game):
+    points = SupervisedPoints(exact_dataset(game), game)
+    assert points.costate_scale("none") is None
+    scale = points.costate_scale("std")
+    assert scale.shape == points.costate.shape[1:]
+    spread = points.costate.std(0)  # components that never vary are floored at 1e-3 x the largest spread
+    torch.testing.assert_close(scale, 1.0 / torch.clamp(spread, min=1e-3 * float(spread.max())))
+    time_to_go, state, value, costate = [t.double() for t in points.sample(64, torch.Generator().manual_seed(2))]
+    shifted = costate + 0.5  # a known costate error of 0.5 in every component
+    plain = losses.supervised_losses(ExactValue(game), time_to_go, state, value, shifted)["costate"]
+    weighted = losses.supervised_losses(ExactValue(game), time_to_go, state, value, shifted, scale.double())["costate"]
+    n = costate.shape[-1]
+    assert math.isclose(float(plain), 0.5 * math.sqrt(n), rel_tol=1e-6)
+    expected = 0.5 * torch.linalg.vector_norm(scale.double(), dim=-1).mean()
+    assert math.isclose(float(weighted), float(expected), rel_tol=1e-6)
+    with pytest.raises(ValueError, match="costate_normalisation"):
+        points.costate_scale("whiten")

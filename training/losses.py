@@ -61,14 +61,18 @@ def boundary_loss(game: Game, network: torch.nn.Module, state: torch.Tensor, nor
 
 
 def supervised_losses(network: torch.nn.Module, time_to_go: torch.Tensor, state: torch.Tensor, value: torch.Tensor,
-                      costate: torch.Tensor | None) -> dict[str, torch.Tensor]:
-    """Paper eq. (supervised): mean |V_hat - V| and mean ||dV_hat/dx - lambda|| (omitted when costate is None)."""
+                      costate: torch.Tensor | None, costate_scale: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    """Paper eq. (supervised): mean |V_hat - V| and mean ||s * (dV_hat/dx - lambda)|| (omitted when costate is None).
+
+    ``costate_scale`` s ``(2, n)`` weighs each player's costate components (None: 1, the paper's plain norm).
+    """
     if costate is None:
         return {"value": (network(time_to_go, state) - value).abs().mean()}
     d = derivatives(network, time_to_go, state)
     return {
         "value": (d.values - value).abs().mean(),
-        "costate": torch.linalg.vector_norm(d.costate - costate, dim=-1).mean(),
+        "costate": torch.linalg.vector_norm((d.costate - costate) * (1.0 if costate_scale is None else costate_scale),
+                                            dim=-1).mean(),
     }
 
 

@@ -68,6 +68,7 @@ class SupervisedSettings(Common):
     value_weight: float = 1.0  # C_value
     costate_weight: float = 1.0  # C2
     costate_loss: bool = True  # include the costate term (ablation switch)
+    costate_normalisation: str = "none"  # "none" (paper: plain norm) or "std" (each component / its spread)
 
     PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
 
@@ -99,6 +100,7 @@ class HybridSettings(Common):
     value_weight: float = 1.0
     costate_weight: float = 1.0
     costate_loss: bool = True
+    costate_normalisation: str = "none"  # "none" (paper: plain norm) or "std" (each component / its spread)
     boundary_weight: float = 1.0
     residual_weight: float = 0.01  # 0.1 measured worse on (a,a) (results/intersection)
     boundary_norm: str = "l1"

@@ -56,6 +56,15 @@ class SupervisedPoints:
         self.costate = as_tensor(np.asarray(_field(dataset, "costate"))[converged]).reshape(-1, 2, n)
         self.trajectories = int(converged.sum())
 
+    def costate_scale(self, normalisation: str) -> torch.Tensor | None:
+        """Per-component costate weights ``(2, n)``: None ("none"), or 1 / (std over the points) ("std")."""
+        if normalisation == "none":
+            return None
+        if normalisation != "std":
+            raise ValueError(f"costate_normalisation must be 'none' or 'std', got {normalisation!r}")
+        spread = self.costate.std(0)
+        return 1.0 / torch.clamp(spread, min=1e-3 * float(spread.max()))
+
     def __len__(self) -> int:
         return self.time_to_go.shape[0]
 
