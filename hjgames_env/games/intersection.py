@@ -8,7 +8,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .core import Array, Box, as_array_like, namespace, per_player, sigmoid
+from .core import Array, Box, as_array_like, namespace, per_player
 from .vehicles import acceleration_control, acceleration_effort, both_players, double_integrator_dynamics
 
 #: Player types and their collision-box factor theta (paper: aggressive 1, non-aggressive 5).
@@ -82,19 +82,36 @@ class Intersection:
         return acceleration_effort(u)
 
     @functools.cached_property
-    def _penalty_lower_edges(self) -> np.ndarray:
-        """Lower box edges of the penalty's four soft boxes (d1, theta1), (d2, 1), (d2, theta2), (d1, 1)."""
+    def _penalty_edges(self) -> tuple[np.ndarray, float]:
+        """(gamma/2) x the lower box edges of the penalty's four soft boxes (d1, theta1), (d2, 1), (d2, theta2),
+        (d1, 1), and (gamma/2) x their common upper edge."""
         theta1, theta2 = self.type_factors
-        return np.array([self.box_edges(theta)[0] for theta in (theta1, 1.0, theta2, 1.0)])
+        half_slope = 0.5 * self.penalty_slope
+        lower = np.array([self.box_edges(theta)[0] for theta in (theta1, 1.0, theta2, 1.0)])
+        return half_slope * lower, half_slope * self.box_edges(1.0)[1]
 
     def penalty(self, x: Array) -> Array:
-        # All four soft boxes in one pass: columns sigma(d1, theta1), sigma(d2, 1), sigma(d2, theta2), sigma(d1, 1).
-        lower = self._penalty_lower_edges if namespace(x) is np else as_array_like(self._penalty_lower_edges, x)
-        upper = self.box_edges(1.0)[1]
-        position = x[..., [0, 2, 2, 0]]
-        gamma = self.penalty_slope
-        soft = sigmoid(gamma * (position - lower)) * sigmoid(-gamma * (position - upper))
-        return self.penalty_weight * soft[..., 0::2] * soft[..., 1::2]
+        # b sigma(d1, theta1) sigma(d2, 1) for player 1 (d1 <-> d2, theta2 for player 2), all four soft boxes in one
+        # pass. sigma(d) = S(gamma (d - lower)) S(gamma (upper - d)) with S(z) = (1 + tanh(z / 2)) / 2, so the
+        # product of two boxes is b / 16 times four (1 + tanh) factors.
+        xp = namespace(x)
+        lower, upper = self._penalty_edges
+        if xp is not np:
+            lower = as_array_like(lower, x)
+        scaled = (0.5 * self.penalty_slope) * x[..., [0, 2, 2, 0]]
+        soft = (1.0 + xp.tanh(scaled - lower)) * (1.0 + xp.tanh(upper - scaled))  # 4 sigma(d, theta)
+        return (self.penalty_weight / 16.0) * soft[..., 0::2] * soft[..., 1::2]
+
+    @functools.cached_property
+    def _aggressive_box(self) -> tuple[float, float]:
+        return self.box_edges(1.0)
+
+    def collision_margin(self, x: Array) -> Array:
+        # Physical collision: both cars inside the aggressive (theta = 1) box at once.
+        lower, upper = self._aggressive_box
+        xp = namespace(x)
+        first, second = x[..., 0], x[..., 2]
+        return -xp.minimum(xp.minimum(first - lower, upper - first), xp.minimum(second - lower, upper - second))
 
     def terminal_cost(self, x: Array) -> Array:
         position, speed = x[..., 0::2], x[..., 1::2]
@@ -111,10 +128,6 @@ class Intersection:
             ],
             axis=-1,
         )
-
-    def collision_margin(self, x: Array) -> Array:
-        # Physical collision: both cars inside the aggressive (theta = 1) box at once.
-        return -namespace(x).minimum(self._inside(x[..., 0], 1.0), self._inside(x[..., 2], 1.0))
 
     def optimal_control(self, x: Array, costate: Array) -> Array:
         low, high = self.control_low[0], self.control_high[0]
