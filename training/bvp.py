@@ -43,8 +43,11 @@ DEFAULT_GUESS_LEVELS: dict[str, tuple[int, ...]] = {
 
 
 #: Screening mesh cap per game (checked against search="all"; uncapped screening costs 30-80 s per state on the
-#: car games). Narrow road keeps 1500: one cheapest equilibrium checked needs 1256 nodes even when coarse.
-DEFAULT_COARSE_MAX_NODES: dict[str, int] = {"intersection": 200, "lane_change": 200, "narrow_road": 1500}
+#: car games). Narrow road keeps 1500: one cheapest equilibrium checked needs 1256 nodes even when coarse. Drones:
+#: 1000; uncapped, a bad guess on some X_GT states grows the screening mesh to 20000 nodes and several GB for many
+#: CPU-minutes (two such states: 16 and 11 CPU s capped, equilibria of <= 733 nodes; 10 typical states: caps unused).
+DEFAULT_COARSE_MAX_NODES: dict[str, int] = {"intersection": 200, "lane_change": 200, "narrow_road": 1500,
+                                            "two_drones": 1000}
 
 #: Games whose interaction classes are too coarse to screen by (drones: 2 classes of 9 guesses missed the
 #: cheapest equilibrium): every guess is its own class there (coarse-solved, duplicates refined once).
