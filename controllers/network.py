@@ -8,7 +8,9 @@ Structures (how one network serves two players; recorded in checkpoints as ``arc
 - ``"joint"``: one network on the joint state with two outputs (V_1, V_2); works for every game.
 Default: ``"shared"`` for symmetric games, ``"player_input"`` otherwise.
 
-Inputs: tau_hat = 2 tau / T - 1 in [-1, 1] and the state mapped to [-1, 1] by game.domains["hj"].
+Inputs: tau_hat = 2 tau / T - 1 in [-1, 1] and the state mapped to [-1, 1] by game.domains["hj"]. The first layer
+is phi(w0 (W z + b)) with w0 = ``input_frequency`` (1 by default): the hj box spans about 95 m of road while the
+players interact over a few metres, and a larger w0 lets tanh resolve that detail (SIREN's sin has w0 = 30).
 Output: V_i = value_scale * N_i (cost units), or with ``terminal_form`` V_i = g_i(x) + (tau / T) value_scale N_i,
 which meets the terminal condition V(x, tau = 0) = g(x) exactly.
 """
@@ -66,6 +68,7 @@ class MLP(nn.Module):
         hidden: Sequence[int] = (64, 64, 64),
         activation: str = "tanh",
         adaptive: bool = False,
+        input_frequency: float = 1.0,
     ) -> None:
         super().__init__()
         if not hidden or any(int(width) < 1 for width in hidden):
@@ -74,6 +77,9 @@ class MLP(nn.Module):
         self.activation_name = activation
         self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
         self.activations = nn.ModuleList(Activation(activation, adaptive) for _ in hidden)
+        if not (math.isfinite(input_frequency) and input_frequency > 0):
+            raise ValueError(f"input_frequency must be a positive number, got {input_frequency!r}")
+        self.activations[0].base_scale *= float(input_frequency)  # first layer phi(w0 (W z + b)): finer input detail
         self.reset_parameters()
 
     def reset_parameters(self) -> None:
@@ -110,6 +116,7 @@ class ValueNetwork(nn.Module):
         structure: str | None = None,
         terminal_form: bool = False,
         value_scale: float = 1.0,
+        input_frequency: float = 1.0,
     ) -> None:
         super().__init__()
         structure = structure or ("shared" if game.symmetric else "player_input")
@@ -127,13 +134,14 @@ class ValueNetwork(nn.Module):
             "structure": structure,
             "terminal_form": bool(terminal_form),
             "value_scale": float(value_scale),
+            "input_frequency": float(input_frequency),
         }
         self.structure = structure
         self.terminal_form = bool(terminal_form)
         self.value_scale = float(value_scale)
         n = state_dim(game)
         in_features = 1 + n + (1 if structure == "player_input" else 0)
-        self.mlp = MLP(in_features, 2 if structure == "joint" else 1, hidden, activation, adaptive)
+        self.mlp = MLP(in_features, 2 if structure == "joint" else 1, hidden, activation, adaptive, input_frequency)
         boxes = [game.domains["hj"], game.swapped().domains["hj"]]
         for name, box in (("first", boxes[0]), ("second", boxes[1])):
             self.register_buffer(f"center_{name}", torch.as_tensor(box.center, dtype=torch.float32))

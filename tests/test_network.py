@@ -170,3 +170,27 @@ def test_checkpoint_mismatches(tmp_path):
         checkpoint.save(tmp_path / "bad.pt", network, {"object": object()})
     with pytest.raises(FileNotFoundError):
         checkpoint.load(tmp_path / "missing.pt")
+
+
+@pytest.mark.parametrize("activation,adaptive", [("tanh", False), ("tanh", True), ("sin", False)])
+def test_input_frequency_scales_the_first_layer_and_survives_fast_path_and_checkpoint(activation, adaptive,
+                                                                                     tmp_path):
+    """phi(w0 (W z + b)) in the first layer only: equal to w0 x the first layer's weights at w0 = 1."""
+    game = make_game("lane_change")
+    torch.manual_seed(3)
+    plain = ValueNetwork(game, activation=activation, adaptive=adaptive).double()
+    torch.manual_seed(3)
+    scaled = ValueNetwork(game, activation=activation, adaptive=adaptive, input_frequency=4.0).double()
+    with torch.no_grad():
+        plain.mlp.layers[0].weight.mul_(4.0)
+        plain.mlp.layers[0].bias.mul_(4.0)
+    time_to_go, state = map(torch.as_tensor, inputs(game))
+    torch.testing.assert_close(scaled(time_to_go, state), plain(time_to_go, state))
+    values, costate = scaled.value_and_costate(time_to_go, state)
+    fast_values, fast_costate = FastValueFunction(scaled, dtype=torch.float64).value_and_costate(*inputs(game))
+    np.testing.assert_allclose(fast_values, values.numpy(), rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(fast_costate, costate.numpy(), rtol=1e-7, atol=1e-7)
+    loaded, _ = checkpoint.load(checkpoint.save(tmp_path / "m.pt", scaled.float(), {}), game=game)
+    assert loaded.architecture["input_frequency"] == 4.0
+    with pytest.raises(ValueError, match="input_frequency"):
+        ValueNetwork(game, input_frequency=0.0)

@@ -18,6 +18,7 @@ class Common:
     hidden: tuple[int, ...] = (64, 64, 64)  # hidden layer widths
     activation: str = "tanh"  # tanh, relu, sin or gelu
     adaptive: bool = False  # Jagtap adaptive activation (learnable slope)
+    input_frequency: float = 1.0  # w0 of the first layer, phi(w0 (W z + b)) (sin: times SIREN's 30); tanh: see README
     value_scale: float = 100.0  # network output multiplier (cost units per unit output)
     terminal_form: bool = False  # V = g + (tau / T) * scale * N: terminal condition exact (improvement)
     learning_rate: float = 1e-3  # Adam step size at the start

@@ -12,7 +12,8 @@ from hjgames_env.games import Game
 def value_network(game: Game, settings) -> ValueNetwork:
     """The value network the settings describe (architecture fields of :class:`training.settings.Common`)."""
     return ValueNetwork(game, hidden=settings.hidden, activation=settings.activation, adaptive=settings.adaptive,
-                        terminal_form=settings.terminal_form, value_scale=settings.value_scale)
+                        terminal_form=settings.terminal_form, value_scale=settings.value_scale,
+                        input_frequency=settings.input_frequency)
 
 
 def sample_states(game: Game, count: int, generator: torch.Generator, domain: str = "hj") -> torch.Tensor:
