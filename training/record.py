@@ -158,22 +158,29 @@ def describe(test: dict) -> str:
     return text + (" swapped" if test.get("swap_players") else "")
 
 
+def _frequency(row: dict) -> float:
+    return float((row.get("settings") or {}).get("input_frequency", 1.0))
+
+
 def grid_table(game: str, rows: list[dict]) -> list[str]:
-    """The paper-style grid: X_GT collision rate per activation x method, ours (paper's in brackets)."""
+    """The paper-style grid: X_GT collision rate per activation (and first-layer w0) x method, ours (paper's)."""
     paper = PAPER_GRID.get(game, {})
     methods = [m for m in METHOD_ORDER if any(r.get("method") == m for r in rows) or any(m in p for p in paper.values())]
-    activations = [a for a in ACTIVATIONS if a in paper or any(r.get("activation") == a for r in rows)]
+    variants = sorted({(r.get("activation"), _frequency(r)) for r in rows if r.get("activation")}
+                      | {(a, 1.0) for a in paper}, key=lambda v: (ACTIVATIONS.index(v[0]) if v[0] in ACTIVATIONS
+                                                                    else len(ACTIVATIONS), v[1]))
     lines = ["| activation | " + " | ".join(m.upper() for m in methods) + " |", "|---|" + "---|" * len(methods)]
-    for activation in activations:
+    for activation, frequency in variants:
         cells = []
         for method in methods:
             found = [r for r in rows if r.get("method") == method and r.get("activation") == activation
-                     and r["tests"].get("gt", {}).get("collision_rate") is not None]
+                     and _frequency(r) == frequency and r["tests"].get("gt", {}).get("collision_rate") is not None]
             ours = min((r["tests"]["gt"]["collision_rate"] for r in found), default=None)
             theirs = paper.get(activation, {}).get(method)
             cells.append(("-" if ours is None else percent(ours))
                          + ("" if theirs is None else f" ({theirs:.2f}%)"))
-        lines.append(f"| {activation} | " + " | ".join(cells) + " |")
+        name = activation if frequency == 1.0 else f"{activation}, first-layer w0 = {frequency:g}"
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -189,7 +196,9 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
              "another checkpoint (--init) include that run's iterations and minutes.", ""]
     if game in PAPER_GRID:
         lines += ["## Collision rate on X_GT, method x activation (paper's figure in brackets)", "",
-                  "The best row per cell; a dash: not run.", "", *grid_table(game, rows), ""]
+                  "The best row per cell; a dash: not run. Rows with a first-layer frequency w0 are this project's "
+                  "variant (`--input-frequency`); the bracket there is the paper's figure for the plain activation.",
+                  "", *grid_table(game, rows), ""]
     groups = sorted({tuple(row.get("types") or ()) for row in rows})
     for types in groups:
         if types:
@@ -204,7 +213,7 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
             show = lambda d, k: "n/a" if d.get(k) is None else f"{d[k]:.3g}"  # noqa: E731
             activation = row.get("activation") or (row.get("settings") or {}).get("activation", "n/a")
             lines.append(f"| {row['label']} | {row['method']} | {activation} | {row['seed']} | "
-                         f"{row.get('iterations_including_init', row['iteration'])} | {row['data_minutes']} | "
+                         f"{row.get('iterations_including_init', row['iteration'])} | {row['data_minutes'] or '-'} | "
                          f"{row['training_minutes']} ({row.get('training_cpu_minutes')}) | "
                          f"{percent(gt.get('collision_rate'))} | {show(gt, 'value_mae')} | {show(gt, 'control_mae')} | "
                          f"{percent(xp.get('collision_rate'))} | {show(xp, 'value_mae')} | {show(xp, 'control_mae')} | "
