@@ -184,6 +184,24 @@ def grid_table(game: str, rows: list[dict]) -> list[str]:
     return lines
 
 
+def cost_table(rows: list[dict]) -> list[str]:
+    """Paper Table 1 analogue: minutes of BVP data and of training for each method's best row on X_GT."""
+    lines = ["| method | best row | data min (BVP CPU) | training min, wall (CPU) | total min | X_GT col. |",
+             "|---|---|---|---|---|---|"]
+    for method in METHOD_ORDER:
+        found = [r for r in rows if r.get("method") == method and r["tests"].get("gt", {}).get("collision_rate")
+                 is not None]
+        if not found:
+            continue
+        best = min(found, key=lambda r: r["tests"]["gt"]["collision_rate"])
+        data = best.get("data_minutes") or 0.0
+        total = data + (best.get("training_minutes") or 0.0)
+        lines.append(f"| {method.upper()} | {best['label']} | {best.get('data_minutes') or '-'} | "
+                     f"{best.get('training_minutes')} ({best.get('training_cpu_minutes')}) | {total:.1f} | "
+                     f"{percent(best['tests']['gt']['collision_rate'])} |")
+    return lines
+
+
 def write_tables(results: pathlib.Path) -> pathlib.Path:
     """Regenerate ``results/tables.md`` from every stored row."""
     rows = [json.loads(path.read_text()) for path in sorted((results / "rows").glob("*.json"))]
@@ -198,7 +216,10 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
         lines += ["## Collision rate on X_GT, method x activation (paper's figure in brackets)", "",
                   "The best row per cell; a dash: not run. Rows with a first-layer frequency w0 are this project's "
                   "variant (`--input-frequency`); the bracket there is the paper's figure for the plain activation.",
-                  "", *grid_table(game, rows), ""]
+                  "", *grid_table(game, rows), "",
+                  "## Compute cost of each method's best row (paper Table 1 analogue)", "",
+                  "Data minutes are the summed per-state BVP solver time (divide by the worker count for wall time).",
+                  "", *cost_table(rows), ""]
     groups = sorted({tuple(row.get("types") or ()) for row in rows})
     for types in groups:
         if types:
