@@ -53,21 +53,30 @@ def intersection_plane(policy, evaluation: Evaluation, path: Path, limit: int = 
 
 
 def separation_against_time(policy, evaluation: Evaluation, path: Path, limit: int = 150) -> Path:
-    """Distance between the players against time for the closed-loop rollouts, with the collision threshold."""
+    """Distance between the players against time for the closed-loop rollouts, with the collision threshold.
+
+    Red: avoidable collisions (the BVP equilibrium from that state is collision-free; what the collision rate
+    counts); grey: collisions the equilibrium has too (excluded from the rate); blue: no collision.
+    """
     plt = _pyplot()
     game, rollout = policy.game, evaluation.rollout
     states, times = rollout.states[:limit], rollout.times
     distance = game.separation(states)  # (B, K + 1)
     figure, axis = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    avoidable = 0
     for index in range(len(states)):
-        collided = rollout.collision[index]
-        axis.plot(times, distance[index], color="red" if collided else "tab:blue", alpha=0.9 if collided else 0.3,
-                  linewidth=0.8)
+        collided, inevitable = rollout.collision[index], evaluation.bvp_collision[index]
+        avoidable += bool(collided and not inevitable)
+        color = "tab:blue" if not collided else ("0.6" if inevitable else "red")
+        axis.plot(times, distance[index], color=color, alpha=0.9 if color == "red" else 0.3, linewidth=0.8,
+                  zorder=3 if color == "red" else 2)
     axis.axhline(game.threshold, color="black", linestyle="--", label=f"collision threshold {game.threshold} m")
+    axis.plot([], [], color="red", label="avoidable collision")
+    axis.plot([], [], color="0.6", label="collision the BVP equilibrium has too")
     axis.set_xlabel("t (s)")
     axis.set_ylabel("distance between players (m)")
-    axis.set_title(f"{game.name}: {len(states)} closed-loop rollouts (red: collided)")
-    axis.legend()
+    axis.set_title(f"{game.name}: {len(states)} closed-loop rollouts, {avoidable} avoidable collisions")
+    axis.legend(fontsize=8)
     figure.savefig(path, dpi=110)
     plt.close(figure)
     return path
