@@ -72,8 +72,7 @@ class Intersection:
 
     def _inside(self, position: Array, type_factor: float) -> Array:
         """Signed depth inside the interval (positive inside)."""
-        lower, upper = self.box_edges(type_factor)
-        return namespace(position).minimum(position - lower, upper - position)
+        return _depth(position, *self.box_edges(type_factor))
 
     def dynamics(self, x: Array, u: Array) -> Array:
         return per_player(double_integrator_dynamics, x, u)
@@ -108,10 +107,8 @@ class Intersection:
 
     def collision_margin(self, x: Array) -> Array:
         # Physical collision: both cars inside the aggressive (theta = 1) box at once.
-        lower, upper = self._aggressive_box
-        xp = namespace(x)
-        first, second = x[..., 0], x[..., 2]
-        return -xp.minimum(xp.minimum(first - lower, upper - first), xp.minimum(second - lower, upper - second))
+        edges = self._aggressive_box
+        return -namespace(x).minimum(_depth(x[..., 0], *edges), _depth(x[..., 2], *edges))
 
     def terminal_cost(self, x: Array) -> Array:
         position, speed = x[..., 0::2], x[..., 1::2]
@@ -135,3 +132,8 @@ class Intersection:
 
     def swapped(self) -> "Intersection":
         return dataclasses.replace(self, types=(self.types[1], self.types[0]))
+
+
+def _depth(position: Array, lower: float, upper: float) -> Array:
+    """Signed depth of ``position`` inside [lower, upper] (positive inside)."""
+    return namespace(position).minimum(position - lower, upper - position)
