@@ -84,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from training import data
     from training.commands.train import make_game_for
     from training.evaluation import evaluate, markdown_table
+    from training.trainer import state_path
 
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -133,8 +134,7 @@ def run(args: argparse.Namespace) -> int:
         stages.append(argv)
     train_seconds = 0.0
     for argv in stages:
-        target = pathlib.Path(argv[argv.index("--out") + 1])
-        if pathlib.Path(str(target) + ".train.pt").exists():
+        if state_path(argv[argv.index("--out") + 1]).exists():
             argv.append("--resume")
         commands.append("hjgames " + shlex.join(argv))
         train_seconds += _cli(argv + (["--quiet"] if args.quiet_training else []))
