@@ -15,6 +15,8 @@ tests check it against autograd).
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -68,13 +70,14 @@ class FastValueFunction:
 
     Batch-1 calls (:meth:`costate_single`, :meth:`controls_single`) run in numpy float64; batched calls
     (:meth:`value_and_costate`) run the same formulas in torch (vectorised activations, BLAS, any device) in
-    ``dtype`` (the network's dtype by default; float32 is about 3x faster than float64 on a CPU) with ``threads``
-    torch threads (default 1: chunks of 4096 rows gain little from more, and on a shared CPU OpenMP's spinning
-    threads slow them down many-fold; None keeps torch's setting).
+    ``dtype`` (the network's dtype by default; float32 is about 3x faster than float64 on a CPU). On a CPU a
+    batch is cut into chunks of 4,096 rows (cache-sized) that ``threads`` Python threads share, each running
+    torch single-threaded (default: all cores; torch's own OpenMP threads gain little on chunks this small
+    and, spinning, slow down many-fold on a shared CPU). Results do not depend on ``threads``.
     """
 
     def __init__(self, network: ValueNetwork, dtype: torch.dtype | None = None, device: str = "cpu",
-                 threads: int | None = 1) -> None:
+                 threads: int | None = None) -> None:
         game = network.game
         self.game = game
         self.activation = network.architecture["activation"]
@@ -109,7 +112,10 @@ class FastValueFunction:
         parts = (np.stack(matrices), np.stack(biases), weights[1:-1], weights[-1])
         self.numpy_weights = _Weights(*parts, convert=np.ascontiguousarray)
         self.torch_weights = _Weights(*parts, convert=lambda a: torch.as_tensor(a, dtype=dtype, device=device))
-        self.threads = threads
+        self.threads = (os.cpu_count() or 1) if threads is None else int(threads)
+        if self.threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        self._pool: ThreadPoolExecutor | None = None
         self._prepare_single()
         self._one = torch.ones((), dtype=dtype, device=device)
         self.chunk = 4096  # rows per pass: keeps the (chunk R, H) activations in cache on a CPU
@@ -118,10 +124,20 @@ class FastValueFunction:
 
     def network_and_gradient(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(N (B, 2), dN/d[tau, x] (B, 2, n + 1)) of the raw network outputs, batched in torch, in chunks."""
-        if state.shape[0] > self.chunk:
-            parts = [self.network_and_gradient(time_to_go[i:i + self.chunk], state[i:i + self.chunk])
-                     for i in range(0, state.shape[0], self.chunk)]
-            return torch.cat([part[0] for part in parts]), torch.cat([part[1] for part in parts])
+        if state.shape[0] <= self.chunk:
+            return self._network_and_gradient(time_to_go, state)
+        starts = range(0, state.shape[0], self.chunk)
+        part = lambda i: self._network_and_gradient(time_to_go[i:i + self.chunk], state[i:i + self.chunk])  # noqa: E731
+        if self.threads > 1 and self.device.type == "cpu":
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="hjgames-value")
+            parts = list(self._pool.map(part, starts))
+        else:
+            parts = [part(i) for i in starts]
+        return torch.cat([part[0] for part in parts]), torch.cat([part[1] for part in parts])
+
+    def _network_and_gradient(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One chunk of :meth:`network_and_gradient`."""
         weights = self.torch_weights
         batch, rows = state.shape[0], self.rows
         inputs = torch.cat([time_to_go[:, None], state], dim=1)
@@ -172,8 +188,8 @@ class FastValueFunction:
     def value_and_costate_torch(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
         """(V (B, 2), p (B, 2, n)) as torch tensors of ``dtype`` on ``device``."""
         threads = torch.get_num_threads()
-        if self.threads is not None and self.device.type == "cpu":
-            torch.set_num_threads(self.threads)
+        if self.device.type == "cpu":
+            torch.set_num_threads(1)  # the chunks are shared by this object's own threads
         try:
             return self._value_and_costate_torch(time_to_go, state)
         finally:

@@ -112,6 +112,21 @@ def test_swapping_types_swaps_the_values(coarse_mixed):
     np.testing.assert_allclose(first, second, rtol=1e-4, atol=1e-2)
 
 
+def test_symmetric_pairs_solve_one_value_and_threads_change_nothing():
+    """For (a, a) V_1 alone (V_2 its transpose) equals the two-value solve up to rounding; threads are exact."""
+    game = make_game("intersection", types=("a", "a"))
+    settings = DPSettings(position_step=1.5, speed_step=17 / 6, box=SMALL_BOX, snapshot_interval=3.0)
+    plain = solve(game, settings, progress=False, threads=1, use_symmetry=False).grids
+    threaded = solve(game, settings, progress=False, threads=2, use_symmetry=False).grids
+    mirrored = solve(game, settings, progress=False, threads=2).grids
+    np.testing.assert_array_equal(threaded, plain)
+    np.testing.assert_allclose(mirrored, plain, rtol=1e-5, atol=1e-3)
+    np.testing.assert_array_equal(mirrored[:, 1], np.transpose(mirrored[:, 0], (0, 3, 4, 1, 2)))
+    assert plain[-1].max() > 100.0  # the penalty is felt, so the comparison is not between near-constants
+    with pytest.raises(ValueError, match="threads"):
+        solve(game, settings, progress=False, threads=0)
+
+
 def test_interpolation_is_exact_for_multilinear_grids(tmp_path):
     game = make_game("intersection")
     axes = [np.linspace(0, 4, 5), np.linspace(10, 13, 4), np.linspace(-1, 1, 3), np.linspace(0, 2, 6)]

@@ -15,6 +15,10 @@ Scheme (Strang splitting per step h, ``T_{h/2} S_h T_{h/2}``):
   largest |u_j| the control bounds allow.
 Boundaries: ghost cells, linear in the positions and constant in the speeds (see :mod:`training.dp_schemes`). Values are float32; every
 loop runs over d1 slabs so the paper's dx = 0.3 grid (about 300M nodes per value) fits in 24 GiB.
+
+Symmetric type pairs solve V_1 only: V_2(d1, v1, d2, v2) = V_1(d2, v2, d1, v1) (the scheme treats the two
+cars' axes alike, so this is the full solve up to rounding; tested), refreshed after every stage. The slabs
+are independent within a sweep and run on a thread pool (numpy releases the GIL), ``threads`` = all cores.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import json
 import math
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -118,8 +123,9 @@ def _penalty_integral(game, axes, duration: float, nodes: int) -> np.ndarray:
     return result
 
 
-def _speed_rate(game, values: np.ndarray, states: np.ndarray, steps: tuple[float, float]) -> np.ndarray:
-    """S-part rate of both values on a chunk of d1 slabs: ``values (2, C, M1, N2, M2) -> same shape``.
+def _speed_rate(game, values: np.ndarray, states: np.ndarray, steps: tuple[float, float],
+                players: tuple[int, ...] = (0, 1)) -> np.ndarray:
+    """S-part rate of ``players``' values on a chunk of d1 slabs: ``values (2, C, M1, N2, M2) -> (len(players), ...)``.
 
     Local Lax-Friedrichs flux in time-to-go form, V_tau = H(p_bar) + sum_k alpha_k (p^+_k - p^-_k) / 2 (the LF
     flux of -H, so a diffusion that vanishes at second order where V is smooth), of H_i = control_cost_i(u) +
@@ -130,7 +136,8 @@ def _speed_rate(game, values: np.ndarray, states: np.ndarray, steps: tuple[float
     minus, plus = {}, {}
     for i in range(2):
         for j, axis in enumerate(speed_axes):
-            minus[i, j], plus[i, j] = eno2_derivatives(values[i], axis, steps[j], constant=True)
+            if i in players or i == j:  # the others' own derivatives set their controls
+                minus[i, j], plus[i, j] = eno2_derivatives(values[i], axis, steps[j], constant=True)
     own = np.empty((3, 2) + values.shape[1:], dtype=values.dtype)  # rows: central, minus, plus of dV_i/dv_i
     for i in range(2):
         np.add(minus[i, i], plus[i, i], out=own[0, i])
@@ -143,11 +150,11 @@ def _speed_rate(game, values: np.ndarray, states: np.ndarray, steps: tuple[float
     joint = game.optimal_control(np.broadcast_to(states, (3,) + states.shape), costate)  # (3, ..., 2, 1)
     effort = np.moveaxis(game.control_cost(joint[0]), -1, 0)  # (2, ...)
     control = np.ascontiguousarray(np.moveaxis(joint[..., 0], -1, 1))  # (3, 2, ...)
-    rate = np.empty_like(values)
-    for i in range(2):
+    rate = np.empty((len(players),) + values.shape[1:], dtype=values.dtype)
+    for row, i in enumerate(players):
         j = 1 - i
         own_speed = np.maximum(np.abs(control[1, i]), np.abs(control[2, i]))  # u_i* is monotone in p
-        total = rate[i]
+        total = rate[row]
         np.multiply(control[0, i], own[0, i], out=total)
         total += effort[i]
         total += 0.5 * own_speed * (plus[i, i] - minus[i, i])
@@ -160,10 +167,16 @@ def _speed_rate(game, values: np.ndarray, states: np.ndarray, steps: tuple[float
 class _Solver:
     """One run's grid, step and penalty integrals; ``transport`` and ``speeds`` advance ``values`` in place."""
 
-    def __init__(self, game, settings: DPSettings):
+    def __init__(self, game, settings: DPSettings, threads: int | None = None, use_symmetry: bool = True):
         _check_structure(game)
         self.game, self.settings = game, settings
         self.axes = grid_axes(game, settings)
+        same_axes = np.array_equal(self.axes[0], self.axes[2]) and np.array_equal(self.axes[1], self.axes[3])
+        self.players = (0,) if use_symmetry and game.symmetric and same_axes else (0, 1)
+        threads = (os.cpu_count() or 1) if threads is None else threads
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        self.pool = ThreadPoolExecutor(threads) if threads > 1 else None
         self.chunks = _chunks(self.axes)
         self.spacing = [float(a[1] - a[0]) for a in self.axes]
         bound = [max(abs(lo), abs(hi)) for lo, hi in zip(game.control_low, game.control_high)][0]
@@ -177,6 +190,24 @@ class _Solver:
         self.speed = speeds[:, 0], speeds[:, 2]
         quadrature = settings.quadrature_points
         self.penalty = {f: _penalty_integral(game, self.axes, f * self.step, quadrature) for f in (0.5, 1.0)}
+
+    def _each(self, function, items) -> None:
+        """``function(item)`` for every item, on the pool when there is one (items must not overlap)."""
+        if self.pool is None:
+            for item in items:
+                function(item)
+        else:
+            for future in [self.pool.submit(function, item) for item in items]:
+                future.result()
+
+    def mirror(self, values: np.ndarray) -> None:
+        """V_2 = V_1 with the cars exchanged, in place (symmetric pairs only solve V_1)."""
+        if self.players == (0,):
+            values[1] = values[0].transpose(2, 3, 0, 1)
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
 
     def terminal(self) -> np.ndarray:
         values = np.empty((2,) + tuple(len(a) for a in self.axes), dtype=np.float32)
@@ -195,35 +226,66 @@ class _Solver:
         shifted, low, high = (np.empty_like(values[0]) for _ in range(3))
         per_row = values.shape[1] * values.shape[2] * values.shape[4]  # (d1, v1, one d2, v2)
         width = max(1, (1 << 18) // per_row)
-        for i in range(2):
-            for start in range(0, values.shape[3], width):  # along d1, in blocks of d2
-                block = (slice(None), slice(None), slice(start, min(start + width, values.shape[3])))
+        blocks = [(slice(None), slice(None), slice(start, min(start + width, values.shape[3])))
+                  for start in range(0, values.shape[3], width)]
+        for i in self.players:
+            def along_first(block, i=i):  # along d1, in blocks of d2
                 source = values[i][block]
                 shifted[block] = shift_along(source, 0, cells[0], 1, monotone=False)
                 low[block], high[block] = bracket_range(source, source, 0, cells[0], 1)
-            for chunk in self.chunks:  # along d2, in chunks of d1; then the 2D limiter and the penalty
+
+            def along_second(chunk, i=i):  # along d2, in chunks of d1; then the 2D limiter and the penalty
                 result = shift_along(shifted[chunk], 2, cells[1], 3, monotone=False)
                 floor, ceiling = bracket_range(low[chunk], high[chunk], 2, cells[1], 3)
                 np.clip(result, floor, ceiling, out=result)
                 np.add(result, self.penalty[fraction][i, chunk], out=values[i, chunk])
 
+            self._each(along_first, blocks)
+            self._each(along_second, self.chunks)
+        self.mirror(values)
+
     def speeds(self, values: np.ndarray) -> None:
         """S_h: SSP-RK2 of the speed part, chunk by chunk of d1 slabs (no coupling along d1), in place."""
-        steps, h = (self.spacing[1], self.spacing[3]), self.step
-        for chunk in self.chunks:
-            block = values[:, chunk]
+        steps, h, solved = (self.spacing[1], self.spacing[3]), self.step, slice(0, len(self.players))
+        stage = np.empty_like(values)
+
+        def first(chunk):
             states = _states(self.axes, chunk)
-            stage = block + h * _speed_rate(self.game, block, states, steps)
-            stage += h * _speed_rate(self.game, stage, states, steps)
-            stage += block
-            stage *= 0.5
-            values[:, chunk] = stage
+            rate = _speed_rate(self.game, values[:, chunk], states, steps, self.players)
+            np.add(values[solved, chunk], h * rate, out=rate)
+            stage[solved, chunk] = rate
+
+        def second(chunk):
+            states = _states(self.axes, chunk)
+            rate = _speed_rate(self.game, stage[:, chunk], states, steps, self.players)
+            rate *= h
+            rate += stage[solved, chunk]
+            rate += values[solved, chunk]
+            rate *= 0.5
+            values[solved, chunk] = rate
+
+        self._each(first, self.chunks)
+        self.mirror(stage)  # the second stage reads both values everywhere
+        self._each(second, self.chunks)
+        self.mirror(values)
 
 
 def solve(game, settings: DPSettings = DPSettings(), progress: bool = True, checkpoint: str | None = None,
-          checkpoint_every: float = 300.0) -> DPValue:
-    """Solve both values backward from tau = 0 (V_i = g_i) to tau = T; resumable through ``checkpoint`` (npz)."""
-    solver = _Solver(game, settings)
+          checkpoint_every: float = 300.0, threads: int | None = None, use_symmetry: bool = True) -> DPValue:
+    """Solve both values backward from tau = 0 (V_i = g_i) to tau = T; resumable through ``checkpoint`` (npz).
+
+    ``threads`` (default: all cores) changes only the speed; ``use_symmetry`` (V_1 alone for symmetric pairs)
+    changes the values by rounding only.
+    """
+    solver = _Solver(game, settings, threads, use_symmetry)
+    try:
+        return _run(solver, game, settings, progress, checkpoint, checkpoint_every)
+    finally:
+        solver.close()
+
+
+def _run(solver: _Solver, game, settings: DPSettings, progress: bool, checkpoint: str | None,
+         checkpoint_every: float) -> DPValue:
     stride = max(1, round(settings.snapshot_interval / solver.step))
     description = json.dumps({"game": game_parameters(game), "settings": _plain(settings)}, sort_keys=True)
     values, done, times, snapshots = solver.terminal(), 0, [0.0], []

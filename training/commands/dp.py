@@ -25,6 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--snapshot-interval", type=float, default=0.1, help="time-to-go between stored grids (s)")
     parser.add_argument("--output", default=None, help="npz path (default data/dp/intersection_<types>_dx<dx>.npz)")
     parser.add_argument("--checkpoint-every", type=float, default=300.0, help="seconds between checkpoints")
+    parser.add_argument("--threads", type=int, default=None, help="solver threads (default: all cores)")
+    parser.add_argument("--no-symmetry", action="store_true",
+                        help="solve both values even for a symmetric pair (default: V_1 only, V_2 its transpose)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--compare", nargs="+", default=None, metavar="GRID",
                         help="solved grids (npz) to compare with BVP values on the slice; nothing is solved")
@@ -51,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
     checkpoint = output + ".checkpoint.npz"
     start = time.perf_counter()
     solution = solve(game, settings, progress=not args.no_progress, checkpoint=checkpoint,
-                     checkpoint_every=args.checkpoint_every)
+                     checkpoint_every=args.checkpoint_every, threads=args.threads,
+                     use_symmetry=not args.no_symmetry)
     elapsed = time.perf_counter() - start
     solution.metadata["wall_seconds"] = elapsed
     solution.save(output)
