@@ -2,9 +2,11 @@
 
     python benchmarks/policy.py [--seed 0]
 
-Everything runs on one thread (torch.set_num_threads(1)): batch-1 decisions (both players' controls per
-decision), batched controls and the evaluation. Last line: ``decisions_per_s_batch1=... states_per_s_batched=...
-eval_600_rollouts_s=...``. On a shared machine the figures are lower bounds.
+Batch-1 decisions (both players' controls per decision) and the evaluation run on one thread
+(torch.set_num_threads(1)); batched controls are timed on one thread and on all cores (FastValueFunction's
+default: chunks of 4,096 states shared by a thread pool), the last line giving the all-cores figure. Last line:
+``decisions_per_s_batch1=... states_per_s_batched=... eval_600_rollouts_s=...``. On a shared machine the
+figures are lower bounds.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 import torch
 
 from controllers import ValueNetwork, ValuePolicy
+from controllers.fast import FastValueFunction
 from hjgames_env.games import make_game, sample_states
 from hjgames_env.simulator import rollout
 from training.evaluation import EvaluationSettings, evaluate
@@ -93,9 +96,12 @@ def main() -> None:
     batch_states = sample_states(game, "hj", args.batch, rng)
     batch_taus = rng.uniform(0.0, game.horizon, args.batch)
     batched = timed(lambda: policy.controls(batch_taus, batch_states))
+    one_thread = ValuePolicy(FastValueFunction(network, threads=1))
+    batched_one = timed(lambda: one_thread.controls(batch_taus, batch_states))
     batched_autograd = timed(lambda: autograd.controls(batch_taus[:20000], batch_states[:20000]), 1)
-    print(f"batched (1 thread, B={args.batch}): fast {args.batch / batched:,.0f} states/s; "
-          f"autograd {20000 / batched_autograd:,.0f} states/s")
+    print(f"batched (B={args.batch}): fast {args.batch / batched:,.0f} states/s on "
+          f"{policy.value_function.threads} threads, {args.batch / batched_one:,.0f} on 1; "
+          f"autograd (1 thread) {20000 / batched_autograd:,.0f} states/s")
 
     x0 = sample_states(game, "gt", 600, rng)
     settings = EvaluationSettings()

@@ -122,6 +122,21 @@ def test_fast_path_float32_chunks():
     np.testing.assert_allclose(costate, reference.numpy(), rtol=1e-4, atol=1e-5)
 
 
+def test_fast_path_threads_give_identical_results_and_restore_torch_threads():
+    """Chunks shared by 1 or 3 threads give the same numbers; torch's own thread setting is left as it was."""
+    game = make_game("two_drones")
+    network = ValueNetwork(game)
+    time_to_go, state = inputs(game, count=3000)
+    single, pooled = FastValueFunction(network, threads=1), FastValueFunction(network, threads=3)
+    single.chunk = pooled.chunk = 256
+    before = torch.get_num_threads()
+    for first, second in zip(single.value_and_costate(time_to_go, state), pooled.value_and_costate(time_to_go, state)):
+        np.testing.assert_array_equal(first, second)
+    assert torch.get_num_threads() == before
+    with pytest.raises(ValueError, match="threads"):
+        FastValueFunction(network, threads=0)
+
+
 def test_checkpoint_round_trip(tmp_path):
     game = make_game("lane_change")
     network = ValueNetwork(game, hidden=(16, 8), activation="sin", adaptive=True, terminal_form=True,

@@ -13,8 +13,9 @@ Scheme (Strang splitting per step h, ``T_{h/2} S_h T_{h/2}``):
 - S (speeds): V_tau = l_i(u) + p_v1 u_1 + p_v2 u_2 by ENO2 one-sided derivatives, local Lax-Friedrichs
   dissipation and SSP-RK2; h = T / ceil(T / h_max) with h_max = CFL dv / (alpha_1 + alpha_2), alpha_j the
   largest |u_j| the control bounds allow.
-Boundaries: ghost cells, linear in the positions and constant in the speeds (see :mod:`training.dp_schemes`). Values are float32; every
-loop runs over d1 slabs so the paper's dx = 0.3 grid (about 300M nodes per value) fits in 24 GiB.
+Boundaries: ghost cells, linear in the positions and constant in the speeds (see :mod:`training.dp_schemes`).
+Values are float32; every loop runs over d1 slabs so the paper's dx = 0.3 grid (about 300M nodes per value)
+fits in 24 GiB.
 
 Symmetric type pairs solve V_1 only: V_2(d1, v1, d2, v2) = V_1(d2, v2, d1, v1) (the scheme treats the two
 cars' axes alike, so this is the full solve up to rounding; tested), refreshed after every stage. The slabs
@@ -105,13 +106,16 @@ def _chunks(axes, target: int = 1 << 18) -> list[slice]:
     return [slice(k, min(k + size, len(axes[0]))) for k in range(0, len(axes[0]), size)]
 
 
-def _penalty_integral(game, axes, duration: float, nodes: int) -> np.ndarray:
-    """int_0^duration P_i(x + (v1, 0, v2, 0) s) ds on the grid, Gauss-Legendre: ``(2, N1, M1, N2, M2)`` float32."""
+def _penalty_integral(game, axes, duration: float, nodes: int, each=None) -> np.ndarray:
+    """int_0^duration P_i(x + (v1, 0, v2, 0) s) ds on the grid, Gauss-Legendre: ``(2, N1, M1, N2, M2)`` float32.
+
+    ``each(function, chunks)`` runs the chunks (default: one after another)."""
     points, weights = np.polynomial.legendre.leggauss(nodes)
     times = 0.5 * duration * (points + 1.0)
     weights = 0.5 * duration * weights
     result = np.empty((2,) + tuple(len(a) for a in axes), dtype=np.float32)
-    for chunk in _chunks(axes):
+
+    def integrate(chunk):
         x = _states(axes, chunk)
         total = np.zeros(x.shape[:-1] + (2,))
         for s, w in zip(times, weights):
@@ -120,6 +124,8 @@ def _penalty_integral(game, axes, duration: float, nodes: int) -> np.ndarray:
             moved[..., 2] += x[..., 3] * s
             total += w * game.penalty(moved)
         result[:, chunk] = np.moveaxis(total, -1, 0)
+
+    (each or (lambda function, items: [function(item) for item in items]))(integrate, _chunks(axes))
     return result
 
 
@@ -189,7 +195,8 @@ class _Solver:
             raise ValueError("the grid's speeds must be non-negative (cars drive forward)")
         self.speed = speeds[:, 0], speeds[:, 2]
         quadrature = settings.quadrature_points
-        self.penalty = {f: _penalty_integral(game, self.axes, f * self.step, quadrature) for f in (0.5, 1.0)}
+        self.penalty = {fraction: _penalty_integral(game, self.axes, fraction * self.step, quadrature, self._each)
+                        for fraction in (0.5, 1.0)}
 
     def _each(self, function, items) -> None:
         """``function(item)`` for every item, on the pool when there is one (items must not overlap)."""
@@ -211,8 +218,11 @@ class _Solver:
 
     def terminal(self) -> np.ndarray:
         values = np.empty((2,) + tuple(len(a) for a in self.axes), dtype=np.float32)
-        for chunk in self.chunks:
+
+        def fill(chunk):
             values[:, chunk] = np.moveaxis(self.game.terminal_cost(_states(self.axes, chunk)), -1, 0)
+
+        self._each(fill, self.chunks)
         return values
 
     def transport(self, values: np.ndarray, fraction: float) -> None:
