@@ -3,7 +3,7 @@
     python benchmarks/bvp.py                 # 20 X_GT states per game, seed 0
     python benchmarks/bvp.py --count 5 --games intersection
 
-Single process, one torch thread. Both wall-clock and process CPU seconds are printed; the last line reports CPU
+Single process, one torch thread and one BLAS thread (as in ``hjgames data``'s workers). Both wall-clock and process CPU seconds are printed; the last line reports CPU
 seconds per state (= seconds per state per core, robust to other jobs sharing the cores; on a loaded machine
 even CPU time is inflated by cache contention, so it is an upper bound). The last line is ``intersection_s_per_state=... narrow_road_s_per_state=... lane_change_s_per_state=...
 two_drones_s_per_state=...`` (``nan`` for a game not run).
@@ -14,11 +14,15 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
-import torch
+from training import worker_environment
 
-from hjgames_env.games import GAMES, make_game, sample_states
-from training.bvp import solve_equilibrium
+worker_environment.apply()  # one BLAS thread, before numpy loads
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from hjgames_env.games import GAMES, make_game, sample_states  # noqa: E402
+from training.bvp import solve_equilibrium  # noqa: E402
 
 
 def benchmark(name: str, count: int, seed: int) -> dict:

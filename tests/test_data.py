@@ -104,3 +104,19 @@ def test_cli_explicit_states(tmp_path, game, states):
                  "--workers", "1", "--time-step", "0.5", "--quiet"])
     assert code == 0 and load(out)["x"].shape == (1, 7, 4)
     assert os.path.exists(out / "manifest.json")
+
+
+def test_workers_start_with_one_blas_thread_and_the_parent_environment_is_restored(monkeypatch):
+    """Spawned workers see OPENBLAS_NUM_THREADS=1; a user's own setting wins; the parent is left as it was."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from training.worker_environment import single_threaded_children
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")
+    with single_threaded_children(), ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        seen = [pool.submit(os.getenv, name).result() for name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")]
+    assert seen == ["1", "3"]
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["MKL_NUM_THREADS"] == "3"

@@ -29,6 +29,7 @@ import numpy as np
 
 from hjgames_env.games import control_dim, game_from_parameters, game_parameters, sample_states, state_dim
 from training.bvp import BVPSettings, solve_equilibrium
+from training.worker_environment import SINGLE_THREAD, single_threaded_children
 
 ARRAYS = ("t", "x", "value", "costate", "control", "collision", "converged", "x0")
 
@@ -132,7 +133,8 @@ def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: B
         for job in jobs:
             bar.update(_run_shard(*job))
     else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        context = get_context("spawn")
+        with single_threaded_children(), ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
             for future in as_completed([pool.submit(_run_shard, *job) for job in jobs]):
                 bar.update(future.result())
     bar.close()
@@ -146,7 +148,7 @@ def _run_ray(jobs: list, bar) -> None:
         raise RuntimeError("--backend ray needs Ray: pip install 'hjgames[ray]' (or pip install ray)") from None
     if not ray.is_initialized():
         ray.init()
-    remote = ray.remote(num_cpus=1)(_run_shard)
+    remote = ray.remote(num_cpus=1, runtime_env={"env_vars": SINGLE_THREAD})(_run_shard)
     pending = [remote.remote(*job) for job in jobs]
     while pending:
         done, pending = ray.wait(pending)
