@@ -96,7 +96,8 @@ def heat_maps(path: str, positions: np.ndarray, bvp: np.ndarray, grids: list[tup
     def draw(axis, image, title, vmax, cmap):
         shown = axis.imshow(image, origin="lower", extent=extent, aspect="equal", cmap=cmap, vmin=0, vmax=vmax)
         axis.set_xlabel("d2 (m)")
-        axis.set_ylabel("d1 (m)")
+        if axis in (axes[0, 0], axes[1, 1]):  # the leftmost panel of each row
+            axis.set_ylabel("d1 (m)")
         axis.set_title(title, fontsize=9)
         return shown
 
