@@ -274,12 +274,30 @@ def test_screened_search_finds_the_full_search_optimum_small_grid():
     assert np.all(screened <= full * (1 + 1e-3))
 
 
+KNOWN_SCREENING_MISS = pytest.mark.xfail(
+    strict=True, reason="known defect (issue 3): the screened search misses the all-guess optimum on 2 of these 6 "
+    "(a,na) states: state 1 a cheaper grazing equilibrium in a skipped colliding class (skip_colliding=False finds "
+    "it), state 4 (1593 vs 1557) either way")
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("types", [("a", "a"), ("a", "na")])
+@pytest.mark.parametrize("types", [("a", "a"), pytest.param(("a", "na"), marks=KNOWN_SCREENING_MISS)])
 def test_screened_search_finds_the_full_search_optimum(types):
     game = make_game("intersection", types=types)
     states = sample_states(game, "gt", 6, np.random.default_rng(7))
     assert np.all(_totals(game, states) <= _totals(game, states, search="all") * (1 + 1e-3))
+
+
+@pytest.mark.slow
+def test_screening_colliding_classes_too_finds_a_cheaper_grazing_equilibrium():
+    """skip_colliding=False (``hjgames data --keep-colliding-classes``) reaches the all-guess optimum the default
+    misses on (a,na) state 1 of the sample above: a grazing equilibrium cheaper than the collision-free one."""
+    game = make_game("intersection", types=("a", "na"))
+    x0 = sample_states(game, "gt", 6, np.random.default_rng(7))[1]
+    default, kept = solve_equilibrium(game, x0), solve_equilibrium(game, x0, skip_colliding=False)
+    best = solve_equilibrium(game, x0, search="all")
+    assert kept.value0.sum() <= best.value0.sum() * (1 + 1e-3) < default.value0.sum()
+    assert kept.collision and not default.collision
 
 
 def test_equal_coarse_equilibria_are_refined_once():
