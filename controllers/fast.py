@@ -122,6 +122,10 @@ class FastValueFunction:
         low, high = np.asarray(game.domains["hj"].low), np.asarray(game.domains["hj"].high)
         self.difference_steps = 1e-3 * np.where(high > low, high - low, 1.0)
 
+    def __getstate__(self) -> dict:
+        """Picklable (e.g. for vector-env or Ray workers): the thread pool is rebuilt on first use."""
+        return {**self.__dict__, "_pool": None}
+
     def network_and_gradient(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(N (B, 2), dN/d[tau, x] (B, 2, n + 1)) of the raw network outputs, batched in torch, in chunks."""
         if state.shape[0] <= self.chunk:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 import torch
@@ -133,6 +135,9 @@ def test_fast_path_threads_give_identical_results_and_restore_torch_threads():
     for first, second in zip(single.value_and_costate(time_to_go, state), pooled.value_and_costate(time_to_go, state)):
         np.testing.assert_array_equal(first, second)
     assert torch.get_num_threads() == before
+    copied = pickle.loads(pickle.dumps(pooled))  # after its pool started: the pool is not pickled
+    np.testing.assert_array_equal(copied.value_and_costate(time_to_go, state)[1],
+                                  single.value_and_costate(time_to_go, state)[1])
     with pytest.raises(ValueError, match="threads"):
         FastValueFunction(network, threads=0)
 
