@@ -3,9 +3,10 @@
     python benchmarks/bvp.py                 # 20 X_GT states per game, seed 0
     python benchmarks/bvp.py --count 5 --games intersection
 
-Single process, one torch thread and one BLAS thread (as in ``hjgames data``'s workers). Both wall-clock and process CPU seconds are printed; the last line reports CPU
-seconds per state (= seconds per state per core, robust to other jobs sharing the cores; on a loaded machine
-even CPU time is inflated by cache contention, so it is an upper bound). The last line is ``intersection_s_per_state=... narrow_road_s_per_state=... lane_change_s_per_state=...
+Single process, one torch thread and one BLAS thread (as in ``hjgames data``'s workers). Both wall-clock and
+process CPU seconds are printed; the last line reports CPU seconds per state (= seconds per state per core,
+robust to other jobs sharing the cores; on a loaded machine even CPU time is inflated by cache contention, so it
+is an upper bound): ``intersection_s_per_state=... narrow_road_s_per_state=... lane_change_s_per_state=...
 two_drones_s_per_state=...`` (``nan`` for a game not run).
 """
 

@@ -69,7 +69,8 @@ def main() -> int:
     for dx in sizes:
         result = run(dx)
         shape = "x".join(str(count) for count in result["shape"])
-        print(f"dx={dx:g} grid={shape} nodes={result['shape'][0] * result['shape'][1] * result['shape'][2] * result['shape'][3]}"
+        nodes = result["shape"][0] * result["shape"][1] * result["shape"][2] * result["shape"][3]
+        print(f"dx={dx:g} grid={shape} nodes={nodes}"
               f" steps={result['steps']} wall_s={result['seconds']:.1f} cpu_s={result['cpu_seconds']:.1f}"
               f" peak_gib={result['peak_gib']:.2f}", flush=True)
     if args.baseline:

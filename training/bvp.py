@@ -263,9 +263,8 @@ def _batched_block_products() -> bool:
     slower than the batched BLAS of ``np.matmul`` and 12 % of a drones solve; the products are the same up to
     rounding (tested). SciPy's private helper is replaced only where it exists with its known signature.
     """
-    helper = getattr(_scipy_bvp, "stacked_matmul", None)
-    if helper is None or helper is np.matmul:
-        return helper is np.matmul
+    if not hasattr(_scipy_bvp, "stacked_matmul"):
+        return False
     _scipy_bvp.stacked_matmul = np.matmul
     return True
 

@@ -106,10 +106,10 @@ def _chunks(axes, target: int = 1 << 18) -> list[slice]:
     return [slice(k, min(k + size, len(axes[0]))) for k in range(0, len(axes[0]), size)]
 
 
-def _penalty_integral(game, axes, duration: float, nodes: int, each=None) -> np.ndarray:
+def _penalty_integral(game, axes, duration: float, nodes: int, each) -> np.ndarray:
     """int_0^duration P_i(x + (v1, 0, v2, 0) s) ds on the grid, Gauss-Legendre: ``(2, N1, M1, N2, M2)`` float32.
 
-    ``each(function, chunks)`` runs the chunks (default: one after another)."""
+    ``each(function, chunks)`` runs the chunks (the solver's thread pool)."""
     points, weights = np.polynomial.legendre.leggauss(nodes)
     times = 0.5 * duration * (points + 1.0)
     weights = 0.5 * duration * weights
@@ -125,7 +125,7 @@ def _penalty_integral(game, axes, duration: float, nodes: int, each=None) -> np.
             total += w * game.penalty(moved)
         result[:, chunk] = np.moveaxis(total, -1, 0)
 
-    (each or (lambda function, items: [function(item) for item in items]))(integrate, _chunks(axes))
+    each(integrate, _chunks(axes))
     return result
 
 

@@ -186,7 +186,8 @@ def grid_table(game: str, rows: list[dict]) -> list[str]:
 
 def cost_table(rows: list[dict]) -> list[str]:
     """Paper Table 1 analogue: minutes of BVP data and of training for each method's best row on X_GT."""
-    lines = ["| method | best row | data min (summed per-state BVP time) | training min, wall (CPU) | total min | X_GT col. |",
+    lines = ["| method | best row | data min (summed per-state BVP time) | training min, wall (CPU) | total min | "
+             "X_GT col. |",
              "|---|---|---|---|---|---|"]
     for method in METHOD_ORDER:
         found = [r for r in rows if r.get("method") == method and r["tests"].get("gt", {}).get("collision_rate")
@@ -218,8 +219,8 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
                   "variant (`--input-frequency`); the bracket there is the paper's figure for the plain activation.",
                   "", *grid_table(game, rows), "",
                   "## Compute cost of each method's best row (paper Table 1 analogue)", "",
-                  "Data minutes are the summed per-state BVP solver wall times (divide by the worker count for the job's wall "
-                  "time); measured while other jobs shared the 2 cores they overstate the solver's CPU cost (see "
+                  "Data minutes are the summed per-state BVP solver wall times (divide by the worker count for the "
+                  "job's wall time); measured while other jobs shared the 2 cores they overstate the solver's CPU cost (see "
                   "`python benchmarks/bvp.py` for CPU seconds per state on its own).",
                   "", *cost_table(rows), ""]
     groups = sorted({tuple(row.get("types") or ()) for row in rows})
