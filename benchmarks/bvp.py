@@ -2,6 +2,11 @@
 
     python benchmarks/bvp.py                 # 20 X_GT states per game, seed 0
     python benchmarks/bvp.py --count 5 --games intersection
+    python benchmarks/bvp.py --games intersection --types a,na --count 30 --seed 11 --against-all
+
+``--against-all`` also solves every state with ``search="all"`` (every guess coarse-solved) and counts the
+states where the default screened search kept a costlier equilibrium (total cost above the all-guess one by
+more than 0.1 %), with the time ratio. ``--types`` sets the intersection's player types (default a,a).
 
 Single process, one torch thread and one BLAS thread (as in ``hjgames data``'s workers). Both wall-clock and
 process CPU seconds are printed; the last line reports CPU seconds per state (= seconds per state per core,
@@ -26,23 +31,24 @@ from hjgames_env.games import GAMES, make_game, sample_states  # noqa: E402
 from training.bvp import solve_equilibrium  # noqa: E402
 
 
-def benchmark(name: str, count: int, seed: int) -> dict:
-    """Solve ``count`` seeded X_GT states of game ``name``; timing, success and guesses tried."""
-    game = make_game(name)
+def benchmark(game, count: int, seed: int, **settings) -> dict:
+    """Solve ``count`` seeded X_GT states of ``game``; timing, success, guesses tried and total costs."""
     states = sample_states(game, "gt", count, np.random.default_rng(seed))
-    converged, guesses, collisions, failures = 0, [], 0, []
+    converged, guesses, collisions, failures, totals = 0, [], 0, [], []
     start, cpu = time.perf_counter(), time.process_time()
     for x0 in states:
-        equilibrium = solve_equilibrium(game, x0)
+        equilibrium = solve_equilibrium(game, x0, **settings)
         guesses.append(equilibrium.guesses_tried)
+        totals.append(equilibrium.value0.sum() if equilibrium.converged else np.inf)
         if equilibrium.converged:
             converged += 1
             collisions += equilibrium.collision
         else:
             failures.append(equilibrium.reason[:120])
     seconds = (time.perf_counter() - start) / count
-    return {"seconds": seconds, "cpu": (time.process_time() - cpu) / count, "success": converged / count, "guesses": float(np.mean(guesses)),
-            "collisions": collisions, "failures": failures}
+    return {"seconds": seconds, "cpu": (time.process_time() - cpu) / count, "success": converged / count,
+            "guesses": float(np.mean(guesses)), "collisions": collisions, "failures": failures,
+            "totals": np.array(totals)}
 
 
 def main() -> None:
@@ -50,18 +56,28 @@ def main() -> None:
     parser.add_argument("--count", type=int, default=20, help="initial states per game")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--games", default=",".join(GAMES), help="comma-separated game names")
+    parser.add_argument("--types", default="a,a", help="intersection player types, e.g. a,na")
+    parser.add_argument("--against-all", action="store_true", help="also solve every guess and count misses")
     args = parser.parse_args()
     torch.set_num_threads(1)
     solve_equilibrium(make_game("intersection"), [18.0, 20.0, 17.0, 22.0])  # imports and caches out of the timing
     seconds = {}
     for name in args.games.split(","):
-        result = benchmark(name, args.count, args.seed)
+        options = {"types": tuple(args.types.split(","))} if name == "intersection" else {}
+        game = make_game(name, **options)
+        result = benchmark(game, args.count, args.seed)
         seconds[name] = result["cpu"]
         print(f"{name}: {result['cpu']:.3f} CPU s/state ({result['seconds']:.3f} wall), success {100 * result['success']:.1f}% "
               f"of {args.count}, mean guesses tried {result['guesses']:.2f}, colliding equilibria "
               f"{result['collisions']}", flush=True)
         for reason in result["failures"]:
             print(f"  failed: {reason}")
+        if args.against_all:
+            full = benchmark(game, args.count, args.seed, search="all")
+            missed = np.flatnonzero(result["totals"] > full["totals"] * (1 + 1e-3) + 1e-9)
+            print(f"  search='all': {full['cpu']:.3f} CPU s/state; screened search costlier on {missed.size} of "
+                  f"{args.count} states {missed.tolist()} (screened/all time {result['cpu'] / full['cpu']:.3f})",
+                  flush=True)
     print(" ".join(f"{name}_s_per_state={seconds.get(name, float('nan')):.4f}" for name in GAMES))
 
 

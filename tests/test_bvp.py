@@ -258,6 +258,8 @@ def test_guess_grid_is_six_by_six_for_the_intersection():
 def test_bad_settings_raise():
     with pytest.raises(ValueError):
         BVPSettings(search="some")
+    with pytest.raises(ValueError, match="class_tries"):
+        BVPSettings(class_tries=0)
     with pytest.raises(ValueError):
         solve_equilibrium(make_game("intersection"), [1.0, 2.0])
 
@@ -274,14 +276,8 @@ def test_screened_search_finds_the_full_search_optimum_small_grid():
     assert np.all(screened <= full * (1 + 1e-3))
 
 
-KNOWN_SCREENING_MISS = pytest.mark.xfail(
-    strict=True, reason="known defect (issue 3): the screened search misses the all-guess optimum on 2 of these 6 "
-    "(a,na) states: state 1 a cheaper grazing equilibrium in a skipped colliding class (skip_colliding=False finds "
-    "it), state 4 (1593 vs 1557) either way")
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("types", [("a", "a"), pytest.param(("a", "na"), marks=KNOWN_SCREENING_MISS)])
+@pytest.mark.parametrize("types", [("a", "a"), ("a", "na"), ("na", "na")])
 def test_screened_search_finds_the_full_search_optimum(types):
     game = make_game("intersection", types=types)
     states = sample_states(game, "gt", 6, np.random.default_rng(7))
@@ -289,15 +285,26 @@ def test_screened_search_finds_the_full_search_optimum(types):
 
 
 @pytest.mark.slow
-def test_screening_colliding_classes_too_finds_a_cheaper_grazing_equilibrium():
-    """skip_colliding=False (``hjgames data --keep-colliding-classes``) reaches the all-guess optimum the default
-    misses on (a,na) state 1 of the sample above: a grazing equilibrium cheaper than the collision-free one."""
+def test_intersection_searches_colliding_rollouts_for_a_cheaper_grazing_equilibrium():
+    """(a,na) state 1 of the sample above: the cheapest equilibrium grazes the box and starts from a colliding
+    rollout; skipping colliding rollouts once a collision-free equilibrium converged returns a costlier one."""
     game = make_game("intersection", types=("a", "na"))
     x0 = sample_states(game, "gt", 6, np.random.default_rng(7))[1]
-    default, kept = solve_equilibrium(game, x0), solve_equilibrium(game, x0, skip_colliding=False)
+    default, skipped = solve_equilibrium(game, x0), solve_equilibrium(game, x0, skip_colliding=True)
     best = solve_equilibrium(game, x0, search="all")
-    assert kept.value0.sum() <= best.value0.sum() * (1 + 1e-3) < default.value0.sum()
-    assert kept.collision and not default.collision
+    assert default.value0.sum() <= best.value0.sum() * (1 + 1e-3) < skipped.value0.sum()
+    assert default.collision and not skipped.collision
+
+
+def test_a_class_whose_first_guess_fails_is_represented_by_its_next():
+    """(a,na) state 4 of the sample above: the cheapest rollout of one class fails to converge and the next one
+    in that class reaches the lowest-cost equilibrium (class_tries=1 returns a costlier one)."""
+    game = make_game("intersection", types=("a", "na"))
+    x0 = sample_states(game, "gt", 6, np.random.default_rng(7))[4]
+    default, single = solve_equilibrium(game, x0), solve_equilibrium(game, x0, class_tries=1)
+    assert default.value0.sum() < single.value0.sum() * (1 - 1e-2)
+    failed = {record.index for record in default.guesses if record.stage == "coarse" and record.status != 0}
+    assert failed and default.chosen not in failed
 
 
 def test_equal_coarse_equilibria_are_refined_once():

@@ -50,6 +50,12 @@ DEFAULT_GUESS_LEVELS: dict[str, tuple[int, ...]] = {
 DEFAULT_COARSE_MAX_NODES: dict[str, int] = {"intersection": 200, "lane_change": 200, "narrow_road": 1500,
                                             "two_drones": 1000}
 
+#: Games whose colliding rollouts stay in the search after a collision-free equilibrium converged. On the
+#: intersection a grazing equilibrium can be the cheapest (the non-aggressive player's larger penalty box makes
+#: yielding costly), and skipping colliding rollouts missed the all-guess optimum on 3 of 60 X_GT states
+#: ((a,na), (na,na); seed 11). Elsewhere skipping is 4-5x faster (drones 1.8 against 8.5 s per state).
+COLLIDING_SEARCHED_GAMES: frozenset[str] = frozenset({"intersection"})
+
 #: Games whose interaction classes are too coarse to screen by (drones: 2 classes of 9 guesses missed the
 #: cheapest equilibrium): every guess is its own class there (coarse-solved, duplicates refined once).
 EVERY_GUESS_GAMES: frozenset[str] = frozenset({"two_drones"})
@@ -68,7 +74,9 @@ class BVPSettings:
     guess_levels: tuple[int, ...] | None = None  # None: DEFAULT_GUESS_LEVELS[game.name]
     search: str = "classes"  # "classes" (screened multi-start) or "all" (solve every guess)
     refine_margin: float = 0.02  # refine coarse equilibria costing up to (1 + margin) x the best refined one
-    skip_colliding: bool = True  # classes: skip colliding-rollout classes once a collision-free equilibrium converged
+    class_tries: int = 3  # classes: a class's guesses tried (rollout-cost order) until one converges
+    skip_colliding: bool | None = None  # classes: skip colliding rollouts once a collision-free equilibrium
+    # converged (None: per game, off for COLLIDING_SEARCHED_GAMES)
     jacobian: str = "differences"  # "differences" (batched, fast) or "autodiff" (exact torch.func)
     derivatives: str = "numpy"  # dH/dx by the complex step in numpy (fast) or "torch" (torch.func.vjp)
     time_step: float = 0.1  # output grid
@@ -79,6 +87,8 @@ class BVPSettings:
             raise ValueError(f"search must be 'classes' or 'all', got {self.search!r}")
         if self.jacobian not in ("differences", "autodiff"):
             raise ValueError(f"jacobian must be 'differences' or 'autodiff', got {self.jacobian!r}")
+        if self.class_tries < 1:
+            raise ValueError(f"class_tries must be >= 1, got {self.class_tries}")
         if not (self.tolerance > 0 and self.coarse_tolerance >= self.tolerance):
             raise ValueError("need 0 < tolerance <= coarse_tolerance")
         if self.time_step <= 0 or self.collision_step <= 0 or self.initial_nodes < 3:
@@ -190,13 +200,13 @@ def rollouts(game, x0: np.ndarray, controls: np.ndarray, nodes: int) -> dict[str
 
 
 def interaction_classes(game, rolled: dict[str, np.ndarray]) -> list[tuple]:
-    """Class key per guess: (rollout collides, sign pattern of d margin/dx at the closest approach)."""
+    """Class key per guess: the sign pattern of d margin/dx at the rollout's closest approach (who passes first,
+    on which side), whether or not the rollout collides."""
     closest = rolled["margin"].argmin(1)
     states = torch.tensor(rolled["x"][np.arange(len(closest)), closest], requires_grad=True)
     (gradient,) = torch.autograd.grad(game.collision_margin(states).sum(), states)
     signs = np.sign(np.where(np.abs(gradient.numpy()) > 1e-9, gradient.numpy(), 0.0)).astype(int)
-    collides = rolled["margin"].min(1) < 0
-    return [(bool(hit), tuple(row)) for hit, row in zip(collides, signs)]
+    return [tuple(row.tolist()) for row in signs]
 
 
 def _refine(system, controls, coarse, settings, jacobian, records) -> tuple[float, int, Any] | None:
@@ -283,35 +293,45 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
     order = np.argsort(rolled["total"], kind="stable")
     cap = min(settings.coarse_max_nodes or DEFAULT_COARSE_MAX_NODES.get(game.name, settings.max_nodes),
               settings.max_nodes)
+    collides = rolled["margin"].min(1) < 0
+    skip = settings.search == "classes" and (
+        game.name not in COLLIDING_SEARCHED_GAMES if settings.skip_colliding is None else settings.skip_colliding)
     if settings.search == "classes":
-        keys = interaction_classes(game, rolled)
-        if game.name in EVERY_GUESS_GAMES:
-            keys = [(key[0], index) for index, key in enumerate(keys)]
-        first, seen = [], set()
-        for index in sorted(order, key=lambda i: keys[i][0]):  # collision-free rollouts first (stable)
-            if keys[index] not in seen:
-                seen.add(keys[index])
-                first.append(int(index))
-        rest = [int(i) for i in order if i not in first]
-        stages = [(first, cap), (rest, cap)]
+        keys = list(range(len(controls))) if game.name in EVERY_GUESS_GAMES else interaction_classes(game, rolled)
+        if skip:
+            order = order[np.argsort(collides[order], kind="stable")]  # collision-free rollouts first
+        members: dict[Any, list[int]] = {}
+        for index in order:  # classes by their first rollout, members in order
+            members.setdefault(keys[index], []).append(int(index))
+        groups, tries = list(members.values()), settings.class_tries
     else:
-        keys = [(False,)] * len(controls)
-        stages = [([int(i) for i in order], cap)]
-    skip = settings.skip_colliding and settings.search == "classes"
+        groups, tries = [[int(i)] for i in order], 1
+    stages = [(groups, tries, cap), (None, 1, cap)]  # None: every guess the first stage did not try
     if cap < settings.max_nodes:  # nothing fit the screening cap: retry uncapped
-        stages.append((stages[0][0], settings.max_nodes))
+        stages.append((groups, tries, settings.max_nodes))
     records: list[GuessRecord] = []
     best: tuple[float, int, Any] | None = None
-    for candidates, cap in stages:
+    tried: set[int] = set()
+    for stage_groups, stage_tries, stage_cap in stages:
+        if stage_groups is None:
+            stage_groups = [[int(i)] for i in order if i not in tried]
         coarse = []
-        for index in candidates:
-            if skip and keys[index][0] and any(free for _, _, _, free in coarse):
-                continue
-            guess = _initial_guess(system, rolled, controls, index)
-            result = _solve_one(system, rolled["times"], guess, settings.coarse_tolerance, settings, jacobian, cap)
-            records.append(_record(system, index, controls[index], "coarse", result))
-            if result.status == 0:
-                coarse.append((records[-1].total_cost, index, result, _collision_free(game, result)))
+        for group in stage_groups:  # a group's guesses in order until one converges (at most stage_tries)
+            attempts = 0
+            for index in group:
+                if attempts == stage_tries:
+                    break
+                if skip and collides[index] and any(free for _, _, _, free in coarse):
+                    continue
+                attempts += 1
+                tried.add(index)
+                guess = _initial_guess(system, rolled, controls, index)
+                result = _solve_one(system, rolled["times"], guess, settings.coarse_tolerance, settings, jacobian,
+                                    stage_cap)
+                records.append(_record(system, index, controls[index], "coarse", result))
+                if result.status == 0:
+                    coarse.append((records[-1].total_cost, index, result, _collision_free(game, result)))
+                    break
         if not coarse:
             continue
         ranked = [item[:3] for item in sorted(coarse, key=lambda item: item[0])]

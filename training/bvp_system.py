@@ -49,6 +49,7 @@ class PontryaginSystem:
         if self.x0.shape != (self.n,):
             raise ValueError(f"x0 must have shape ({self.n},) for game {game.name!r}, got {self.x0.shape}")
         self._eye = torch.eye(self.d, dtype=torch.float64)
+        self._recent: list[tuple[np.ndarray, np.ndarray]] = []  # last two (y, F(y)) of fun, for the Jacobian
 
     # -- batched torch pieces: rows are mesh nodes -------------------------------------------------------
     def split(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -102,8 +103,17 @@ class PontryaginSystem:
         return self.rows_rhs(torch.from_numpy(np.ascontiguousarray(rows))).detach().numpy()
 
     def fun(self, t: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """solve_bvp right-hand side: ``(m,), (d, m) -> (d, m)``."""
-        return self.evaluate(y.T).T
+        """solve_bvp right-hand side: ``(m,), (d, m) -> (d, m)`` (the last two kept for the Jacobian's base)."""
+        out = self.evaluate(y.T).T
+        self._recent = [(y.copy(), out)] + self._recent[:1]
+        return out
+
+    def _known(self, y: np.ndarray) -> np.ndarray | None:
+        """F(y) rows ``(m, d)`` if :meth:`fun` just evaluated this ``y`` (SciPy's Jacobian follows its residual)."""
+        for seen, out in self._recent:
+            if seen.shape == y.shape and np.array_equal(seen, y):
+                return out.T
+        return None
 
     def stationary_costate(self, x: np.ndarray, control: np.ndarray) -> np.ndarray:
         """Least-norm own-block costates making ``control`` stationary for H_i: ``(B, n), (B, 2, m) -> (B, 2, n)``.
@@ -133,20 +143,22 @@ class PontryaginSystem:
         """Forward-difference Jacobian of the right-hand side, compressed by the sparsity pattern (one batch).
 
         Columns with disjoint row supports (:func:`column_groups`) are perturbed together, so a call costs
-        groups + 1 evaluations instead of 3n + 1 (intersection 4 instead of 13). Cheaper than :meth:`fun_jac`
-        in torch (per-call overhead of nested ``torch.func`` transforms); it only steers Newton's iteration,
-        the solution itself is set by :meth:`fun` and :meth:`bc`.
+        groups + 1 evaluations instead of 3n + 1 (intersection 4 instead of 13), and groups alone where :meth:`fun`
+        has just evaluated the same y (SciPy's Newton step evaluates the residual first). Cheaper than
+        :meth:`fun_jac` in torch (per-call overhead of nested ``torch.func`` transforms); it only steers Newton's
+        iteration, the solution itself is set by :meth:`fun` and :meth:`bc`.
         """
         count = y.shape[1]
         columns = 3 * self.n
         pattern, groups = column_groups(self.game)
         rows = y.T
         steps = step * (1.0 + np.abs(rows[:, :columns]))  # (m, J)
-        shifted = np.repeat(rows[None], len(groups) + 1, axis=0)
+        base = self._known(y)
+        shifted = np.repeat(rows[None], len(groups) + (base is None), axis=0)
         for slot, group in enumerate(groups):
             shifted[slot][:, group] += steps[:, group]
-        out = self.evaluate(shifted.reshape(-1, self.d)).reshape(len(groups) + 1, count, self.d)
-        change = out[: len(groups)] - out[len(groups) :]  # (G, m, d)
+        out = self.evaluate(shifted.reshape(-1, self.d)).reshape(len(shifted), count, self.d)
+        change = out[: len(groups)] - (out[len(groups) :] if base is None else base[None])  # (G, m, d)
         partial = np.zeros((columns, count, self.d))
         for slot, group in enumerate(groups):
             for column in group:

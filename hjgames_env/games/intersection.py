@@ -8,7 +8,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .core import Array, Box, as_array_like, namespace, per_player
+from .core import Array, Box, as_array_like, namespace, per_player, tanh
 from .vehicles import acceleration_control, acceleration_effort, both_players, double_integrator_dynamics
 
 #: Player types and their collision-box factor theta (paper: aggressive 1, non-aggressive 5).
@@ -98,7 +98,7 @@ class Intersection:
         if xp is not np:
             lower = as_array_like(lower, x)
         scaled = (0.5 * self.penalty_slope) * x[..., [0, 2, 2, 0]]
-        soft = (1.0 + xp.tanh(scaled - lower)) * (1.0 + xp.tanh(upper - scaled))  # 4 sigma(d, theta)
+        soft = (1.0 + tanh(scaled - lower)) * (1.0 + tanh(upper - scaled))  # 4 sigma(d, theta)
         return (self.penalty_weight / 16.0) * soft[..., 0::2] * soft[..., 1::2]
 
     @functools.cached_property

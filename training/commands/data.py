@@ -35,10 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default="process", choices=("process", "ray"), help="parallel backend")
     parser.add_argument("--shard-size", type=int, default=25, help="states per shard file")
     parser.add_argument("--search", default="classes", choices=("classes", "all"), help="multi-start strategy")
-    parser.add_argument("--keep-colliding-classes", action="store_true",
-                        help="screen colliding-rollout guess classes even after a collision-free equilibrium "
-                             "converged (finds cheaper grazing equilibria the default skips on about 3-7 %% of "
-                             "mixed/non-aggressive intersection states; 1.5-2x slower)")
+    parser.add_argument("--skip-colliding", default="auto", choices=("auto", "yes", "no"),
+                        help="skip colliding-rollout guesses once a collision-free equilibrium converged (auto: "
+                             "per game, searched on the intersection, where grazing equilibria can be cheapest)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -62,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
         count = args.n or (TEST_SET_COUNTS.get(args.domain, 600) if args.test_set else 1000)
         states = initial_states(game, count, args.domain, seed, args.method)
         origin = {"domain": args.domain, "method": args.method, "seed": seed}
-    settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=not args.keep_colliding_classes)
+    skip_colliding = {"auto": None, "yes": True, "no": False}[args.skip_colliding]
+    settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=skip_colliding)
     metadata = {**origin, "test_set": bool(args.test_set)}
     directory = generate(game, states, args.out, settings, shard_size=args.shard_size, workers=args.workers,
                          backend=args.backend, metadata=metadata, progress=not args.quiet)
