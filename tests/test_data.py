@@ -10,7 +10,7 @@ import pytest
 
 from hjgames_env.games import make_game
 from training.bvp import BVPSettings
-from training.data import generate, initial_states, load
+from training.data import concatenate, generate, initial_states, load
 
 FAST = BVPSettings(guess_levels=(2,), time_step=0.5)  # 4 guesses, coarse output grid: a test, not ground truth
 
@@ -120,3 +120,17 @@ def test_workers_start_with_one_blas_thread_and_the_parent_environment_is_restor
         seen = [pool.submit(os.getenv, name).result() for name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")]
     assert seen == ["1", "3"]
     assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["MKL_NUM_THREADS"] == "3"
+
+
+def test_datasets_concatenate_in_order_and_refuse_another_game(tmp_path, game, states):
+    first, second = tmp_path / "first", tmp_path / "second"
+    generate(game, states[:1], first, FAST, workers=1, progress=False)
+    generate(game, states[1:], second, FAST, workers=1, progress=False)
+    combined = concatenate([load(first), load(second)])
+    assert np.array_equal(combined["x0"], states) and combined["index"].tolist() == [0, 1]
+    assert combined["x"].shape[0] == combined["t"].shape[0] == 2
+    assert combined["metadata"]["count"] == 2 and len(combined["metadata"]["parts"]) == 2
+    other = load(second)
+    other["metadata"] = {**other["metadata"], "game": {"name": "lane_change"}}
+    with pytest.raises(ValueError, match="different games"):
+        concatenate([load(first), other])

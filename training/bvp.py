@@ -6,17 +6,19 @@
 
 The two-point BVP (see :mod:`training.bvp_system`) is solved from constant-control rollouts on a grid of
 controls (``guess_levels`` per control dimension, the same grid for both players, all pairs). Rather than
-solving every guess, the guesses are grouped by how their rollout interacts (colliding or not, and the sign
-pattern of the collision margin's gradient at the rollout's closest approach: which player passes first, on
-which side; every guess is its own class in :data:`EVERY_GUESS_GAMES`). The cheapest rollout of each class is
-solved at a coarse tolerance on a small mesh (collision-free rollouts first; once a collision-free equilibrium
-has converged, classes whose rollout collides are skipped; the screening mesh is capped per game by
-:data:`DEFAULT_COARSE_MAX_NODES`). Coarse equilibria are refined (warm start) to ``tolerance`` cheapest first:
-one that another guess already reached (same cost and path) is refined once, and one whose coarse cost exceeds
-the best refined cost by more than ``refine_margin`` plus the observed coarse-to-fine cost change is skipped.
-The converged one with the lowest total cost J_1 + J_2 is kept (the paper's Pareto choice). If none converges,
-the remaining guesses are tried, then the classes again without the mesh cap. ``search="all"`` coarse-solves
-every guess instead. Every solve is reported; a failure carries a reason.
+solving every guess, the guesses are grouped by how their rollout interacts: the sign pattern of the collision
+margin's gradient at the rollout's closest approach (which player passes first, on which side; every guess is
+its own class in :data:`EVERY_GUESS_GAMES`). Classes are visited by their cheapest rollout, and each class's
+guesses are solved cheapest first at a coarse tolerance on a small mesh until one converges (at most
+``class_tries``; the screening mesh is capped per game by :data:`DEFAULT_COARSE_MAX_NODES`). Outside
+:data:`COLLIDING_SEARCHED_GAMES`, collision-free rollouts go first and colliding ones are skipped once a
+collision-free equilibrium has converged. Coarse equilibria are refined (warm start) to ``tolerance`` cheapest
+first: one that another guess already reached (same cost and path) is refined once, and one whose coarse cost
+exceeds the best refined cost by more than ``refine_margin`` plus the observed coarse-to-fine cost change is
+skipped. The converged one with the lowest total cost J_1 + J_2 is kept (the paper's Pareto choice). If none
+converges, the remaining guesses are tried, then the classes again without the mesh cap. ``search="all"``
+coarse-solves every guess instead (``benchmarks/bvp.py --against-all`` counts the states where the screened
+search keeps a costlier equilibrium). Every solve is reported; a failure carries a reason.
 """
 
 from __future__ import annotations

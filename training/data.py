@@ -201,3 +201,30 @@ def load(path: str | os.PathLike, allow_partial: bool = False) -> dict:
     dataset["t"] = np.repeat(parts[0]["t"][None], len(dataset["x0"]), axis=0)
     dataset["metadata"] = metadata
     return dataset
+
+
+def concatenate(datasets: list[dict]) -> dict:
+    """One dataset from several :func:`load` results of the same game and time grid (trajectories in order).
+
+    ``index`` is offset by the earlier parts' counts (so a partial last part keeps its gaps); ``metadata`` is the
+    first's, with the total count and every part's metadata under ``parts``. Raises if the games or time grids
+    differ. A single dataset is returned as it is.
+    """
+    if not datasets:
+        raise ValueError("no datasets to concatenate")
+    if len(datasets) == 1:
+        return datasets[0]
+    first = datasets[0]
+    for other in datasets[1:]:
+        if other["metadata"].get("game") != first["metadata"].get("game"):
+            raise ValueError(f"cannot concatenate datasets of different games: {first['metadata'].get('game')} "
+                             f"and {other['metadata'].get('game')}")
+        if other["t"].shape[1:] != first["t"].shape[1:] or not np.allclose(other["t"][0], first["t"][0]):
+            raise ValueError("cannot concatenate datasets on different time grids (time_step or horizon differ)")
+    keys = [key for key in first if key not in ("metadata", "index")]
+    combined = {key: np.concatenate([dataset[key] for dataset in datasets]) for key in keys}
+    offsets = np.cumsum([0] + [dataset["metadata"]["count"] for dataset in datasets[:-1]])
+    combined["index"] = np.concatenate([dataset["index"] + offset for dataset, offset in zip(datasets, offsets)])
+    combined["metadata"] = {**first["metadata"], "count": int(offsets[-1] + datasets[-1]["metadata"]["count"]),
+                            "parts": [dataset["metadata"] for dataset in datasets]}
+    return combined

@@ -19,7 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--game", required=True, help="intersection, narrow_road, lane_change or two_drones")
     parser.add_argument("--types", default=None, help="player types for the intersection, e.g. a,na")
     parser.add_argument("--method", required=True, choices=sorted(METHODS))
-    parser.add_argument("--data", default=None, help="BVP training dataset (training.data.load); sl/hl need it")
+    parser.add_argument("--data", nargs="+", default=None,
+                        help="BVP training dataset directories (training.data.load; several are concatenated in "
+                             "order); sl/hl need it")
     parser.add_argument("--trajectories", type=int, default=None,
                         help="use only the first K trajectories of --data (those shards must exist)")
     parser.add_argument("--swap-players", action="store_true",
@@ -85,9 +87,11 @@ def run(args: argparse.Namespace) -> int:
     settings = settings_from_arguments(args.method, args.game, args)
     dataset = None
     if args.data:
-        from training.data import load
+        from training.data import concatenate, load
 
-        dataset = load(args.data, allow_partial=args.trajectories is not None)
+        partial = args.trajectories is not None
+        dataset = concatenate([load(path, allow_partial=partial and last == len(args.data) - 1)
+                               for last, path in enumerate(args.data)])
         if args.trajectories is not None:
             dataset = first_trajectories(dataset, args.trajectories)
         if args.swap_players:
@@ -97,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         check_dataset_game(dataset, game)
     trainer = fit(game, args.method, settings, args.out, dataset, seed=args.seed, minutes=args.minutes,
                   resume=args.resume, progress=not args.quiet, data_seconds=data_seconds(dataset) if dataset else None,
-                  data_path=args.data, init=args.init)
+                  data_path=" ".join(args.data) if args.data else None, init=args.init)
     summary = {"out": str(args.out), "iteration": trainer.iteration, "total": trainer.total,
                "training_seconds": round(trainer.elapsed, 1), "stopped_early": trainer.stopped_early,
                "final_terms": trainer.last_terms, "settings": dataclasses.asdict(settings)}
