@@ -6,9 +6,9 @@
 
 The two-point BVP (see :mod:`training.bvp_system`) is solved from constant-control rollouts on a grid of
 controls (``guess_levels`` per control dimension, the same grid for both players, all pairs). Rather than
-solving every guess, the guesses are grouped by how their rollout interacts: the sign pattern of the collision
-margin's gradient at the rollout's closest approach (which player passes first, on which side; every guess is
-its own class in :data:`EVERY_GUESS_GAMES`). Classes are visited by their cheapest rollout, and each class's
+solving every guess, the guesses are grouped by how their rollout interacts: colliding or not, and the sign
+pattern of the collision margin's gradient at the rollout's closest approach (which player passes first, on
+which side; every guess is its own class in :data:`EVERY_GUESS_GAMES`). Classes are visited by their cheapest rollout, and each class's
 guesses are solved cheapest first at a coarse tolerance on a small mesh until one converges (at most
 ``class_tries``; the screening mesh is capped per game by :data:`DEFAULT_COARSE_MAX_NODES`). Outside
 :data:`COLLIDING_SEARCHED_GAMES`, collision-free rollouts go first and colliding ones are skipped once a
@@ -202,13 +202,14 @@ def rollouts(game, x0: np.ndarray, controls: np.ndarray, nodes: int) -> dict[str
 
 
 def interaction_classes(game, rolled: dict[str, np.ndarray]) -> list[tuple]:
-    """Class key per guess: the sign pattern of d margin/dx at the rollout's closest approach (who passes first,
-    on which side), whether or not the rollout collides."""
+    """Class key per guess: (rollout collides, sign pattern of d margin/dx at the closest approach: who passes
+    first, on which side)."""
     closest = rolled["margin"].argmin(1)
     states = torch.tensor(rolled["x"][np.arange(len(closest)), closest], requires_grad=True)
     (gradient,) = torch.autograd.grad(game.collision_margin(states).sum(), states)
     signs = np.sign(np.where(np.abs(gradient.numpy()) > 1e-9, gradient.numpy(), 0.0)).astype(int)
-    return [tuple(row.tolist()) for row in signs]
+    collides = rolled["margin"].min(1) < 0
+    return [(bool(hit), tuple(row.tolist())) for hit, row in zip(collides, signs)]
 
 
 def _refine(system, controls, coarse, settings, jacobian, records) -> tuple[float, int, Any] | None:
