@@ -87,3 +87,15 @@ def test_settings_flags_override_preset_and_reject_foreign_fields():
     assert settings.hidden == (32, 32) and settings.activation == "relu" and settings.costate_loss is False
     with pytest.raises(ValueError, match="does not apply"):
         settings_from_arguments("pinn", "intersection", parser.parse_args(["--batch-size", "8"]))
+
+
+def test_collision_free_only_drops_the_grazing_trajectories():
+    import numpy as np
+
+    from training.commands.train import collision_free_trajectories
+
+    dataset = {"x": np.arange(12.0).reshape(3, 2, 2), "collision": np.array([False, True, False]),
+               "index": np.arange(3), "t": np.zeros((3, 2)), "metadata": {"count": 3}}
+    kept = collision_free_trajectories(dataset)
+    assert kept["index"].tolist() == [0, 2] and np.array_equal(kept["x"], dataset["x"][[0, 2]])
+    assert kept["t"].shape == (2, 2) and kept["metadata"]["trajectories_dropped_colliding"] == 1

@@ -54,8 +54,9 @@ DEFAULT_COARSE_MAX_NODES: dict[str, int] = {"intersection": 200, "lane_change": 
 
 #: Games whose colliding rollouts stay in the search after a collision-free equilibrium converged. On the
 #: intersection a grazing equilibrium can be the cheapest (the non-aggressive player's larger penalty box makes
-#: yielding costly), and skipping colliding rollouts missed the all-guess optimum on 3 of 60 X_GT states
-#: ((a,na), (na,na); seed 11). Elsewhere skipping is 4-5x faster (drones 1.8 against 8.5 s per state).
+#: yielding costly): skipping colliding rollouts (with one guess per class) kept a costlier equilibrium on 10 % of
+#: the 1,000 (a,na) training states. Elsewhere skipping is 4-5x faster (drones 1.8 against 8.5 s per state) and
+#: matched search="all" on 15 of 15 drone states.
 COLLIDING_SEARCHED_GAMES: frozenset[str] = frozenset({"intersection"})
 
 #: Games whose interaction classes are too coarse to screen by (drones: 2 classes of 9 guesses missed the

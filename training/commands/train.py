@@ -26,6 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="use only the first K trajectories of --data (those shards must exist)")
     parser.add_argument("--swap-players", action="store_true",
                         help="learn from a dataset of the swapped game (e.g. (na,a) from (a,na) data; exact)")
+    parser.add_argument("--collision-free-only", action="store_true",
+                        help="drop the trajectories whose equilibrium grazes the collision set")
     parser.add_argument("--out", required=True, help="checkpoint path (state for --resume goes to OUT.train.pt)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--minutes", type=float, default=None, help="training wall-clock budget")
@@ -66,6 +68,17 @@ def first_trajectories(dataset: dict, count: int) -> dict:
     return keep
 
 
+def collision_free_trajectories(dataset: dict) -> dict:
+    """Only the trajectories whose equilibrium stays outside the collision set (``collision`` False)."""
+    keep_rows = ~np.asarray(dataset["collision"], dtype=bool)
+    count = len(keep_rows)
+    keep = {key: (value[keep_rows] if isinstance(value, np.ndarray) and len(value) == count else value)
+            for key, value in dataset.items()}
+    keep["metadata"] = {**dataset["metadata"], "collision_free_only": True,
+                        "trajectories_dropped_colliding": int(count - keep_rows.sum())}
+    return keep
+
+
 def check_dataset_game(dataset, game) -> None:
     """Refuse a dataset whose recorded game differs from the one being trained."""
     from hjgames_env.games import game_parameters
@@ -94,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
                                for last, path in enumerate(args.data)])
         if args.trajectories is not None:
             dataset = first_trajectories(dataset, args.trajectories)
+        if args.collision_free_only:
+            dataset = collision_free_trajectories(dataset)
         if args.swap_players:
             from training.methods.common import swap_dataset
 
