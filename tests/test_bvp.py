@@ -260,6 +260,8 @@ def test_bad_settings_raise():
         BVPSettings(search="some")
     with pytest.raises(ValueError, match="class_tries"):
         BVPSettings(class_tries=0)
+    with pytest.raises(ValueError, match="class_solutions"):
+        BVPSettings(class_solutions=0)
     with pytest.raises(ValueError):
         solve_equilibrium(make_game("intersection"), [1.0, 2.0])
 
@@ -276,8 +278,13 @@ def test_screened_search_finds_the_full_search_optimum_small_grid():
     assert np.all(screened <= full * (1 + 1e-3))
 
 
+KNOWN_SCREENING_MISS = pytest.mark.xfail(
+    strict=True, reason="known limit (issue 3): on (na,na) state 4 the first converging guess of a class reaches a "
+    "costlier equilibrium (3069 against 1554) than later guesses of the same class; class_solutions=2 finds it")
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("types", [("a", "a"), ("a", "na"), ("na", "na")])
+@pytest.mark.parametrize("types", [("a", "a"), ("a", "na"), pytest.param(("na", "na"), marks=KNOWN_SCREENING_MISS)])
 def test_screened_search_finds_the_full_search_optimum(types):
     game = make_game("intersection", types=types)
     states = sample_states(game, "gt", 6, np.random.default_rng(7))
@@ -294,6 +301,15 @@ def test_intersection_searches_colliding_rollouts_for_a_cheaper_grazing_equilibr
     best = solve_equilibrium(game, x0, search="all")
     assert default.value0.sum() <= best.value0.sum() * (1 + 1e-3) < skipped.value0.sum()
     assert default.collision and not skipped.collision
+
+
+@pytest.mark.slow
+def test_two_solutions_per_class_reach_the_optimum_one_misses():
+    game = make_game("intersection", types=("na", "na"))
+    x0 = sample_states(game, "gt", 6, np.random.default_rng(7))[4]
+    one, two = solve_equilibrium(game, x0), solve_equilibrium(game, x0, class_solutions=2, class_tries=5)
+    best = solve_equilibrium(game, x0, search="all")
+    assert two.value0.sum() <= best.value0.sum() * (1 + 1e-3) < one.value0.sum()
 
 
 def test_a_class_whose_first_guess_fails_is_represented_by_its_next():

@@ -77,7 +77,8 @@ class BVPSettings:
     guess_levels: tuple[int, ...] | None = None  # None: DEFAULT_GUESS_LEVELS[game.name]
     search: str = "classes"  # "classes" (screened multi-start) or "all" (solve every guess)
     refine_margin: float = 0.02  # refine coarse equilibria costing up to (1 + margin) x the best refined one
-    class_tries: int = 3  # classes: a class's guesses tried (rollout-cost order) until one converges
+    class_tries: int = 3  # classes: most guesses tried per class (rollout-cost order)
+    class_solutions: int = 1  # classes: stop a class once this many of its guesses converged
     skip_colliding: bool | None = None  # classes: skip colliding rollouts once a collision-free equilibrium
     # converged (None: per game, off for COLLIDING_SEARCHED_GAMES)
     jacobian: str = "differences"  # "differences" (batched, fast) or "autodiff" (exact torch.func)
@@ -90,8 +91,9 @@ class BVPSettings:
             raise ValueError(f"search must be 'classes' or 'all', got {self.search!r}")
         if self.jacobian not in ("differences", "autodiff"):
             raise ValueError(f"jacobian must be 'differences' or 'autodiff', got {self.jacobian!r}")
-        if self.class_tries < 1:
-            raise ValueError(f"class_tries must be >= 1, got {self.class_tries}")
+        if self.class_tries < 1 or self.class_solutions < 1:
+            raise ValueError(f"class_tries and class_solutions must be >= 1, got {self.class_tries}, "
+                             f"{self.class_solutions}")
         if not (self.tolerance > 0 and self.coarse_tolerance >= self.tolerance):
             raise ValueError("need 0 < tolerance <= coarse_tolerance")
         if self.time_step <= 0 or self.collision_step <= 0 or self.initial_nodes < 3:
@@ -320,8 +322,8 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
         if stage_groups is None:
             stage_groups = [[int(i)] for i in order if i not in tried]
         coarse = []
-        for group in stage_groups:  # a group's guesses in order until one converges (at most stage_tries)
-            attempts = 0
+        for group in stage_groups:  # a group's guesses in order until enough converged (at most stage_tries)
+            attempts, solutions = 0, 0
             for index in group:
                 if attempts == stage_tries:
                     break
@@ -335,7 +337,9 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
                 records.append(_record(system, index, controls[index], "coarse", result))
                 if result.status == 0:
                     coarse.append((records[-1].total_cost, index, result, _collision_free(game, result)))
-                    break
+                    solutions += 1
+                    if solutions == settings.class_solutions:
+                        break
         if not coarse:
             continue
         ranked = [item[:3] for item in sorted(coarse, key=lambda item: item[0])]
