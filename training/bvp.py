@@ -8,9 +8,10 @@ The two-point BVP (see :mod:`training.bvp_system`) is solved from constant-contr
 controls (``guess_levels`` per control dimension, the same grid for both players, all pairs). Rather than
 solving every guess, the guesses are grouped by how their rollout interacts: colliding or not, and the sign
 pattern of the collision margin's gradient at the rollout's closest approach (which player passes first, on
-which side; every guess is its own class in :data:`EVERY_GUESS_GAMES`). Classes are visited by their cheapest rollout, and each class's
-guesses are solved cheapest first at a coarse tolerance on a small mesh until one converges (at most
-``class_tries``; the screening mesh is capped per game by :data:`DEFAULT_COARSE_MAX_NODES`). Outside
+which side; every guess is its own class in :data:`EVERY_GUESS_GAMES`). Classes are visited by their cheapest
+rollout, and each class's guesses are solved cheapest first at a coarse tolerance on a small mesh until
+``class_solutions`` converged (at most ``class_tries`` solves; the screening mesh is capped per game by
+:data:`DEFAULT_COARSE_MAX_NODES`). Outside
 :data:`COLLIDING_SEARCHED_GAMES`, collision-free rollouts go first and colliding ones are skipped once a
 collision-free equilibrium has converged. Coarse equilibria are refined (warm start) to ``tolerance`` cheapest
 first: one that another guess already reached (same cost and path) is refined once, and one whose coarse cost
