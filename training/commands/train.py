@@ -62,21 +62,22 @@ def first_trajectories(dataset: dict, count: int) -> dict:
     index = np.asarray(dataset.get("index", np.arange(len(dataset["x0"]))))
     if not np.array_equal(index[:count], np.arange(min(count, len(index)))) or len(index) < count:
         raise ValueError(f"the dataset does not yet hold its first {count} trajectories ({len(index)} present)")
-    keep = {key: (value[:count] if isinstance(value, np.ndarray) and len(value) == len(index) else value)
+    return take_rows(dataset, slice(0, count), trajectories_used=count)
+
+
+def take_rows(dataset: dict, rows, **metadata) -> dict:
+    """The trajectories ``rows`` (a slice or a boolean mask) of every per-trajectory array; ``metadata`` added."""
+    count = len(dataset["collision"])
+    keep = {key: (value[rows] if isinstance(value, np.ndarray) and len(value) == count else value)
             for key, value in dataset.items()}
-    keep["metadata"] = {**dataset["metadata"], "trajectories_used": count}
+    keep["metadata"] = {**dataset["metadata"], **metadata}
     return keep
 
 
 def collision_free_trajectories(dataset: dict) -> dict:
     """Only the trajectories whose equilibrium stays outside the collision set (``collision`` False)."""
-    keep_rows = ~np.asarray(dataset["collision"], dtype=bool)
-    count = len(keep_rows)
-    keep = {key: (value[keep_rows] if isinstance(value, np.ndarray) and len(value) == count else value)
-            for key, value in dataset.items()}
-    keep["metadata"] = {**dataset["metadata"], "collision_free_only": True,
-                        "trajectories_dropped_colliding": int(count - keep_rows.sum())}
-    return keep
+    colliding = np.asarray(dataset["collision"], dtype=bool)
+    return take_rows(dataset, ~colliding, collision_free_only=True, trajectories_dropped_colliding=int(colliding.sum()))
 
 
 def check_dataset_game(dataset, game) -> None:
@@ -103,8 +104,8 @@ def run(args: argparse.Namespace) -> int:
         from training.data import concatenate, load
 
         partial = args.trajectories is not None
-        dataset = concatenate([load(path, allow_partial=partial and last == len(args.data) - 1)
-                               for last, path in enumerate(args.data)])
+        dataset = concatenate([load(path, allow_partial=partial and position == len(args.data) - 1)
+                               for position, path in enumerate(args.data)])
         if args.trajectories is not None:
             dataset = first_trajectories(dataset, args.trajectories)
         if args.collision_free_only:
