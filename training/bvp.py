@@ -188,7 +188,8 @@ def guess_controls(game, levels: tuple[int, ...] | None = None) -> np.ndarray:
 
 
 def rollouts(game, x0: np.ndarray, controls: np.ndarray, nodes: int) -> dict[str, np.ndarray]:
-    """Constant-control rollouts of every guess: times (K,), x (G, K, n), cost (G, K, 2), margin (G, K)."""
+    """Constant-control rollouts of every guess: times (K,), x (G, K, n), cost (G, K, 2), margin (G, K),
+    total (G,) = J_1 + J_2, collides (G,) = the rollout enters the collision set."""
     count = controls.shape[0]
     times = np.linspace(0.0, game.horizon, nodes)
     states = [np.repeat(np.asarray(x0, dtype=np.float64)[None], count, 0)]
@@ -201,7 +202,8 @@ def rollouts(game, x0: np.ndarray, controls: np.ndarray, nodes: int) -> dict[str
         margins.append(result.margin)
     x = np.stack(states, 1)
     total = np.stack(costs, 1)
-    return {"times": times, "x": x, "cost": total, "margin": np.stack(margins, 1),
+    margin = np.stack(margins, 1)
+    return {"times": times, "x": x, "cost": total, "margin": margin, "collides": margin.min(1) < 0,
             "total": total[:, -1].sum(-1) + game.terminal_cost(x[:, -1]).sum(-1)}
 
 
@@ -212,8 +214,7 @@ def interaction_classes(game, rolled: dict[str, np.ndarray]) -> list[tuple]:
     states = torch.tensor(rolled["x"][np.arange(len(closest)), closest], requires_grad=True)
     (gradient,) = torch.autograd.grad(game.collision_margin(states).sum(), states)
     signs = np.sign(np.where(np.abs(gradient.numpy()) > 1e-9, gradient.numpy(), 0.0)).astype(int)
-    collides = rolled["margin"].min(1) < 0
-    return [(bool(hit), tuple(row.tolist())) for hit, row in zip(collides, signs)]
+    return [(bool(hit), tuple(row.tolist())) for hit, row in zip(rolled["collides"], signs)]
 
 
 def _refine(system, controls, coarse, settings, jacobian, records) -> tuple[float, int, Any] | None:
@@ -300,7 +301,7 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
     order = np.argsort(rolled["total"], kind="stable")
     cap = min(settings.coarse_max_nodes or DEFAULT_COARSE_MAX_NODES.get(game.name, settings.max_nodes),
               settings.max_nodes)
-    collides = rolled["margin"].min(1) < 0
+    collides = rolled["collides"]
     skip = settings.search == "classes" and (
         game.name not in COLLIDING_SEARCHED_GAMES if settings.skip_colliding is None else settings.skip_colliding)
     if settings.search == "classes":
