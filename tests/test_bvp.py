@@ -262,6 +262,8 @@ def test_bad_settings_raise():
         BVPSettings(class_tries=0)
     with pytest.raises(ValueError, match="class_solutions"):
         BVPSettings(class_solutions=0)
+    with pytest.raises(ValueError, match="colliding_class_solutions"):
+        BVPSettings(colliding_class_solutions=0)
     with pytest.raises(ValueError):
         solve_equilibrium(make_game("intersection"), [1.0, 2.0])
 
@@ -278,13 +280,8 @@ def test_screened_search_finds_the_full_search_optimum_small_grid():
     assert np.all(screened <= full * (1 + 1e-3))
 
 
-KNOWN_SCREENING_MISS = pytest.mark.xfail(
-    strict=True, reason="known limit (issue 3): on (na,na) state 4 the first converging guess of a class reaches a "
-    "costlier equilibrium (3069 against 1554) than later guesses of the same class; class_solutions=2 finds it")
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("types", [("a", "a"), ("a", "na"), pytest.param(("na", "na"), marks=KNOWN_SCREENING_MISS)])
+@pytest.mark.parametrize("types", [("a", "a"), ("a", "na"), ("na", "na")])
 def test_screened_search_finds_the_full_search_optimum(types):
     game = make_game("intersection", types=types)
     states = sample_states(game, "gt", 6, np.random.default_rng(7))
@@ -304,12 +301,15 @@ def test_intersection_searches_colliding_rollouts_for_a_cheaper_grazing_equilibr
 
 
 @pytest.mark.slow
-def test_two_solutions_per_class_reach_the_optimum_one_misses():
+def test_colliding_classes_are_searched_for_a_second_equilibrium():
+    """(na,na) state 4 of the sample above: the first converging guess of a class reaches a colliding equilibrium
+    costing 3069; the class's next converging guess reaches 1557 (the all-guess optimum)."""
     game = make_game("intersection", types=("na", "na"))
     x0 = sample_states(game, "gt", 6, np.random.default_rng(7))[4]
-    one, two = solve_equilibrium(game, x0), solve_equilibrium(game, x0, class_solutions=2, class_tries=5)
+    default, one = solve_equilibrium(game, x0), solve_equilibrium(game, x0, colliding_class_solutions=1)
     best = solve_equilibrium(game, x0, search="all")
-    assert two.value0.sum() <= best.value0.sum() * (1 + 1e-3) < one.value0.sum()
+    assert default.value0.sum() <= best.value0.sum() * (1 + 1e-3) < one.value0.sum()
+    assert default.collision
 
 
 def test_a_class_whose_first_guess_fails_is_represented_by_its_next():
@@ -321,6 +321,16 @@ def test_a_class_whose_first_guess_fails_is_represented_by_its_next():
     assert default.value0.sum() < single.value0.sum() * (1 - 1e-2)
     failed = {record.index for record in default.guesses if record.stage == "coarse" and record.status != 0}
     assert failed and default.chosen not in failed
+
+
+def test_a_class_whose_first_three_guesses_fail_is_tried_further():
+    """(na,na) state 37 of a seed-13 sample: the cheapest collision-free class converges only at its fifth guess
+    (1467); stopping after three tries keeps a colliding equilibrium costing 2030."""
+    game = make_game("intersection", types=("na", "na"))
+    x0 = sample_states(game, "gt", 40, np.random.default_rng(13))[37]
+    default, three = solve_equilibrium(game, x0), solve_equilibrium(game, x0, class_tries=3)
+    assert default.value0.sum() < 0.75 * three.value0.sum()
+    assert not default.collision and three.collision
 
 
 def test_equal_coarse_equilibria_are_refined_once():

@@ -10,7 +10,8 @@ solving every guess, the guesses are grouped by how their rollout interacts: col
 pattern of the collision margin's gradient at the rollout's closest approach (which player passes first, on
 which side; every guess is its own class in :data:`EVERY_GUESS_GAMES`). Classes are visited by their cheapest
 rollout, and each class's guesses are solved cheapest first at a coarse tolerance on a small mesh until
-``class_solutions`` converged (at most ``class_tries`` solves; the screening mesh is capped per game by
+``class_solutions`` converged, or ``colliding_class_solutions`` while every equilibrium the class reached
+collides (at most ``class_tries`` solves; the screening mesh is capped per game by
 :data:`DEFAULT_COARSE_MAX_NODES`). Outside
 :data:`COLLIDING_SEARCHED_GAMES`, collision-free rollouts go first and colliding ones are skipped once a
 collision-free equilibrium has converged. Coarse equilibria are refined (warm start) to ``tolerance`` cheapest
@@ -78,8 +79,10 @@ class BVPSettings:
     guess_levels: tuple[int, ...] | None = None  # None: DEFAULT_GUESS_LEVELS[game.name]
     search: str = "classes"  # "classes" (screened multi-start) or "all" (solve every guess)
     refine_margin: float = 0.02  # refine coarse equilibria costing up to (1 + margin) x the best refined one
-    class_tries: int = 3  # classes: most guesses tried per class (rollout-cost order)
-    class_solutions: int = 1  # classes: stop a class once this many of its guesses converged
+    class_tries: int = 5  # classes: most guesses tried per class (rollout-cost order)
+    class_solutions: int = 1  # classes: stop a class once this many of its guesses converged ...
+    colliding_class_solutions: int = 2  # ... or this many, while all of the class's equilibria enter the
+    # collision set (colliding equilibria are many: the first found can cost 2x a later one of the same class)
     skip_colliding: bool | None = None  # classes: skip colliding rollouts once a collision-free equilibrium
     # converged (None: per game, off for COLLIDING_SEARCHED_GAMES)
     jacobian: str = "differences"  # "differences" (batched, fast) or "autodiff" (exact torch.func)
@@ -92,9 +95,9 @@ class BVPSettings:
             raise ValueError(f"search must be 'classes' or 'all', got {self.search!r}")
         if self.jacobian not in ("differences", "autodiff"):
             raise ValueError(f"jacobian must be 'differences' or 'autodiff', got {self.jacobian!r}")
-        if self.class_tries < 1 or self.class_solutions < 1:
-            raise ValueError(f"class_tries and class_solutions must be >= 1, got {self.class_tries}, "
-                             f"{self.class_solutions}")
+        if min(self.class_tries, self.class_solutions, self.colliding_class_solutions) < 1:
+            raise ValueError(f"class_tries, class_solutions and colliding_class_solutions must be >= 1, got "
+                             f"{self.class_tries}, {self.class_solutions}, {self.colliding_class_solutions}")
         if not (self.tolerance > 0 and self.coarse_tolerance >= self.tolerance):
             raise ValueError("need 0 < tolerance <= coarse_tolerance")
         if self.time_step <= 0 or self.collision_step <= 0 or self.initial_nodes < 3:
@@ -325,7 +328,7 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
             stage_groups = [[int(i)] for i in order if i not in tried]
         coarse = []
         for group in stage_groups:  # a group's guesses in order until enough converged (at most stage_tries)
-            attempts, solutions = 0, 0
+            attempts, solutions, free_solutions = 0, 0, 0
             for index in group:
                 if attempts == stage_tries:
                     break
@@ -338,9 +341,12 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
                                     stage_cap)
                 records.append(_record(system, index, controls[index], "coarse", result))
                 if result.status == 0:
-                    coarse.append((records[-1].total_cost, index, result, _collision_free(game, result)))
-                    solutions += 1
-                    if solutions == settings.class_solutions:
+                    free = _collision_free(game, result)
+                    coarse.append((records[-1].total_cost, index, result, free))
+                    solutions, free_solutions = solutions + 1, free_solutions + free
+                    needed = settings.class_solutions if free_solutions else max(settings.class_solutions,
+                                                                                settings.colliding_class_solutions)
+                    if solutions >= needed:
                         break
         if not coarse:
             continue
