@@ -117,7 +117,6 @@ class FastValueFunction:
             raise ValueError(f"threads must be >= 1, got {threads}")
         self._pool: ThreadPoolExecutor | None = None
         self._prepare_single()
-        self._one = torch.ones((), dtype=dtype, device=device)
         self.chunk = 4096  # rows per pass: keeps the (chunk R, H) activations in cache on a CPU
         low, high = np.asarray(game.domains["hj"].low), np.asarray(game.domains["hj"].high)
         self.difference_steps = 1e-3 * np.where(high > low, high - low, 1.0)
@@ -126,53 +125,68 @@ class FastValueFunction:
         """Picklable (e.g. for vector-env or Ray workers): the thread pool is rebuilt on first use."""
         return {**self.__dict__, "_pool": None}
 
-    def network_and_gradient(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(N (B, 2), dN/d[tau, x] (B, 2, n + 1)) of the raw network outputs, batched in torch, in chunks."""
-        if state.shape[0] <= self.chunk:
-            return self._network_and_gradient(time_to_go, state)
-        starts = range(0, state.shape[0], self.chunk)
-        part = lambda i: self._network_and_gradient(time_to_go[i:i + self.chunk], state[i:i + self.chunk])  # noqa: E731
+    def _map_chunks(self, function, *arrays: torch.Tensor) -> list:
+        """``function`` over row chunks of ``arrays`` (shared by the thread pool on a CPU), in order."""
+        count = arrays[0].shape[0]
+        if count <= self.chunk:
+            return [function(*arrays)]
+        part = lambda i: function(*(array[i:i + self.chunk] for array in arrays))  # noqa: E731
+        starts = range(0, count, self.chunk)
         if self.threads > 1 and self.device.type == "cpu":
             if self._pool is None:
                 self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="hjgames-value")
-            parts = list(self._pool.map(part, starts))
-        else:
-            parts = [part(i) for i in starts]
+            return list(self._pool.map(part, starts))
+        return [part(i) for i in starts]
+
+    def network_and_gradient(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(N (B, 2), dN/d[tau, x] (B, 2, n + 1)) of the raw network outputs, batched in torch, in chunks."""
+        parts = self._map_chunks(self._network_and_gradient, time_to_go, state)
         return torch.cat([part[0] for part in parts]), torch.cat([part[1] for part in parts])
 
     def _network_and_gradient(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """One chunk of :meth:`network_and_gradient`."""
+        """One chunk of :meth:`network_and_gradient`.
+
+        Plain tanh keeps each layer's output h and pulls the seed back by aten's fused tanh_backward
+        (seed (1 - h^2) in one pass, no derivative arrays); other activations keep phi'(z).
+        """
         weights = self.torch_weights
         batch, rows = state.shape[0], self.rows
         inputs = torch.cat([time_to_go[:, None], state], dim=1)
         # hidden activations as (B R, H): row b R + i is player i's ego pass at state b
         pre = torch.addmm(weights.first_bias.reshape(-1), inputs, weights.first_stacked_t).reshape(batch * rows, -1)
-        hidden, derivative = self._activate(self.scales[0], pre)
-        derivatives = [derivative]
+        hidden, saved = self._activate(self.scales[0], pre)
+        kept = [saved]
         for (_, weight_t, bias), scale in zip(weights.hidden, self.scales[1:]):
-            hidden, derivative = self._activate(scale, torch.addmm(bias, hidden, weight_t))
-            derivatives.append(derivative)
+            hidden, saved = self._activate(scale, torch.addmm(bias, hidden, weight_t))
+            kept.append(saved)
         output = torch.addmm(weights.output_bias, hidden, weights.output.T)  # (B R, 1 or 2)
+        width = hidden.shape[1]
         if self.structure == "joint":
             values = output
-            seed = (weights.output[None] * derivatives[-1][:, None, :]).reshape(2 * batch, -1)  # (2 B, H)
+            seed = self._pull(weights.output[None].expand(batch, -1, -1), kept[-1], batch)  # (B, 2, H)
         else:
             values = output.reshape(batch, rows)
-            seed = derivatives[-1].mul_(weights.output[0])
-        for (weight, _, _), derivative in zip(reversed(weights.hidden), reversed(derivatives[:-1])):
-            seed = (seed @ weight).reshape(-1, 2, weight.shape[1]).mul_(derivative.reshape(batch, -1, weight.shape[1]))
-            seed = seed.reshape(-1, weight.shape[1])
+            seed = self._pull(weights.output[0].expand(batch, rows, -1), kept[-1], batch)  # (B, R, H)
+        for (weight, _, _), saved in zip(reversed(weights.hidden), reversed(kept[:-1])):
+            seed = self._pull((seed.reshape(-1, width) @ weight).reshape(batch, -1, width), saved, batch)
         if self.structure == "joint":
-            gradient = (seed @ weights.first[0]).reshape(batch, 2, -1)
+            gradient = (seed.reshape(-1, width) @ weights.first[0]).reshape(batch, 2, -1)
         else:
-            gradient = torch.bmm(seed.reshape(batch, rows, -1).transpose(0, 1), weights.first).transpose(0, 1)
+            gradient = torch.bmm(seed.transpose(0, 1), weights.first).transpose(0, 1)
         return values, gradient
 
+    def _pull(self, seed: torch.Tensor, saved: torch.Tensor, batch: int) -> torch.Tensor:
+        """seed (B, k, H) times phi'(z) of a layer, from what :meth:`_activate` kept of it ((B R, H))."""
+        saved = saved.reshape(batch, -1, saved.shape[-1])
+        if self._plain_tanh:
+            return torch.ops.aten.tanh_backward(seed, saved)
+        return seed * saved
+
     def _activate(self, scale: float, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """In-place tanh fast case of :func:`_activation`."""
-        if self.activation == "tanh" and scale == 1.0:
+        """(h, what :meth:`_pull` needs): plain tanh in place keeps h itself, else :func:`_activation`'s phi'."""
+        if self._plain_tanh:
             hidden = z.tanh_()
-            return hidden, torch.addcmul(self._one, hidden, hidden, value=-1.0)
+            return hidden, hidden
         return _activation(self.activation, scale, z)
 
     def terminal_gradient(self, state: Array) -> Array:
@@ -189,32 +203,44 @@ class FastValueFunction:
                                                                                  device=state.device)
         return xp.swapaxes((costs[:, :n] - costs[:, n:]) / denominator, 1, 2)
 
-    def value_and_costate_torch(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
-        """(V (B, 2), p (B, 2, n)) as torch tensors of ``dtype`` on ``device``."""
+    def _single_threaded(self, function, *arrays):
+        """Run ``function`` with torch on one thread on a CPU (the chunks are shared by this object's threads)."""
         threads = torch.get_num_threads()
         if self.device.type == "cpu":
-            torch.set_num_threads(1)  # the chunks are shared by this object's own threads
+            torch.set_num_threads(1)
         try:
-            return self._value_and_costate_torch(time_to_go, state)
+            with torch.inference_mode():
+                return function(*arrays)
         finally:
             torch.set_num_threads(threads)
 
-    def _value_and_costate_torch(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
-        with torch.inference_mode():
-            time_to_go = torch.as_tensor(time_to_go, dtype=self.dtype, device=self.device)
-            state = torch.as_tensor(state, dtype=self.dtype, device=self.device)
-            values, gradient = self.network_and_gradient(time_to_go, state)
-            values = self.value_scale * values
-            costate = self.value_scale * gradient[..., 1:]
-            if self.terminal_form:
-                weight = (time_to_go / self.horizon)[:, None]
-                exact = state.double()  # differences in float64 whatever the network's dtype
-                values = self.game.terminal_cost(exact).to(self.dtype) + weight * values
-                costate = self.terminal_gradient(exact).to(self.dtype) + weight[..., None] * costate
+    def _chunk_value_and_costate(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
+        """One chunk: float64 (C,), (C, n) in -> (V (C, 2), p (C, 2, n)) in ``dtype`` on ``device``."""
+        values, gradient = self._network_and_gradient(time_to_go.to(self.device, self.dtype),
+                                                      state.to(self.device, self.dtype))
+        values = self.value_scale * values
+        costate = self.value_scale * gradient[..., 1:]
+        if self.terminal_form:
+            weight = (time_to_go.to(self.device, self.dtype) / self.horizon)[:, None]
+            exact = state.to(self.device, torch.float64)  # differences in float64 whatever the network's dtype
+            values = self.game.terminal_cost(exact).to(self.dtype) + weight * values
+            costate = self.terminal_gradient(exact).to(self.dtype) + weight[..., None] * costate
         return values, costate
 
-    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(V (B, 2), p (B, 2, n)) in cost units, numpy float64 in and out."""
+    def _chunk_controls(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """One chunk: float64 (C,), (C, n) in -> both players' optimal controls (C, 2, m) in float64 (clipped to
+        the float64 control bounds)."""
+        _, costate = self._chunk_value_and_costate(time_to_go, state)
+        return self.game.optimal_control(state.to(self.device), costate.to(torch.float64))
+
+    def value_and_costate_torch(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
+        """(V (B, 2), p (B, 2, n)) as torch tensors of ``dtype`` on ``device`` (inputs: any float tensors)."""
+        time_to_go, state = torch.as_tensor(time_to_go).double(), torch.as_tensor(state).double()
+        parts = self._single_threaded(self._map_chunks, self._chunk_value_and_costate, time_to_go, state)
+        return torch.cat([part[0] for part in parts]), torch.cat([part[1] for part in parts])
+
+    def _checked(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """numpy (B,), (B, n) -> float64 tensors sharing memory where possible; a clear error on bad shapes."""
         time_to_go = np.array(time_to_go, dtype=np.float64).reshape(-1)
         state = np.asarray(state, dtype=np.float64)
         if state.ndim != 2 or state.shape[1] != self.state_dim or time_to_go.shape[0] != state.shape[0]:
@@ -222,8 +248,18 @@ class FastValueFunction:
                              f"{time_to_go.shape} and {state.shape}")
         if not state.flags.writeable:
             state = state.copy()
-        values, costate = self.value_and_costate_torch(torch.from_numpy(time_to_go), torch.from_numpy(state))
+        return torch.from_numpy(time_to_go), torch.from_numpy(state)
+
+    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(V (B, 2), p (B, 2, n)) in cost units, numpy float64 in and out."""
+        values, costate = self.value_and_costate_torch(*self._checked(time_to_go, state))
         return values.cpu().double().numpy(), costate.cpu().double().numpy()
+
+    def controls(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Both players' optimal controls ``(B,), (B, n) -> (B, 2, m)`` (numpy float64), chunk by chunk: only the
+        controls leave the thread pool (game.optimal_control of the float64 costates, as ValuePolicy.controls)."""
+        parts = self._single_threaded(self._map_chunks, self._chunk_controls, *self._checked(time_to_go, state))
+        return torch.cat(parts).cpu().double().numpy()
 
     def _prepare_single(self) -> None:
         """Batch-1 layout: first layer split into tau column and state block; gradient map (R H, 2 n) or (H, n)."""

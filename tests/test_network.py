@@ -142,6 +142,20 @@ def test_fast_path_threads_give_identical_results_and_restore_torch_threads():
         FastValueFunction(network, threads=0)
 
 
+@pytest.mark.parametrize("name,parameters", [GAMES[0], GAMES[-1]])
+def test_fast_controls_in_chunks_equal_the_optimal_control_of_the_costates(name, parameters):
+    """FastValueFunction.controls (controls computed inside threaded chunks) = game.optimal_control(x, p)."""
+    game = make_game(name, **parameters)
+    network = ValueNetwork(game, value_scale=30.0, terminal_form=True)
+    time_to_go, state = inputs(game, count=2500)
+    fast = FastValueFunction(network, threads=2)
+    fast.chunk = 300
+    _, costate = fast.value_and_costate(time_to_go, state)
+    controls = fast.controls(time_to_go, state)
+    np.testing.assert_allclose(controls, game.optimal_control(state, costate), rtol=1e-12, atol=1e-12)
+    assert controls.dtype == np.float64 and np.all(controls >= np.asarray(game.control_low))
+
+
 def test_checkpoint_round_trip(tmp_path):
     game = make_game("lane_change")
     network = ValueNetwork(game, hidden=(16, 8), activation="sin", adaptive=True, terminal_form=True,
