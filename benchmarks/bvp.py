@@ -6,7 +6,9 @@
 
 ``--against-all`` also solves every state with ``search="all"`` (every guess coarse-solved) and counts the
 states where the default screened search kept a costlier equilibrium (total cost above the all-guess one by
-more than 0.1 %), with the time ratio. ``--types`` sets the intersection's player types (default a,a).
+more than 0.1 %), with the time ratio. ``--against-four`` counts the states where four guesses (both players'
+constant controls at the bounds, every guess solved: a stand-in for the authors' four) miss the default's
+lowest cost. ``--types`` sets the intersection's player types (default a,a).
 
 Single process, one torch thread and one BLAS thread (as in ``hjgames data``'s workers). Both wall-clock and
 process CPU seconds are printed; the last line reports CPU seconds per state (= seconds per state per core,
@@ -27,7 +29,7 @@ worker_environment.apply()  # one BLAS thread, before numpy loads
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from hjgames_env.games import GAMES, make_game, sample_states  # noqa: E402
+from hjgames_env.games import GAMES, control_dim, make_game, sample_states  # noqa: E402
 from training.bvp import solve_equilibrium  # noqa: E402
 
 
@@ -58,6 +60,9 @@ def main() -> None:
     parser.add_argument("--games", default=",".join(GAMES), help="comma-separated game names")
     parser.add_argument("--types", default="a,a", help="intersection player types, e.g. a,na")
     parser.add_argument("--against-all", action="store_true", help="also solve every guess and count misses")
+    parser.add_argument("--against-four", action="store_true",
+                        help="also solve from the four bound-control guesses only (guess_levels 2, every guess "
+                             "solved) and count the states where they miss the default's lowest cost")
     args = parser.parse_args()
     torch.set_num_threads(1)
     solve_equilibrium(make_game("intersection"), [18.0, 20.0, 17.0, 22.0])  # imports and caches out of the timing
@@ -78,6 +83,11 @@ def main() -> None:
             print(f"  search='all': {full['cpu']:.3f} CPU s/state; screened search costlier on {missed.size} of "
                   f"{args.count} states {missed.tolist()} (screened/all time {result['cpu'] / full['cpu']:.3f})",
                   flush=True)
+        if args.against_four:
+            four = benchmark(game, args.count, args.seed, search="all", guess_levels=(2,) * control_dim(game))
+            costlier = np.flatnonzero(four["totals"] > result["totals"] * (1 + 1e-3) + 1e-9)
+            print(f"  four guesses: costlier than the default on {costlier.size} of {args.count} states "
+                  f"{costlier.tolist()}, {100 * four['success']:.0f}% converged", flush=True)
     print(" ".join(f"{name}_s_per_state={seconds.get(name, float('nan')):.4f}" for name in GAMES))
 
 
