@@ -35,6 +35,22 @@ def test_each_method_runs_a_few_steps_on_each_game(tmp_path, name, method):
     assert (tmp_path / "model.pt").exists() and (tmp_path / "model.pt.train.pt").exists()
 
 
+@pytest.mark.parametrize("method", ["hl", "el"])
+def test_structure_setting_reaches_the_network_and_checkpoint(tmp_path, method):
+    """--structure player_input on the symmetric (na,na) intersection (default there: shared)."""
+    from controllers import ValuePolicy
+
+    game = make_game("intersection", types=("na", "na"))
+    settings = dataclasses.replace(METHODS[method].tiny(), structure="player_input")
+    fit(game, method, settings, tmp_path / "model.pt", random_dataset(game), progress=False)
+    policy = ValuePolicy.load(tmp_path / "model.pt")
+    network = getattr(policy.value_function, "b", None) or policy.value_function
+    assert network.structure == "player_input"
+    with pytest.raises(ValueError, match="unknown structure"):
+        fit(game, "sl", dataclasses.replace(SupervisedSettings.tiny(), structure="ego"), tmp_path / "m.pt",
+            random_dataset(game), progress=False)
+
+
 def test_every_preset_exists_and_sl_needs_data(tmp_path):
     for method in METHODS:
         for name in GAMES:

@@ -16,6 +16,7 @@ class Common:
     """Network and optimiser fields shared by every method."""
 
     hidden: tuple[int, ...] = (64, 64, 64)  # hidden layer widths
+    structure: str | None = None  # how one network serves both players (controllers.network; None: its default)
     activation: str = "tanh"  # tanh, relu, sin or gelu
     adaptive: bool = False  # Jagtap adaptive activation (learnable slope)
     input_frequency: float = 1.0  # w0 of the first layer, phi(w0 (W z + b)) (sin: times SIREN's 30); tanh: see README

@@ -13,7 +13,7 @@ def value_network(game: Game, settings) -> ValueNetwork:
     """The value network the settings describe (architecture fields of :class:`training.settings.Common`)."""
     return ValueNetwork(game, hidden=settings.hidden, activation=settings.activation, adaptive=settings.adaptive,
                         terminal_form=settings.terminal_form, value_scale=settings.value_scale,
-                        input_frequency=settings.input_frequency)
+                        input_frequency=settings.input_frequency, structure=settings.structure)
 
 
 def sample_states(game: Game, count: int, generator: torch.Generator, domain: str = "hj") -> torch.Tensor:

@@ -25,7 +25,8 @@ CONSTRAINT_SCALE = 10.0
 def networks(game: Game, settings: EpigraphSettings) -> dict:
     """A (worst future constraint violation) and B (the unconstrained cost-to-go) networks."""
     a = ValueNetwork(game, hidden=settings.hidden, activation=settings.activation, adaptive=settings.adaptive,
-                     value_scale=CONSTRAINT_SCALE, input_frequency=settings.input_frequency)
+                     value_scale=CONSTRAINT_SCALE, input_frequency=settings.input_frequency,
+                     structure=settings.structure)
     return {"a": a, "b": value_network(game, settings)}
 
 
