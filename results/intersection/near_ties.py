@@ -1,0 +1,64 @@
+"""Where a policy's closed-loop intersection collisions are: by the players' arrival-time gap at the collision box.
+
+    python results/intersection/near_ties.py CHECKPOINT TEST_SET [CHECKPOINT ...]
+
+For each collision-free BVP test state, gap = |t_1 - t_2| with t_i = (box entry - d_i) / v_i the constant-speed
+time to the aggressive box. Near gap 0 the two mirror equilibria (who passes first) cost nearly the same and the
+lowest-cost one switches sharply: the value networks must resolve that switch. Prints the collision rate, the
+share of colliding states whose order of passage differs from the BVP's, and collisions per gap band.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from controllers import ValuePolicy
+from training.data import load
+from training.evaluation import evaluate
+
+BANDS = (0.0, 0.005, 0.01, 0.02, 0.05, np.inf)
+
+
+def exit_order(game, x: np.ndarray) -> np.ndarray:
+    """1 where player 2 leaves the aggressive box first along ``x (B, K, 4)``, else 0."""
+    past = x[..., [0, 2]] > game.box_edges(1.0)[1]
+    first = np.where(past.any(1), past.argmax(1), x.shape[1])
+    return (first[:, 1] < first[:, 0]).astype(int)
+
+
+def arrival_gap(game, x0: np.ndarray) -> np.ndarray:
+    """|t_1 - t_2| of the constant-speed times to the aggressive box entry: ``(B, 4) -> (B,)``."""
+    entry = game.box_edges(1.0)[0]
+    return np.abs((entry - x0[:, 0]) / x0[:, 1] - (entry - x0[:, 2]) / x0[:, 3])
+
+
+def report(checkpoint: str, test) -> str:
+    policy = ValuePolicy.load(checkpoint)
+    evaluation = evaluate(policy, test)
+    game = policy.game
+    x0 = np.asarray(test["x0"])[evaluation.used]
+    free = ~evaluation.bvp_collision
+    hit = evaluation.rollout.collision & free
+    differs = exit_order(game, np.asarray(test["x"])[evaluation.used]) != exit_order(game, evaluation.rollout.states)
+    gap = arrival_gap(game, x0)
+    lines = [f"{checkpoint}: collision rate {100 * hit.sum() / free.sum():.2f} % ({hit.sum()} of {free.sum()}); "
+             f"order of passage differs from the BVP's on {100 * differs[hit].mean() if hit.any() else 0:.0f} % "
+             f"of the colliding states, {100 * differs[free & ~hit].mean():.0f} % of the others"]
+    for low, high in zip(BANDS, BANDS[1:]):
+        band = free & (gap >= low) & (gap < high)
+        lines.append(f"  gap [{low:.3f}, {high:.3f}) s: {band.sum()} states, {(band & hit).sum()} collide")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    if len(sys.argv) < 3:
+        raise SystemExit(__doc__)
+    test = load(sys.argv[2])
+    for checkpoint in [sys.argv[1], *sys.argv[3:]]:
+        print(report(checkpoint, test))
+
+
+if __name__ == "__main__":
+    main()
