@@ -1,11 +1,14 @@
 """Where a policy's closed-loop intersection collisions are: by the players' arrival-time gap at the collision box.
 
     python results/intersection/near_ties.py CHECKPOINT TEST_SET [CHECKPOINT ...]
+    python results/intersection/near_ties.py --states OUT.npy [--types na,na --count 1000 --gap 0.05 --seed 2]
 
 For each collision-free BVP test state, gap = |t_1 - t_2| with t_i = (box entry - d_i) / v_i the constant-speed
 time to the aggressive box. Near gap 0 the two mirror equilibria (who passes first) cost nearly the same and the
 lowest-cost one switches sharply: the value networks must resolve that switch. Prints the collision rate, the
 share of colliding states whose order of passage differs from the BVP's, and collisions per gap band.
+``--states`` writes ``count`` X_GT states with a gap under ``gap`` (the first of 20 x count seeded uniform draws that
+qualify), for ``hjgames data --states`` (extra training data near the ties).
 """
 
 from __future__ import annotations
@@ -34,6 +37,17 @@ def arrival_gap(game, x0: np.ndarray) -> np.ndarray:
     return np.abs((entry - x0[:, 0]) / x0[:, 1] - (entry - x0[:, 2]) / x0[:, 3])
 
 
+def near_tie_states(game, count: int, gap: float, seed: int) -> np.ndarray:
+    """The first ``count`` of 20 x ``count`` seeded uniform X_GT states whose arrival gap is under ``gap``: (count, 4)."""
+    from hjgames_env.games import sample_states
+
+    states = sample_states(game, "gt", 20 * count, np.random.default_rng(seed))
+    near = states[arrival_gap(game, states) < gap][:count]
+    if len(near) < count:
+        raise ValueError(f"only {len(near)} of {20 * count} draws have a gap under {gap} s; raise gap")
+    return near
+
+
 def report(checkpoint: str, test) -> str:
     policy = ValuePolicy.load(checkpoint)
     evaluation = evaluate(policy, test)
@@ -53,6 +67,21 @@ def report(checkpoint: str, test) -> str:
 
 
 def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "--states":
+        import argparse
+
+        from hjgames_env.games import make_game
+
+        parser = argparse.ArgumentParser(description="X_GT states near the arrival tie")
+        parser.add_argument("--states", required=True)
+        parser.add_argument("--types", default="na,na")
+        parser.add_argument("--count", type=int, default=1000)
+        parser.add_argument("--gap", type=float, default=0.05)
+        parser.add_argument("--seed", type=int, default=2)
+        args = parser.parse_args()
+        game = make_game("intersection", types=tuple(args.types.split(",")))
+        np.save(args.states, near_tie_states(game, args.count, args.gap, args.seed))
+        return
     if len(sys.argv) < 3:
         raise SystemExit(__doc__)
     test = load(sys.argv[2])
