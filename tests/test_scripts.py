@@ -69,3 +69,18 @@ def test_pipeline_runs_the_two_stage_hl_recipe_and_resumes(tmp_path, capsys):
     assert "collision_rate" in (tmp_path / "metrics.json").read_text()
     assert main(argv) == 0  # finished stages resume instead of retraining
     assert (tmp_path / "report.md").read_text().count("--resume") == 2
+
+
+def test_near_tie_states_have_the_arrival_gap_by_hand():
+    """near_ties.arrival_gap = |t_1 - t_2| with t_i = (box entry - d_i) / v_i; the sampled states stay under the gap."""
+    near_ties = runpy.run_path(str(ROOT / "results" / "intersection" / "near_ties.py"))
+    from hjgames_env.games import make_game
+
+    game = make_game("intersection", types=("na", "na"))
+    entry = game.box_edges(1.0)[0]
+    state = np.array([[entry - 20.0, 20.0, entry - 18.0, 20.0]])  # arrives at 1.0 s and 0.9 s
+    np.testing.assert_allclose(near_ties["arrival_gap"](game, state), [0.1])
+    states = near_ties["near_tie_states"](game, 50, 0.02, 0)
+    assert states.shape == (50, 4) and np.all(near_ties["arrival_gap"](game, states) < 0.02)
+    box = game.domains["gt"]
+    assert np.all(states >= np.asarray(box.low)) and np.all(states <= np.asarray(box.high))
