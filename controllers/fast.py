@@ -216,12 +216,12 @@ class FastValueFunction:
 
     def _chunk_value_and_costate(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
         """One chunk: float64 (C,), (C, n) in -> (V (C, 2), p (C, 2, n)) in ``dtype`` on ``device``."""
-        values, gradient = self._network_and_gradient(time_to_go.to(self.device, self.dtype),
-                                                      state.to(self.device, self.dtype))
+        time_to_go = time_to_go.to(self.device, self.dtype)
+        values, gradient = self._network_and_gradient(time_to_go, state.to(self.device, self.dtype))
         values = self.value_scale * values
         costate = self.value_scale * gradient[..., 1:]
         if self.terminal_form:
-            weight = (time_to_go.to(self.device, self.dtype) / self.horizon)[:, None]
+            weight = (time_to_go / self.horizon)[:, None]
             exact = state.to(self.device, torch.float64)  # differences in float64 whatever the network's dtype
             values = self.game.terminal_cost(exact).to(self.dtype) + weight * values
             costate = self.terminal_gradient(exact).to(self.dtype) + weight[..., None] * costate
