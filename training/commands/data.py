@@ -35,12 +35,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default="process", choices=("process", "ray"), help="parallel backend")
     parser.add_argument("--shard-size", type=int, default=25, help="states per shard file")
     parser.add_argument("--search", default="classes", choices=("classes", "all"), help="multi-start strategy")
-    parser.add_argument("--class-tries", type=int, default=5, help="most guesses tried per interaction class")
-    parser.add_argument("--class-solutions", type=int, default=1,
-                        help="stop a class once this many of its guesses converged")
-    parser.add_argument("--colliding-class-solutions", type=int, default=2,
-                        help="... or this many while all of the class's equilibria collide (1: the old search, "
-                             "which kept a 2x costlier (na,na) equilibrium)")
+    parser.add_argument("--class-tries", type=int, default=None,
+                        help="most guesses tried per interaction class (default: BVPSettings, 5)")
+    parser.add_argument("--class-solutions", type=int, default=None,
+                        help="stop a class once this many of its guesses converged (default 1)")
+    parser.add_argument("--colliding-class-solutions", type=int, default=None,
+                        help="... or this many while all of the class's equilibria collide (default 2; 1: the old "
+                             "search, which kept a 2x costlier (na,na) equilibrium)")
     parser.add_argument("--skip-colliding", default="auto", choices=("auto", "yes", "no"),
                         help="skip colliding-rollout guesses once a collision-free equilibrium converged (auto: "
                              "per game, searched on the intersection, where grazing equilibria can be cheapest)")
@@ -68,9 +69,9 @@ def run(args: argparse.Namespace) -> int:
         states = initial_states(game, count, args.domain, seed, args.method)
         origin = {"domain": args.domain, "method": args.method, "seed": seed}
     skip_colliding = {"auto": None, "yes": True, "no": False}[args.skip_colliding]
-    settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=skip_colliding,
-                           class_tries=args.class_tries, class_solutions=args.class_solutions,
-                           colliding_class_solutions=args.colliding_class_solutions)
+    searched = {name: getattr(args, name) for name in ("class_tries", "class_solutions", "colliding_class_solutions")
+                if getattr(args, name) is not None}
+    settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=skip_colliding, **searched)
     metadata = {**origin, "test_set": bool(args.test_set)}
     directory = generate(game, states, args.out, settings, shard_size=args.shard_size, workers=args.workers,
                          backend=args.backend, metadata=metadata, progress=not args.quiet)
