@@ -102,7 +102,7 @@ class ValuePolicy:
         time_to_go = np.asarray(time_to_go, dtype=np.float64)
         if time_to_go.ndim == 0:
             time_to_go = np.full(state.shape[:1], float(time_to_go))
-        if isinstance(self.value_function, FastValueFunction) and self.value_function.game == self.game:
+        if isinstance(self.value_function, FastValueFunction):  # its game is self.game (checked in __init__)
             return self.value_function.controls(time_to_go, state)
         _, costate = self.value_function.value_and_costate(time_to_go, state)
         return self.game.optimal_control(state, costate)

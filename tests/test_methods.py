@@ -44,8 +44,9 @@ def test_structure_setting_reaches_the_network_and_checkpoint(tmp_path, method):
     settings = dataclasses.replace(METHODS[method].tiny(), structure="player_input")
     fit(game, method, settings, tmp_path / "model.pt", random_dataset(game), progress=False)
     policy = ValuePolicy.load(tmp_path / "model.pt")
-    network = getattr(policy.value_function, "b", None) or policy.value_function
-    assert network.structure == "player_input"
+    value = policy.value_function
+    networks = [value.a, value.b] if method == "el" else [value]  # EL: both A and B networks
+    assert [network.structure for network in networks] == ["player_input"] * len(networks)
     with pytest.raises(ValueError, match="unknown structure"):
         fit(game, "sl", dataclasses.replace(SupervisedSettings.tiny(), structure="ego"), tmp_path / "m.pt",
             random_dataset(game), progress=False)

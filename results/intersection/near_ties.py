@@ -13,6 +13,7 @@ qualify), for ``hjgames data --states`` (extra training data near the ties).
 
 from __future__ import annotations
 
+import os
 import sys
 
 import numpy as np
@@ -80,7 +81,10 @@ def main() -> None:
         parser.add_argument("--seed", type=int, default=2)
         args = parser.parse_args()
         game = make_game("intersection", types=tuple(args.types.split(",")))
-        np.save(args.states, near_tie_states(game, args.count, args.gap, args.seed))
+        states = near_tie_states(game, args.count, args.gap, args.seed)
+        partial = f"{args.states}.partial.npy"
+        np.save(partial, states)
+        os.replace(partial, args.states)  # atomic: a reader sees all the states or none
         return
     if len(sys.argv) < 3:
         raise SystemExit(__doc__)
