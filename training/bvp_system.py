@@ -11,7 +11,8 @@ Unknown ``y = (x, p_1, p_2, c)`` of size ``d = 3 n + 2`` at every mesh node:
 Derivatives are exact derivatives of the game's own methods, never re-typed formulas. Two backends:
 
 - ``"numpy"`` (default): ``dH/dx`` by the complex step, Im H(x + i h e_j, p, u) / h with h = 1e-30, all n
-  directions and all mesh nodes in one numpy evaluation of :func:`hjgames_env.games.hamiltonian`. Exact to
+  directions and all mesh nodes in one numpy evaluation of the Hamiltonian's parts (running cost and dynamics,
+  :func:`hjgames_env.games.hamiltonian`). Exact to
   rounding (no subtractive cancellation) because H is analytic in x at fixed controls (the games' only
   non-smooth piece, the control clip, acts on u* before H is evaluated). About 20x cheaper per call than torch,
   whose per-call overhead (about 1.5-9 ms per call for ``torch.func.vjp`` on 2 shared cores) dominates.
@@ -84,17 +85,25 @@ class PontryaginSystem:
 
     # -- SciPy adapters ---------------------------------------------------------------------------------
     def rows_rhs_numpy(self, rows: np.ndarray) -> np.ndarray:
-        """F(y) for every row with complex-step dH/dx: ``(B, d) -> (B, d)``."""
+        """F(y) for every row with complex-step dH/dx: ``(B, d) -> (B, d)``.
+
+        One complex evaluation of the two parts of :func:`hjgames_env.games.hamiltonian`, the running cost l and
+        the dynamics f, at x + i h e_j for all n directions j: the real parts are l(x) and f(x) (exact: the O(h^2)
+        terms vanish in float64), the imaginary parts h dl/dx_j and h df/dx_j, so dH_i/dx = dl_i/dx + p_i . df/dx
+        (H_i = l_i + p_i . f) without the costate entering complex arithmetic (about 2x faster than the
+        Hamiltonian itself on complex inputs).
+        """
         n, count = self.n, rows.shape[0]
         x, costate = rows[:, :n], rows[:, n : 3 * n].reshape(-1, 2, n)
         control = self.game.optimal_control(x, costate)
-        f = self.game.dynamics(x, control)
-        cost = running_cost(self.game, x, control)
         shifted = (x[None] + (1j * COMPLEX_STEP) * np.eye(n)[:, None, :]).reshape(n * count, n)
-        tile = lambda a: np.broadcast_to(a[None], (n,) + a.shape).reshape((n * count,) + a.shape[1:])  # noqa: E731
-        values = hamiltonian(self.game, shifted, tile(costate), tile(control))  # (n B, 2)
-        gradient = (values.imag / COMPLEX_STEP).reshape(n, count, 2).transpose(1, 2, 0)  # (B, 2, n)
-        return np.concatenate([f, -gradient.reshape(count, 2 * n), cost], axis=1)
+        held = np.broadcast_to(control[None], (n,) + control.shape).reshape((n * count,) + control.shape[1:])
+        f = self.game.dynamics(shifted, held)  # (n B, n), direction j in rows j B ... (j + 1) B - 1
+        cost = running_cost(self.game, shifted, held)  # (n B, 2)
+        cost_gradient = (cost.imag / COMPLEX_STEP).reshape(n, count, 2).transpose(1, 2, 0)  # (B, 2, n)
+        jacobian = (f.imag / COMPLEX_STEP).reshape(n, count, n).transpose(1, 2, 0)  # (B, n, n): [b, k, j] df_k/dx_j
+        gradient = cost_gradient + np.matmul(costate, jacobian)  # (B, 2, n)
+        return np.concatenate([f[:count].real, -gradient.reshape(count, 2 * n), cost[:count].real], axis=1)
 
     def evaluate(self, rows: np.ndarray) -> np.ndarray:
         """F(y) for every row with the chosen backend: ``(B, d) -> (B, d)``."""
