@@ -313,24 +313,25 @@ def test_colliding_classes_are_searched_for_a_second_equilibrium():
 
 
 def test_a_class_whose_first_guess_fails_is_represented_by_its_next():
-    """(a,na) state 4 of the sample above: the cheapest rollout of one class fails to converge and the next one
-    in that class reaches the lowest-cost equilibrium (class_tries=1 returns a costlier one)."""
+    """(a,na) state 4 of the sample above, on a 16-node guess mesh: the cheapest rollout of one class fails to
+    converge and the next one in that class reaches the lowest-cost equilibrium (class_tries=1: a costlier one)."""
     game = make_game("intersection", types=("a", "na"))
     x0 = sample_states(game, "gt", 6, np.random.default_rng(7))[4]
-    default, single = solve_equilibrium(game, x0), solve_equilibrium(game, x0, class_tries=1)
+    default, single = (solve_equilibrium(game, x0, initial_nodes=16, class_tries=tries) for tries in (None, 1))
     assert default.value0.sum() < single.value0.sum() * (1 - 1e-2)
     failed = {record.index for record in default.guesses if record.stage == "coarse" and record.status != 0}
     assert failed and default.chosen not in failed
 
 
-def test_a_class_whose_first_three_guesses_fail_is_tried_further():
-    """(na,na) state 37 of a seed-13 sample: the cheapest collision-free class converges only at its fifth guess
-    (1467); stopping after three tries keeps a colliding equilibrium costing 2030."""
+@pytest.mark.parametrize("seed, index, nodes, costlier", [(13, 37, 16, 2030), (11, 12, 32, 1565)])
+def test_a_class_whose_first_five_guesses_fail_is_tried_further(seed, index, nodes, costlier):
+    """(na,na) X_GT states whose cheapest class converges only at its sixth guess (seed 13 #37 on a 16-node guess
+    mesh: 1467, collision-free; seed 11 #12 on the default 32: 1510); five tries keep a costlier equilibrium."""
     game = make_game("intersection", types=("na", "na"))
-    x0 = sample_states(game, "gt", 40, np.random.default_rng(13))[37]
-    default, three = solve_equilibrium(game, x0), solve_equilibrium(game, x0, class_tries=3)
-    assert default.value0.sum() < 0.75 * three.value0.sum()
-    assert not default.collision and three.collision
+    x0 = sample_states(game, "gt", 40, np.random.default_rng(seed))[index]
+    default, five = (solve_equilibrium(game, x0, initial_nodes=nodes, class_tries=tries) for tries in (None, 5))
+    assert default.value0.sum() < five.value0.sum() - 40 and abs(five.value0.sum() - costlier) < 1
+    assert not default.collision
 
 
 def test_equal_coarse_equilibria_are_refined_once():

@@ -47,6 +47,11 @@ DEFAULT_GUESS_LEVELS: dict[str, tuple[int, ...]] = {
 }
 
 
+#: Nodes of the guesses' uniform mesh (and rollout grid) per game (else 16): on the intersection 32 converge in
+#: fewer mesh refinements, 0.83x the screening time of 16 (190 X_GT states, both matching search="all").
+DEFAULT_INITIAL_NODES: dict[str, int] = {"intersection": 32}
+
+
 #: Screening mesh cap per game (checked against search="all"; uncapped screening costs 30-80 s per state on the
 #: car games). Narrow road keeps 1500: one cheapest equilibrium checked needs 1256 nodes even when coarse. Drones:
 #: 1000; uncapped, a bad guess on some X_GT states grows the screening mesh to 20000 nodes and several GB for many
@@ -60,6 +65,16 @@ DEFAULT_COARSE_MAX_NODES: dict[str, int] = {"intersection": 200, "lane_change": 
 #: the 1,000 (a,na) training states. Elsewhere skipping is 4-5x faster (drones 1.8 against 8.5 s per state) and
 #: matched search="all" on 15 of 15 drone states.
 COLLIDING_SEARCHED_GAMES: frozenset[str] = frozenset({"intersection"})
+
+#: Games whose interaction classes are the passing pattern alone, without the rollout's collision flag: on the
+#: intersection colliding and collision-free rollouts of one passing order mostly reach the same equilibria
+#: (keyed apart, 3 of the 7 coarse solves per X_GT state were duplicates). Merged, with up to
+#: DEFAULT_CLASS_TRIES guesses per class, they matched search="all" on 190 + N states at 0.6x the screening solves.
+PATTERN_CLASS_GAMES: frozenset[str] = frozenset({"intersection"})
+
+#: Most guesses tried per class, per game (else 5): the intersection's merged classes hold up to 18 guesses, and
+#: one X_GT state's cheapest class (seed-13 state 37, na,na) converges only at its 6th guess.
+DEFAULT_CLASS_TRIES: dict[str, int] = {"intersection": 8}
 
 #: Games whose interaction classes are too coarse to screen by (drones: 2 classes of 9 guesses missed the
 #: cheapest equilibrium): every guess is its own class there (coarse-solved, duplicates refined once).
@@ -75,11 +90,12 @@ class BVPSettings:
     max_nodes: int = 20000
     coarse_max_nodes: int | None = None  # screening mesh cap (None: DEFAULT_COARSE_MAX_NODES, else max_nodes);
     # if no guess fits the cap, the class representatives are retried uncapped
-    initial_nodes: int = 16  # uniform mesh of the guesses
+    initial_nodes: int | None = None  # uniform mesh of the guesses (None: DEFAULT_INITIAL_NODES, else 16)
     guess_levels: tuple[int, ...] | None = None  # None: DEFAULT_GUESS_LEVELS[game.name]
     search: str = "classes"  # "classes" (screened multi-start) or "all" (solve every guess)
     refine_margin: float = 0.02  # refine coarse equilibria costing up to (1 + margin) x the best refined one
-    class_tries: int = 5  # classes: most guesses tried per class (rollout-cost order)
+    class_tries: int | None = None  # classes: most guesses tried per class, rollout-cost order (None:
+    # DEFAULT_CLASS_TRIES per game, else 5)
     class_solutions: int = 1  # classes: stop a class once this many of its guesses converged ...
     colliding_class_solutions: int = 2  # ... or this many, while all of the class's equilibria enter the
     # collision set (colliding equilibria are many: the first found can cost 2x a later one of the same class)
@@ -95,12 +111,12 @@ class BVPSettings:
             raise ValueError(f"search must be 'classes' or 'all', got {self.search!r}")
         if self.jacobian not in ("differences", "autodiff"):
             raise ValueError(f"jacobian must be 'differences' or 'autodiff', got {self.jacobian!r}")
-        if min(self.class_tries, self.class_solutions, self.colliding_class_solutions) < 1:
+        if min(1 if self.class_tries is None else self.class_tries, self.class_solutions, self.colliding_class_solutions) < 1:
             raise ValueError(f"class_tries, class_solutions and colliding_class_solutions must be >= 1, got "
                              f"{self.class_tries}, {self.class_solutions}, {self.colliding_class_solutions}")
         if not (self.tolerance > 0 and self.coarse_tolerance >= self.tolerance):
             raise ValueError("need 0 < tolerance <= coarse_tolerance")
-        if self.time_step <= 0 or self.collision_step <= 0 or self.initial_nodes < 3:
+        if self.time_step <= 0 or self.collision_step <= 0 or (3 if self.initial_nodes is None else self.initial_nodes) < 3:
             raise ValueError("time_step and collision_step must be positive, initial_nodes >= 3")
 
 
@@ -210,14 +226,14 @@ def rollouts(game, x0: np.ndarray, controls: np.ndarray, nodes: int) -> dict[str
             "total": total[:, -1].sum(-1) + game.terminal_cost(x[:, -1]).sum(-1)}
 
 
-def interaction_classes(game, rolled: dict[str, np.ndarray]) -> list[tuple]:
+def interaction_classes(game, rolled: dict[str, np.ndarray], by_collision: bool = True) -> list[tuple]:
     """Class key per guess: (rollout collides, sign pattern of d margin/dx at the closest approach: who passes
-    first, on which side)."""
+    first, on which side); the collision flag is None when ``by_collision`` is False."""
     closest = rolled["margin"].argmin(1)
     states = torch.tensor(rolled["x"][np.arange(len(closest)), closest], requires_grad=True)
     (gradient,) = torch.autograd.grad(game.collision_margin(states).sum(), states)
     signs = np.sign(np.where(np.abs(gradient.numpy()) > 1e-9, gradient.numpy(), 0.0)).astype(int)
-    return [(bool(hit), tuple(row.tolist())) for hit, row in zip(rolled["collides"], signs)]
+    return [(bool(hit) if by_collision else None, tuple(row.tolist())) for hit, row in zip(rolled["collides"], signs)]
 
 
 def _refine(system, controls, coarse, settings, jacobian, records) -> tuple[float, int, Any] | None:
@@ -300,7 +316,7 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
     system = PontryaginSystem(game, x0, settings.derivatives)
     jacobian = system.fun_jac if settings.jacobian == "autodiff" else system.fun_jac_differences
     controls = guess_controls(game, settings.guess_levels)
-    rolled = rollouts(game, system.x0, controls, settings.initial_nodes)
+    rolled = rollouts(game, system.x0, controls, settings.initial_nodes or DEFAULT_INITIAL_NODES.get(game.name, 16))
     order = np.argsort(rolled["total"], kind="stable")
     cap = min(settings.coarse_max_nodes or DEFAULT_COARSE_MAX_NODES.get(game.name, settings.max_nodes),
               settings.max_nodes)
@@ -308,13 +324,15 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
     skip = settings.search == "classes" and (
         game.name not in COLLIDING_SEARCHED_GAMES if settings.skip_colliding is None else settings.skip_colliding)
     if settings.search == "classes":
-        keys = list(range(len(controls))) if game.name in EVERY_GUESS_GAMES else interaction_classes(game, rolled)
+        keys = list(range(len(controls))) if game.name in EVERY_GUESS_GAMES else interaction_classes(
+            game, rolled, game.name not in PATTERN_CLASS_GAMES)
         if skip:
             order = order[np.argsort(collides[order], kind="stable")]  # collision-free rollouts first
         members: dict[Any, list[int]] = {}
         for index in order:  # classes by their first rollout, members in order
             members.setdefault(keys[index], []).append(int(index))
-        groups, tries = list(members.values()), settings.class_tries
+        groups = list(members.values())
+        tries = settings.class_tries or DEFAULT_CLASS_TRIES.get(game.name, 5)
     else:
         groups, tries = [[int(i)] for i in order], 1
     stages = [(groups, tries, cap), (None, 1, cap)]  # None: every guess the first stage did not try
