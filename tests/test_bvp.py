@@ -302,11 +302,11 @@ def test_intersection_searches_colliding_rollouts_for_a_cheaper_grazing_equilibr
 
 @pytest.mark.slow
 def test_colliding_classes_are_searched_for_a_second_equilibrium():
-    """(na,na) state 4 of the sample above: the first converging guess of a class reaches a colliding equilibrium
-    costing 3069; the class's next converging guess reaches 1557 (the all-guess optimum)."""
+    """(na,na) state 4 of the sample above, on a 16-node guess mesh: the first converging guess of a class reaches a
+    colliding equilibrium costing 3069; the class's next converging guess reaches 1557 (the all-guess optimum)."""
     game = make_game("intersection", types=("na", "na"))
     x0 = sample_states(game, "gt", 6, np.random.default_rng(7))[4]
-    default, one = solve_equilibrium(game, x0), solve_equilibrium(game, x0, colliding_class_solutions=1)
+    default, one = (solve_equilibrium(game, x0, initial_nodes=16, colliding_class_solutions=count) for count in (2, 1))
     best = solve_equilibrium(game, x0, search="all")
     assert default.value0.sum() <= best.value0.sum() * (1 + 1e-3) < one.value0.sum()
     assert default.collision

@@ -6,13 +6,13 @@
 
 The two-point BVP (see :mod:`training.bvp_system`) is solved from constant-control rollouts on a grid of
 controls (``guess_levels`` per control dimension, the same grid for both players, all pairs). Rather than
-solving every guess, the guesses are grouped by how their rollout interacts: colliding or not, and the sign
-pattern of the collision margin's gradient at the rollout's closest approach (which player passes first, on
-which side; every guess is its own class in :data:`EVERY_GUESS_GAMES`). Classes are visited by their cheapest
-rollout, and each class's guesses are solved cheapest first at a coarse tolerance on a small mesh until
-``class_solutions`` converged, or ``colliding_class_solutions`` while every equilibrium the class reached
-collides (at most ``class_tries`` solves; the screening mesh is capped per game by
-:data:`DEFAULT_COARSE_MAX_NODES`). Outside
+solving every guess, the guesses are grouped by how their rollout interacts: colliding or not (not in
+:data:`PATTERN_CLASS_GAMES`), and the sign pattern of the collision margin's gradient at the rollout's closest
+approach (which player passes first, on which side; every guess is its own class in :data:`EVERY_GUESS_GAMES`).
+Classes are visited by their cheapest rollout, and each class's guesses are solved cheapest first at a coarse
+tolerance on a small mesh until ``class_solutions`` converged, or ``colliding_class_solutions`` while every
+equilibrium the class reached collides (at most ``class_tries`` solves, per game :data:`DEFAULT_CLASS_TRIES`;
+the screening mesh is capped per game by :data:`DEFAULT_COARSE_MAX_NODES`). Outside
 :data:`COLLIDING_SEARCHED_GAMES`, collision-free rollouts go first and colliding ones are skipped once a
 collision-free equilibrium has converged. Coarse equilibria are refined (warm start) to ``tolerance`` cheapest
 first: one that another guess already reached (same cost and path) is refined once, and one whose coarse cost
@@ -69,7 +69,8 @@ COLLIDING_SEARCHED_GAMES: frozenset[str] = frozenset({"intersection"})
 #: Games whose interaction classes are the passing pattern alone, without the rollout's collision flag: on the
 #: intersection colliding and collision-free rollouts of one passing order mostly reach the same equilibria
 #: (keyed apart, 3 of the 7 coarse solves per X_GT state were duplicates). Merged, with up to
-#: DEFAULT_CLASS_TRIES guesses per class, they matched search="all" on 190 + N states at 0.6x the screening solves.
+#: DEFAULT_CLASS_TRIES guesses per class, they matched search="all" on the 190 X_GT states the rule was chosen on
+#: and on 110 fresh ones (benchmarks/bvp.py --against-all), with 0.65x the screening solves.
 PATTERN_CLASS_GAMES: frozenset[str] = frozenset({"intersection"})
 
 #: Most guesses tried per class, per game (else 5): the intersection's merged classes hold up to 18 guesses, and
