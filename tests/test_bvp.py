@@ -353,3 +353,52 @@ def test_solve_bvp_block_products_are_batched_and_unchanged():
     first, second = rng.normal(size=(2, 9, 38, 38))
     np.testing.assert_allclose(scipy_bvp.stacked_matmul(first, second),
                                np.einsum("...ij,...jk->...ik", first, second), rtol=1e-12, atol=1e-12)
+
+
+def _collocation_like(rng, nodes: int = 12, width: int = 5, start_rows: int = 3) -> "scipy.sparse.csc_matrix":
+    """solve_bvp's layout: collocation blocks, then separated boundary rows stored with explicit zeros."""
+    from scipy.sparse import coo_matrix
+
+    size = nodes * width
+    dense = np.zeros((size, size))
+    for block in range(nodes - 1):
+        rows = slice(block * width, (block + 1) * width)
+        dense[rows, block * width:(block + 2) * width] = rng.normal(size=(width, 2 * width))
+    boundary = np.zeros((width, 2 * width))
+    boundary[:start_rows, :width] = rng.normal(size=(start_rows, width))  # rows on y(a) only
+    boundary[start_rows:, width:] = rng.normal(size=(width - start_rows, width))  # rows on y(b) only
+    dense[-width:, :width], dense[-width:, -width:] = boundary[:, :width], boundary[:, width:]
+    rows, columns = np.nonzero(np.ones_like(dense))  # every entry stored, zeros included
+    return coo_matrix((dense.ravel(), (rows, columns)), shape=dense.shape).tocsc(), dense
+
+
+def test_banded_lu_solves_like_superlu_and_reports_singular_factors():
+    from scipy.sparse.linalg import splu
+
+    from training.banded_lu import BandedLU, banded_lu
+
+    rng = np.random.default_rng(0)
+    matrix, dense = _collocation_like(rng, nodes=40)
+    lu = banded_lu(matrix)
+    assert isinstance(lu, BandedLU) and (lu.lower, lu.upper) == (3 + 5 - 1, 2 * 5 - 1 - 3)
+    rhs = rng.normal(size=dense.shape[0])
+    np.testing.assert_allclose(lu.solve(rhs), splu(matrix).solve(rhs), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(dense @ lu.solve(rhs), rhs, atol=1e-9)
+    singular = dense.copy()
+    singular[:, 7] = 0.0
+    from scipy.sparse import csc_matrix
+
+    with pytest.raises(RuntimeError, match="singular"):
+        banded_lu(csc_matrix(singular))
+    coupled = dense.copy()
+    coupled[-1, :] = rng.normal(size=dense.shape[0])  # a boundary row on every unknown: no band
+    assert not isinstance(banded_lu(csc_matrix(coupled)), BandedLU)
+
+
+def test_solve_bvp_factorises_with_the_banded_lu():
+    import scipy.integrate._bvp as scipy_bvp
+
+    from training.banded_lu import banded_lu
+    from training.bvp import BANDED_FACTORISATION
+
+    assert BANDED_FACTORISATION and scipy_bvp.splu is banded_lu
