@@ -402,3 +402,14 @@ def test_solve_bvp_factorises_with_the_banded_lu():
     from training.bvp import BANDED_FACTORISATION
 
     assert BANDED_FACTORISATION and scipy_bvp.splu is banded_lu
+
+
+def test_resolved_settings_fill_each_games_defaults_and_keep_explicit_values():
+    from training.bvp import resolved
+
+    intersection = resolved(make_game("intersection"), BVPSettings())
+    assert (intersection.class_tries, intersection.initial_nodes, intersection.guess_levels) == (8, 32, (6,))
+    assert intersection.coarse_max_nodes == 200 and intersection.skip_colliding is False
+    drones = resolved(make_game("two_drones"), BVPSettings(class_tries=2, max_nodes=500))
+    assert (drones.class_tries, drones.initial_nodes, drones.coarse_max_nodes, drones.skip_colliding) == (2, 16, 500, True)
+    assert resolved(make_game("intersection"), intersection) == intersection

@@ -50,6 +50,7 @@ def test_load_returns_common_shapes(dataset_directory, states):
     metadata = data["metadata"]
     assert metadata["game"]["types"] == ["a", "a"] and metadata["seed"] == 3
     assert metadata["settings"]["guess_levels"] == [2] and "scipy" in metadata["versions"]
+    assert metadata["settings"]["class_tries"] == 8 and metadata["settings"]["initial_nodes"] == 32  # resolved
 
 
 def test_resume_keeps_finished_shards(dataset_directory, game, states):

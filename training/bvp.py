@@ -330,20 +330,32 @@ def _banded_factorisation() -> bool:
 BANDED_FACTORISATION = _banded_factorisation()
 
 
+def resolved(game, settings: BVPSettings) -> BVPSettings:
+    """``settings`` with every per-game default (the None fields) filled in for ``game`` (as recorded in datasets)."""
+    return dataclasses.replace(
+        settings,
+        guess_levels=tuple(settings.guess_levels or DEFAULT_GUESS_LEVELS.get(game.name) or (3,) * control_dim(game)),
+        coarse_max_nodes=min(settings.coarse_max_nodes or DEFAULT_COARSE_MAX_NODES.get(game.name, settings.max_nodes),
+                             settings.max_nodes),
+        class_tries=settings.class_tries or DEFAULT_CLASS_TRIES.get(game.name, 5),
+        initial_nodes=settings.initial_nodes or DEFAULT_INITIAL_NODES.get(game.name, 16),
+        skip_colliding=(game.name not in COLLIDING_SEARCHED_GAMES if settings.skip_colliding is None
+                        else settings.skip_colliding))
+
+
 def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides) -> Equilibrium:
     """Lowest-total-cost open-loop Nash equilibrium from ``x0 (n,)``; settings as :class:`BVPSettings` fields."""
     settings = dataclasses.replace(settings or BVPSettings(), **overrides)
     start = time.perf_counter()
     system = PontryaginSystem(game, x0, settings.derivatives)
     jacobian = system.fun_jac if settings.jacobian == "autodiff" else system.fun_jac_differences
+    settings = resolved(game, settings)
     controls = guess_controls(game, settings.guess_levels)
-    rolled = rollouts(game, system.x0, controls, settings.initial_nodes or DEFAULT_INITIAL_NODES.get(game.name, 16))
+    rolled = rollouts(game, system.x0, controls, settings.initial_nodes)
     order = np.argsort(rolled["total"], kind="stable")
-    cap = min(settings.coarse_max_nodes or DEFAULT_COARSE_MAX_NODES.get(game.name, settings.max_nodes),
-              settings.max_nodes)
+    cap = settings.coarse_max_nodes
     collides = rolled["collides"]
-    skip = settings.search == "classes" and (
-        game.name not in COLLIDING_SEARCHED_GAMES if settings.skip_colliding is None else settings.skip_colliding)
+    skip = settings.search == "classes" and settings.skip_colliding
     if settings.search == "classes":
         keys = list(range(len(controls))) if game.name in EVERY_GUESS_GAMES else interaction_classes(
             game, rolled, game.name not in PATTERN_CLASS_GAMES)
@@ -353,7 +365,7 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
         for index in order:  # classes by their first rollout, members in order
             members.setdefault(keys[index], []).append(int(index))
         groups = list(members.values())
-        tries = settings.class_tries or DEFAULT_CLASS_TRIES.get(game.name, 5)
+        tries = settings.class_tries
     else:
         groups, tries = [[int(i)] for i in order], 1
     stages = [(groups, tries, cap), (None, 1, cap)]  # None: every guess the first stage did not try

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from hjgames_env.games import control_dim, game_from_parameters, game_parameters, sample_states, state_dim
-from training.bvp import BVPSettings, solve_equilibrium
+from training.bvp import BVPSettings, resolved, solve_equilibrium
 from training.worker_environment import SINGLE_THREAD, single_threaded_children
 
 ARRAYS = ("t", "x", "value", "costate", "control", "collision", "converged", "x0")
@@ -105,7 +105,7 @@ def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: B
              shard_size: int = 25, workers: int | None = None, backend: str = "process", metadata: dict | None = None,
              progress: bool = True) -> Path:
     """Solve ``states (N, n)`` into ``directory`` (resuming: existing shards are kept); returns the directory."""
-    settings = settings or BVPSettings()
+    settings = resolved(game, settings or BVPSettings())  # per-game defaults recorded as the values used
     states = np.asarray(states, dtype=np.float64)
     if states.ndim != 2 or states.shape[1] != state_dim(game):
         raise ValueError(f"states must have shape (N, {state_dim(game)}), got {states.shape}")
