@@ -84,3 +84,19 @@ def test_near_tie_states_have_the_arrival_gap_by_hand():
     assert states.shape == (50, 4) and np.all(near_ties["arrival_gap"](game, states) < 0.02)
     box = game.domains["gt"]
     assert np.all(states >= np.asarray(box.low)) and np.all(states <= np.asarray(box.high))
+
+
+def test_passing_order_counts_who_leaves_the_box_first_and_reversals_by_hand():
+    """Two constant-speed trajectories: in the first player 1 arrives and leaves first; in the second player 2
+    arrives first (closer) but leaves last (it stops short of the box's exit): a reversal of the arrival order."""
+    mechanism = runpy.run_path(str(ROOT / "results" / "intersection" / "belief_mechanism.py"))
+    from hjgames_env.games import make_game
+
+    game = make_game("intersection", types=("a", "na"))
+    times = np.linspace(0.0, 3.0, 31)[None, :, None]
+    first = np.concatenate([20.0 + 20.0 * times, np.full_like(times, 20.0), 15.0 + 18.0 * times,
+                            np.full_like(times, 18.0)], -1)
+    held = np.minimum(25.0 + 18.0 * times, 37.0)  # player 2 nearer, never leaves the box; player 1 passes it
+    second = np.concatenate([15.0 + 25.0 * times, np.full_like(times, 25.0), held, np.full_like(times, 18.0)], -1)
+    share_second_first, share_reversed = mechanism["passing_order"](game, np.concatenate([first, second]))
+    assert share_second_first == 0.0 and share_reversed == 0.5
