@@ -112,12 +112,14 @@ class BVPSettings:
             raise ValueError(f"search must be 'classes' or 'all', got {self.search!r}")
         if self.jacobian not in ("differences", "autodiff"):
             raise ValueError(f"jacobian must be 'differences' or 'autodiff', got {self.jacobian!r}")
-        if min(1 if self.class_tries is None else self.class_tries, self.class_solutions, self.colliding_class_solutions) < 1:
+        tries = 1 if self.class_tries is None else self.class_tries
+        if min(tries, self.class_solutions, self.colliding_class_solutions) < 1:
             raise ValueError(f"class_tries, class_solutions and colliding_class_solutions must be >= 1, got "
                              f"{self.class_tries}, {self.class_solutions}, {self.colliding_class_solutions}")
         if not (self.tolerance > 0 and self.coarse_tolerance >= self.tolerance):
             raise ValueError("need 0 < tolerance <= coarse_tolerance")
-        if self.time_step <= 0 or self.collision_step <= 0 or (3 if self.initial_nodes is None else self.initial_nodes) < 3:
+        nodes = 3 if self.initial_nodes is None else self.initial_nodes
+        if self.time_step <= 0 or self.collision_step <= 0 or nodes < 3:
             raise ValueError("time_step and collision_step must be positive, initial_nodes >= 3")
 
 
