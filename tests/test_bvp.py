@@ -264,6 +264,8 @@ def test_bad_settings_raise():
         BVPSettings(class_solutions=0)
     with pytest.raises(ValueError, match="colliding_class_solutions"):
         BVPSettings(colliding_class_solutions=0)
+    with pytest.raises(ValueError, match="initial_nodes"):
+        BVPSettings(initial_nodes=0)
     with pytest.raises(ValueError):
         solve_equilibrium(make_game("intersection"), [1.0, 2.0])
 
