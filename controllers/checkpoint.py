@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from hjgames_env.games import Game, game_from_parameters, game_parameters
+from hjgames_env.games import Game, canonical_parameters, game_from_parameters, game_parameters
 
 from .network import ValueNetwork
 
@@ -105,6 +105,10 @@ def load(path: str | os.PathLike, game: Game | None = None) -> Checkpoint:
     """Rebuild the network of a checkpoint; if ``game`` is given it must equal the checkpoint's game exactly."""
     payload = read(path)
     stored = payload["game"]
+    try:  # parameters added since a checkpoint was written take their defaults
+        stored = canonical_parameters(stored)
+    except (TypeError, ValueError, KeyError) as error:
+        raise ValueError(f"checkpoint {path} has an unusable game: {error}") from None
     if game is not None and game_parameters(game) != stored:
         wanted = game_parameters(game)
         differences = sorted(key for key in set(stored) | set(wanted) if stored.get(key) != wanted.get(key))

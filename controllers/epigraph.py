@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from hjgames_env.games import Game, game_from_parameters, game_parameters
+from hjgames_env.games import Game, canonical_parameters, game_from_parameters, game_parameters
 
 from .checkpoint import plain, write_atomically
 from .network import ValueNetwork
@@ -101,7 +101,7 @@ def load(path: str | os.PathLike, game: Game | None = None) -> EpigraphValue:
     payload = torch.load(path, map_location="cpu", weights_only=True)
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ValueError(f"{path} is not an epigraphical checkpoint (want format {FORMAT!r})")
-    if game is not None and game_parameters(game) != payload["game"]:
+    if game is not None and game_parameters(game) != canonical_parameters(payload["game"]):
         raise ValueError(f"checkpoint {path} is for another game: {payload['game']} vs {game_parameters(game)}")
     stored_game = game_from_parameters(payload["game"])
     networks = []

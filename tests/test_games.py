@@ -174,3 +174,35 @@ def test_bad_parameters_raise():
 def test_clip_control(game):
     u = np.full((3, 2, control_dim(game)), 1e6)
     np.testing.assert_array_equal(clip_control(game, u), np.broadcast_to(game.control_high, u.shape))
+
+
+def test_shared_penalty_boxes_are_the_authors_single_term_for_both_players():
+    """penalty_boxes="shared": l_i = u_i^2 + b sigma(d_1, theta_1) sigma(d_2, theta_2) for both players (authors'
+    code); "paper" (default): b sigma(d_i, theta_i) sigma(d_j, 1). Checked against the logistic formula by hand."""
+    from scipy.special import expit
+
+    paper, shared = (Intersection(types=("a", "na"), penalty_boxes=form) for form in ("paper", "shared"))
+    rng = np.random.default_rng(0)
+    x = np.stack([rng.uniform(30, 40, 50), rng.uniform(15, 25, 50), rng.uniform(30, 40, 50), rng.uniform(15, 25, 50)], 1)
+    R, W, L, b, gamma = 70.0, 1.5, 3.0, 1e4, 5.0
+
+    def sigma(d, theta):
+        return expit(gamma * (d - R / 2 + theta * W / 2)) * expit(-gamma * (d - (R + W) / 2 - L))
+
+    both = b * sigma(x[:, 0], 1.0) * sigma(x[:, 2], 5.0)
+    np.testing.assert_allclose(shared.penalty(x), np.stack([both, both], 1), rtol=1e-10, atol=1e-8)
+    np.testing.assert_allclose(paper.penalty(x), np.stack([b * sigma(x[:, 0], 1.0) * sigma(x[:, 2], 1.0),
+                                                           b * sigma(x[:, 2], 5.0) * sigma(x[:, 0], 1.0)], 1),
+                               rtol=1e-10, atol=1e-8)
+    assert np.all(shared.constraint(x)[:, 0] == shared.constraint(x)[:, 1])
+    assert shared.swapped().penalty_boxes == "shared"
+    with pytest.raises(ValueError, match="penalty_boxes"):
+        Intersection(penalty_boxes="other")
+
+
+def test_stored_game_descriptions_without_new_parameters_take_their_defaults():
+    from hjgames_env.games import canonical_parameters, game_parameters
+
+    description = game_parameters(Intersection(types=("a", "na")))
+    del description["penalty_boxes"]  # as written before the parameter existed
+    assert canonical_parameters(description) == game_parameters(Intersection(types=("a", "na")))

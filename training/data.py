@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hjgames_env.games import control_dim, game_from_parameters, game_parameters, sample_states, state_dim
+from hjgames_env.games import (canonical_parameters, control_dim, game_from_parameters, game_parameters, sample_states,
+                               state_dim)
 from training.bvp import BVPSettings, resolved, solve_equilibrium
 from training.worker_environment import SINGLE_THREAD, single_threaded_children
 
@@ -160,6 +161,7 @@ def _check_or_write_manifest(directory: Path, manifest: dict, states: np.ndarray
     if path.exists():
         old = json.loads(path.read_text())["metadata"]
         same = {k: old.get(k) for k in ("game", "settings", "count", "shard_size")}
+        same["game"] = canonical_parameters(same["game"]) if same["game"] else None
         if same != json.loads(json.dumps({k: manifest[k] for k in same})):
             raise ValueError(f"{directory} holds a different dataset (game/settings/count/shard size); "
                              "use a new --out directory")

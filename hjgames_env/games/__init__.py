@@ -61,6 +61,11 @@ def game_from_parameters(description: dict) -> Game:
     return make_game(name, **{key: _tuples(value) for key, value in description.items()})
 
 
+def canonical_parameters(description: dict) -> dict:
+    """A stored game description with the parameters added since it was written at their defaults."""
+    return game_parameters(game_from_parameters(description))
+
+
 def _plain(value):
     return [_plain(item) for item in value] if isinstance(value, (tuple, list)) else value
 
@@ -71,7 +76,7 @@ def _tuples(value):
 
 __all__ = [
     "GAMES", "TYPE_FACTORS", "Box", "Game", "Intersection", "LaneChange", "NarrowRoad", "Step", "TwoDrones",
-    "both", "clip_control", "collided", "control_dim", "game_from_parameters", "game_parameters", "hamiltonian",
-    "make_game", "namespace", "running_cost", "sample_states", "sigmoid", "split_players", "state_dim", "step",
-    "swap_players",
+    "both", "canonical_parameters", "clip_control", "collided", "control_dim", "game_from_parameters",
+    "game_parameters", "hamiltonian", "make_game", "namespace", "running_cost", "sample_states", "sigmoid",
+    "split_players", "state_dim", "step", "swap_players",
 ]

@@ -26,8 +26,9 @@ def _check_types(types: tuple[str, str]) -> tuple[str, str]:
 class Intersection:
     """Uncontrolled intersection: d_i' = v_i, v_i' = u_i, u_i in [-5, 10] m/s^2.
 
-    Running cost l_i = u_i^2 + b sigma(d_i, theta_i) sigma(d_j, 1); terminal cost
-    g_i = -mu d_i(T) + (v_i(T) - v_target)^2; sigma(d, theta) = S(gamma (d - R/2 + theta W/2)) *
+    Running cost l_i = u_i^2 + b sigma(d_i, theta_i) sigma(d_j, 1) (``penalty_boxes="paper"``, the paper's text) or
+    u_i^2 + b sigma(d_1, theta_1) sigma(d_2, theta_2) for both players (``"shared"``, the authors' code); terminal
+    cost g_i = -mu d_i(T) + (v_i(T) - v_target)^2; sigma(d, theta) = S(gamma (d - R/2 + theta W/2)) *
     S(-gamma (d - (R + W)/2 - L)), S the logistic function.
     """
 
@@ -42,6 +43,7 @@ class Intersection:
     horizon: float = 3.0
     control_low: tuple[float, ...] = (-5.0,)
     control_high: tuple[float, ...] = (10.0,)
+    penalty_boxes: str = "paper"  # "paper": own box grows with own type, the other's is aggressive; "shared"
 
     name: ClassVar[str] = "intersection"
     player_state_names: ClassVar[tuple[str, ...]] = ("d", "v")
@@ -49,6 +51,16 @@ class Intersection:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "types", _check_types(self.types))
+        if self.penalty_boxes not in ("paper", "shared"):
+            raise ValueError(f"penalty_boxes must be 'paper' or 'shared', got {self.penalty_boxes!r}")
+
+    @property
+    def penalty_factors(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Box factors of each player's penalty: ((theta of d_1, theta of d_2) for player 1, the same for player 2)."""
+        theta1, theta2 = self.type_factors
+        if self.penalty_boxes == "shared":
+            return (theta1, theta2), (theta1, theta2)
+        return (theta1, 1.0), (1.0, theta2)
 
     @property
     def type_factors(self) -> tuple[float, float]:
@@ -82,15 +94,15 @@ class Intersection:
 
     @functools.cached_property
     def _penalty_edges(self) -> tuple[np.ndarray, float]:
-        """(gamma/2) x the lower box edges of the penalty's four soft boxes (d1, theta1), (d2, 1), (d2, theta2),
-        (d1, 1), and (gamma/2) x their common upper edge."""
-        theta1, theta2 = self.type_factors
+        """(gamma/2) x the lower box edges of the penalty's four soft boxes, (d1, d2) for player 1 then (d2, d1) for
+        player 2 with :attr:`penalty_factors`, and (gamma/2) x their common upper edge."""
+        (first_d1, first_d2), (second_d1, second_d2) = self.penalty_factors
         half_slope = 0.5 * self.penalty_slope
-        lower = np.array([self.box_edges(theta)[0] for theta in (theta1, 1.0, theta2, 1.0)])
+        lower = np.array([self.box_edges(theta)[0] for theta in (first_d1, first_d2, second_d2, second_d1)])
         return half_slope * lower, half_slope * self.box_edges(1.0)[1]
 
     def penalty(self, x: Array) -> Array:
-        # b sigma(d1, theta1) sigma(d2, 1) for player 1 (d1 <-> d2, theta2 for player 2), all four soft boxes in one
+        # b sigma(d1, .) sigma(d2, .) for each player with its penalty_factors, all four soft boxes in one
         # pass. sigma(d) = S(gamma (d - lower)) S(gamma (upper - d)) with S(z) = (1 + tanh(z / 2)) / 2, so the
         # product of two boxes is b / 16 times four (1 + tanh) factors.
         xp = namespace(x)
@@ -117,13 +129,9 @@ class Intersection:
     def constraint(self, x: Array) -> Array:
         xp = namespace(x)
         first, second = x[..., 0], x[..., 2]
-        theta1, theta2 = self.type_factors
+        factors = self.penalty_factors
         return xp.stack(
-            [
-                xp.minimum(self._inside(first, theta1), self._inside(second, 1.0)),
-                xp.minimum(self._inside(second, theta2), self._inside(first, 1.0)),
-            ],
-            axis=-1,
+            [xp.minimum(self._inside(first, d1), self._inside(second, d2)) for d1, d2 in factors], axis=-1
         )
 
     def optimal_control(self, x: Array, costate: Array) -> Array:
