@@ -2,12 +2,15 @@
 
     python results/intersection/belief_mechanism.py passing TEST_SET [TEST_SET ...]
     python results/intersection/belief_mechanism.py beliefs TEST_SET --true na,na --prior a [--method hl] [--non-empathetic]
+    python results/intersection/belief_mechanism.py solve --types a,na --count 100 --seed 21 --penalty-boxes shared
 
 ``passing``: for each BVP test set, the share of equilibria in which player 2 leaves the aggressive box first, and
 the share in which the order of passage reverses the constant-speed arrival order (one player overtakes the other's
 turn). ``beliefs``: rolls the belief agents (shipped checkpoints, the paper's settings: dt 0.05 s, priors 0.8 / 0.2)
 from the test states and prints, for the colliding and the other counted states, the arrival gap at x0 and the step
-at which both players first act on the true type pair.
+at which both players first act on the true type pair. ``solve``: the passing order of fresh BVP equilibria from
+``count`` seeded X_GT states, for either penalty form of the game (``--penalty-boxes paper`` or ``shared``, the
+authors' single term).
 """
 
 from __future__ import annotations
@@ -63,16 +66,36 @@ def beliefs(test_set: str, true_types: tuple[str, str], prior: str, method: str,
               f"never: {(switch[rows] < 0).sum()}")
 
 
+def solve(types: tuple[str, str], count: int, seed: int, penalty_boxes: str) -> None:
+    from hjgames_env.games import Intersection, sample_states
+    from training.bvp import solve_equilibrium
+
+    game = Intersection(types=types, penalty_boxes=penalty_boxes)
+    states = sample_states(game, "gt", count, np.random.default_rng(seed))
+    equilibria = [solve_equilibrium(game, x0) for x0 in states]
+    first, reversed_share = passing_order(game, np.array([e.trajectory(0.01)["x"] for e in equilibria]))
+    costs = np.array([e.value0 for e in equilibria])
+    print(f"{types} {penalty_boxes} penalty, {count} X_GT states (seed {seed}): player 2 passes first in "
+          f"{100 * first:.1f} %, arrival order reversed in {100 * reversed_share:.1f} %, colliding equilibria "
+          f"{sum(e.collision for e in equilibria)}, mean costs {np.round(costs.mean(0), 1).tolist()}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("mode", choices=("passing", "beliefs"))
-    parser.add_argument("test_sets", nargs="+")
+    parser.add_argument("mode", choices=("passing", "beliefs", "solve"))
+    parser.add_argument("test_sets", nargs="*")
     parser.add_argument("--true", default="na,na")
     parser.add_argument("--prior", default="a", choices=("a", "na"))
     parser.add_argument("--method", default="hl")
     parser.add_argument("--non-empathetic", action="store_true")
+    parser.add_argument("--types", default="a,na")
+    parser.add_argument("--count", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=21)
+    parser.add_argument("--penalty-boxes", default="paper", choices=("paper", "shared"))
     args = parser.parse_args()
-    if args.mode == "passing":
+    if args.mode == "solve":
+        solve(tuple(args.types.split(",")), args.count, args.seed, args.penalty_boxes)
+    elif args.mode == "passing":
         for path in args.test_sets:
             dataset = load(path)
             game = game_from_parameters(dataset["metadata"]["game"])
