@@ -4,7 +4,8 @@
 
 Batch-1 decisions (both players' controls per decision) and the evaluation run on one thread
 (torch.set_num_threads(1)); batched controls are timed on one thread and on all cores (FastValueFunction's
-default: chunks of 4,096 states shared by a thread pool, controls computed in the chunks), the last line giving the all-cores figure. Last line:
+default: chunks of 4,096 states shared by a thread pool, controls computed in the chunks), the last line giving
+the all-cores figure. Last line:
 ``decisions_per_s_batch1=... states_per_s_batched=... eval_600_rollouts_s=...``. On a shared machine the
 figures are lower bounds.
 """

@@ -196,9 +196,14 @@ class Equilibrium:
         return {"t": times, **self.sample(times)}
 
 
+def default_guess_levels(game) -> tuple[int, ...]:
+    """Guess levels per control dimension: :data:`DEFAULT_GUESS_LEVELS` for the game, else 3 each."""
+    return DEFAULT_GUESS_LEVELS.get(game.name) or (3,) * control_dim(game)
+
+
 def guess_controls(game, levels: tuple[int, ...] | None = None) -> np.ndarray:
     """Constant-control guesses: every pair of per-player grid controls, ``(G, 2, m)``."""
-    levels = levels or DEFAULT_GUESS_LEVELS.get(game.name) or (3,) * control_dim(game)
+    levels = levels or default_guess_levels(game)
     if len(levels) != control_dim(game) or min(levels) < 1:
         raise ValueError(f"guess_levels needs {control_dim(game)} positive counts, got {levels}")
     axes = [
@@ -336,7 +341,7 @@ def resolved(game, settings: BVPSettings) -> BVPSettings:
     """``settings`` with every per-game default (the None fields) filled in for ``game`` (as recorded in datasets)."""
     return dataclasses.replace(
         settings,
-        guess_levels=tuple(settings.guess_levels or DEFAULT_GUESS_LEVELS.get(game.name) or (3,) * control_dim(game)),
+        guess_levels=tuple(settings.guess_levels or default_guess_levels(game)),
         coarse_max_nodes=min(settings.coarse_max_nodes or DEFAULT_COARSE_MAX_NODES.get(game.name, settings.max_nodes),
                              settings.max_nodes),
         class_tries=settings.class_tries or DEFAULT_CLASS_TRIES.get(game.name, 5),

@@ -22,7 +22,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from near_ties import arrival_gap, exit_order  # noqa: E402
+from near_ties import arrival_gap, arrival_times, exit_order  # noqa: E402
 
 from hjgames_env.games import game_from_parameters  # noqa: E402
 from training.data import load  # noqa: E402
@@ -33,8 +33,8 @@ GAP = 0.05  # s: the near-tie band of near_ties.py
 def passing_order(game, x: np.ndarray) -> tuple[float, float]:
     """(share of trajectories ``x (B, K, 4)`` where player 2 leaves the box first, share reversing the arrival order)."""
     second_first = exit_order(game, x)
-    entry = game.box_edges(1.0)[0]
-    arrives_second_first = ((entry - x[:, 0, 2]) / x[:, 0, 3] < (entry - x[:, 0, 0]) / x[:, 0, 1]).astype(int)
+    times = arrival_times(game, x[:, 0])
+    arrives_second_first = (times[:, 1] < times[:, 0]).astype(int)
     return float(second_first.mean()), float((second_first != arrives_second_first).mean())
 
 

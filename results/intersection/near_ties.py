@@ -32,10 +32,15 @@ def exit_order(game, x: np.ndarray) -> np.ndarray:
     return (first[:, 1] < first[:, 0]).astype(int)
 
 
+def arrival_times(game, x0: np.ndarray) -> np.ndarray:
+    """Constant-speed times t_i = (box entry - d_i) / v_i to the aggressive box: ``(B, 4) -> (B, 2)``."""
+    return (game.box_edges(1.0)[0] - x0[:, [0, 2]]) / x0[:, [1, 3]]
+
+
 def arrival_gap(game, x0: np.ndarray) -> np.ndarray:
     """|t_1 - t_2| of the constant-speed times to the aggressive box entry: ``(B, 4) -> (B,)``."""
-    entry = game.box_edges(1.0)[0]
-    return np.abs((entry - x0[:, 0]) / x0[:, 1] - (entry - x0[:, 2]) / x0[:, 3])
+    times = arrival_times(game, x0)
+    return np.abs(times[:, 0] - times[:, 1])
 
 
 def near_tie_states(game, count: int, gap: float, seed: int) -> np.ndarray:
