@@ -4,8 +4,9 @@
 
 Batch-1 decisions (both players' controls per decision) and the evaluation run on one thread
 (torch.set_num_threads(1)); batched controls are timed on one thread and on all cores (FastValueFunction's
-default: chunks of 4,096 states shared by a thread pool, controls computed in the chunks), the last line giving
-the all-cores figure. Last line:
+default: the compiled kernel of controllers.native where it builds, chunks of 4,096 states shared by a thread
+pool, controls computed in the chunks) and, in the same run, on the torch path (native=False); the last line
+gives the default's all-cores figure. Last line:
 ``decisions_per_s_batch1=... states_per_s_batched=... eval_600_rollouts_s=...``. On a shared machine the
 figures are lower bounds.
 """
@@ -71,6 +72,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--decisions", type=int, default=20000)
     parser.add_argument("--batch", type=int, default=200000)
+    parser.add_argument("--repeats", type=int, default=5, help="timed repeats of each batched call (median)")
     args = parser.parse_args()
     torch.manual_seed(args.seed)
     game = make_game("intersection")
@@ -96,13 +98,17 @@ def main() -> None:
 
     batch_states = sample_states(game, "hj", args.batch, rng)
     batch_taus = rng.uniform(0.0, game.horizon, args.batch)
-    batched = timed(lambda: policy.controls(batch_taus, batch_states))
+    kernel = "compiled kernel" if policy.value_function.kernel is not None else "torch path (no compiled kernel)"
+    batched = timed(lambda: policy.controls(batch_taus, batch_states), args.repeats)
     one_thread = ValuePolicy(FastValueFunction(network, threads=1))
-    batched_one = timed(lambda: one_thread.controls(batch_taus, batch_states))
+    batched_one = timed(lambda: one_thread.controls(batch_taus, batch_states), args.repeats)
+    torch_path = ValuePolicy(FastValueFunction(network, native=False))
+    batched_torch = timed(lambda: torch_path.controls(batch_taus, batch_states), args.repeats)
     batched_autograd = timed(lambda: autograd.controls(batch_taus[:20000], batch_states[:20000]), 1)
-    print(f"batched (B={args.batch}): fast {args.batch / batched:,.0f} states/s on "
-          f"{policy.value_function.threads} threads, {args.batch / batched_one:,.0f} on 1; "
-          f"autograd (1 thread) {20000 / batched_autograd:,.0f} states/s")
+    threads = policy.value_function.threads
+    print(f"batched (B={args.batch}), {kernel}: {args.batch / batched:,.0f} states/s on {threads} threads, "
+          f"{args.batch / batched_one:,.0f} on 1; torch path {args.batch / batched_torch:,.0f} on {threads} threads "
+          f"(kernel / torch = {batched_torch / batched:.2f}x); autograd (1 thread) {20000 / batched_autograd:,.0f}")
 
     x0 = sample_states(game, "gt", 600, rng)
     settings = EvaluationSettings()

@@ -25,6 +25,7 @@ from scipy.special import erf
 from hjgames_env.games import namespace, state_dim
 from hjgames_env.games.core import Array
 
+from . import native as native_kernel
 from .network import ValueNetwork
 
 
@@ -69,15 +70,17 @@ class FastValueFunction:
     """Value and costate of a :class:`ValueNetwork` without autograd (value-function interface of ValuePolicy).
 
     Batch-1 calls (:meth:`costate_single`, :meth:`controls_single`) run in numpy float64; batched calls
-    (:meth:`value_and_costate`) run the same formulas in torch (vectorised activations, BLAS, any device) in
-    ``dtype`` (the network's dtype by default; float32 is about 3x faster than float64 on a CPU). On a CPU a
-    batch is cut into chunks of 4,096 rows (cache-sized) that ``threads`` Python threads share, each running
-    torch single-threaded (default: all cores; torch's own OpenMP threads gain little on chunks this small
-    and, spinning, slow down many-fold on a shared CPU). Results do not depend on ``threads``.
+    (:meth:`value_and_costate`) run the same formulas in ``dtype`` (the network's dtype by default; float32 is
+    about 3x faster than float64 on a CPU): for tanh networks in float32 on a CPU by the compiled kernel of
+    :mod:`controllers.native` (fused, cache-blocked; ``native=None`` uses it where it builds, True requires it,
+    False never), else in torch (vectorised activations, BLAS, any device). On a CPU a batch is cut into chunks
+    of 4,096 rows (8,192 for the kernel) that ``threads`` Python threads share, torch running single-threaded in each (default: all
+    cores; torch's own OpenMP threads gain little on chunks this small and, spinning, slow down many-fold on a
+    shared CPU). Results do not depend on ``threads``.
     """
 
     def __init__(self, network: ValueNetwork, dtype: torch.dtype | None = None, device: str = "cpu",
-                 threads: int | None = None) -> None:
+                 threads: int | None = None, native: bool | None = None) -> None:
         game = network.game
         self.game = game
         self.activation = network.architecture["activation"]
@@ -117,9 +120,32 @@ class FastValueFunction:
             raise ValueError(f"threads must be >= 1, got {threads}")
         self._pool: ThreadPoolExecutor | None = None
         self._prepare_single()
-        self.chunk = 4096  # rows per pass: keeps the (chunk R, H) activations in cache on a CPU
+        self.kernel = self._native_kernel(native, parts)
+        # states per chunk: the torch path keeps the (chunk R, H) activations in cache; the kernel blocks by 32
+        # states itself, and larger chunks spread the per-chunk Python work thinner
+        self.chunk = 4096 if self.kernel is None else 8192
         low, high = np.asarray(game.domains["hj"].low), np.asarray(game.domains["hj"].high)
         self.difference_steps = 1e-3 * np.where(high > low, high - low, 1.0)
+
+    def _native_kernel(self, native: bool | None, parts: tuple) -> native_kernel.TanhKernel | None:
+        """The compiled kernel over the folded weights (each layer's tanh scale s and the output's value_scale
+        multiplied in), or None."""
+        applicable = self.activation == "tanh" and self.device.type == "cpu" and self.dtype == torch.float32
+        if native is False or (native is None and not applicable):
+            return None
+        if not applicable:
+            raise ValueError("native=True needs a tanh network evaluated in float32 on the CPU; got "
+                             f"{self.activation}, {self.dtype}, {self.device}")
+        library = native_kernel.kernel()
+        if library is None:
+            if native:
+                raise RuntimeError("native=True but the compiled value kernel is unavailable (see the warning)")
+            return None
+        first, first_bias, hidden, (output, output_bias) = parts
+        scales = self.scales
+        hidden = [(scale * weight, scale * bias) for (weight, bias), scale in zip(hidden, scales[1:])]
+        return native_kernel.TanhKernel(library, scales[0] * first, scales[0] * first_bias, hidden,
+                                        self.value_scale * output, self.value_scale * output_bias)
 
     def __getstate__(self) -> dict:
         """Picklable (e.g. for vector-env or Ray workers): the thread pool is rebuilt on first use."""
@@ -167,8 +193,10 @@ class FastValueFunction:
         else:
             values = output.reshape(batch, rows)
             seed = self._pull(weights.output[0].expand(batch, rows, -1), kept[-1], batch)  # (B, R, H)
-        for (weight, _, _), saved in zip(reversed(weights.hidden), reversed(kept[:-1])):
-            seed = self._pull((seed.reshape(-1, width) @ weight).reshape(batch, -1, width), saved, batch)
+        for (weight, _, _), saved in zip(reversed(weights.hidden), reversed(kept[:-1])):  # W_l: (H_l, H_{l-1})
+            seed = self._pull((seed.reshape(-1, weight.shape[0]) @ weight).reshape(batch, -1, weight.shape[1]),
+                              saved, batch)
+            width = weight.shape[1]
         if self.structure == "joint":
             gradient = (seed.reshape(-1, width) @ weights.first[0]).reshape(batch, 2, -1)
         else:
@@ -227,6 +255,23 @@ class FastValueFunction:
             costate = self.terminal_gradient(exact).to(self.dtype) + weight[..., None] * costate
         return values, costate
 
+    def _native_chunk(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One chunk through the compiled kernel: float64 (C,), (C, n) -> float64 (V (C, 2), p (C, 2, n)); the
+        network in float32 (value_scale folded in), the terminal form's g and grad g in float64."""
+        inputs = np.empty((state.shape[0], 1 + self.state_dim), np.float32)
+        inputs[:, 0], inputs[:, 1:] = time_to_go, state
+        values, gradient = self.kernel(inputs)
+        values, costate = values.astype(np.float64), gradient[..., 1:].astype(np.float64)
+        if self.terminal_form:
+            weight = time_to_go / self.horizon
+            values = self.game.terminal_cost(state) + weight[:, None] * values
+            costate = self.terminal_gradient(state) + weight[:, None, None] * costate
+        return values, costate
+
+    def _native_chunk_controls(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """One chunk: both players' optimal controls (C, 2, m) from the kernel's costates, in numpy float64."""
+        return self.game.optimal_control(state, self._native_chunk(time_to_go, state)[1])
+
     def _chunk_controls(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """One chunk: float64 (C,), (C, n) in -> both players' optimal controls (C, 2, m) in float64 (clipped to
         the float64 control bounds)."""
@@ -235,12 +280,21 @@ class FastValueFunction:
 
     def value_and_costate_torch(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
         """(V (B, 2), p (B, 2, n)) as torch tensors of ``dtype`` on ``device`` (inputs: any float tensors)."""
+        if self.kernel is not None and not (torch.is_tensor(state) and state.device.type != "cpu"):
+            values, costate = self._native_value_and_costate(*self._checked_numpy(torch.as_tensor(time_to_go).numpy(),
+                                                                                  torch.as_tensor(state).numpy()))
+            return torch.from_numpy(values).to(self.dtype), torch.from_numpy(costate).to(self.dtype)
         time_to_go, state = torch.as_tensor(time_to_go).double(), torch.as_tensor(state).double()
         parts = self._single_threaded(self._map_chunks, self._chunk_value_and_costate, time_to_go, state)
         return torch.cat([part[0] for part in parts]), torch.cat([part[1] for part in parts])
 
     def _checked(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         """numpy (B,), (B, n) -> float64 tensors sharing memory where possible; a clear error on bad shapes."""
+        time_to_go, state = self._checked_numpy(time_to_go, state)
+        return torch.from_numpy(time_to_go), torch.from_numpy(state)
+
+    def _checked_numpy(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """numpy (B,), (B, n) -> float64 arrays (copies only where needed); a clear error on bad shapes."""
         time_to_go = np.array(time_to_go, dtype=np.float64).reshape(-1)
         state = np.asarray(state, dtype=np.float64)
         if state.ndim != 2 or state.shape[1] != self.state_dim or time_to_go.shape[0] != state.shape[0]:
@@ -248,16 +302,25 @@ class FastValueFunction:
                              f"{time_to_go.shape} and {state.shape}")
         if not state.flags.writeable:
             state = state.copy()
-        return torch.from_numpy(time_to_go), torch.from_numpy(state)
+        return time_to_go, state
+
+    def _native_value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel's (V (B, 2), p (B, 2, n)) in float64, chunks shared by the thread pool."""
+        parts = self._map_chunks(self._native_chunk, time_to_go, state)
+        return np.concatenate([part[0] for part in parts]), np.concatenate([part[1] for part in parts])
 
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(V (B, 2), p (B, 2, n)) in cost units, numpy float64 in and out."""
+        if self.kernel is not None:
+            return self._native_value_and_costate(*self._checked_numpy(time_to_go, state))
         values, costate = self.value_and_costate_torch(*self._checked(time_to_go, state))
         return values.cpu().double().numpy(), costate.cpu().double().numpy()
 
     def controls(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Both players' optimal controls ``(B,), (B, n) -> (B, 2, m)`` (numpy float64), chunk by chunk: only the
         controls leave the thread pool (game.optimal_control of the float64 costates, as ValuePolicy.controls)."""
+        if self.kernel is not None:
+            return np.concatenate(self._map_chunks(self._native_chunk_controls, *self._checked_numpy(time_to_go, state)))
         parts = self._single_threaded(self._map_chunks, self._chunk_controls, *self._checked(time_to_go, state))
         return torch.cat(parts).cpu().double().numpy()
 

@@ -1,0 +1,139 @@
+"""The compiled value kernel (controllers.native): equal to the torch path on every structure, width, depth and
+game; its tanh; NaN propagation; fallbacks and clear errors when it cannot be used."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from controllers import FastValueFunction, ValueNetwork, native
+from hjgames_env.games import make_game, sample_states
+
+pytestmark = pytest.mark.skipif(native.kernel() is None, reason="no C compiler: the kernel cannot be built")
+
+GAMES = [("intersection", {}), ("intersection", {"types": ("a", "na")}), ("lane_change", {}), ("two_drones", {})]
+
+
+def inputs(game, count, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(0.0, game.horizon, count), sample_states(game, "hj", count, rng, "uniform")
+
+
+def structures(game):
+    return ["shared", "player_input", "joint"] if game.symmetric else ["player_input", "joint"]
+
+
+def test_tanh_matches_numpy_and_keeps_nan():
+    """The kernel's float32 tanh (vector and scalar code) is within 1e-6 of float64 tanh, odd, and NaN-preserving."""
+    x = np.concatenate([np.linspace(-12.0, 12.0, 40_001), [0.0, 1e-30, -1e-8, 7.9, 8.0, 1e4, -1e4, np.inf, -np.inf]])
+    y = native.tanh(x.astype(np.float32)).astype(np.float64)
+    np.testing.assert_allclose(y, np.tanh(x), rtol=0, atol=1e-6)
+    assert np.all(np.abs(y) <= 1.0)
+    np.testing.assert_array_equal(native.tanh(-x.astype(np.float32)), -native.tanh(x.astype(np.float32)))
+    for count in (16, 17):  # NaN in the vector part and in the scalar tail
+        values = np.zeros(count, np.float32)
+        values[0] = values[-1] = np.nan
+        result = native.tanh(values)
+        assert np.isnan(result[0]) and np.isnan(result[-1]) and not np.isnan(result[1:-1]).any()
+
+
+@pytest.mark.parametrize("name,parameters", GAMES)
+def test_kernel_equals_torch_path(name, parameters):
+    """Values and costates from the kernel equal the float32 torch path and float64 autograd, for every structure,
+    with and without the terminal form, on odd widths (padded in the kernel) and a tanh input frequency."""
+    torch.manual_seed(3)
+    game = make_game(name, **parameters)
+    time_to_go, state = inputs(game, 1003)
+    for structure in structures(game):
+        for hidden, terminal_form in (((64, 64, 64), False), ((20, 37), True), ((48,), False)):
+            network = ValueNetwork(game, hidden=hidden, structure=structure, terminal_form=terminal_form,
+                                   value_scale=7.0, input_frequency=2.0 if len(hidden) == 2 else 1.0)
+            compiled = FastValueFunction(network, native=True)
+            plain = FastValueFunction(network, native=False)
+            assert compiled.kernel is not None and plain.kernel is None
+            compiled.chunk = plain.chunk = 250  # several chunks, the last one partial
+            values, costate = compiled.value_and_costate(time_to_go, state)
+            plain_values, plain_costate = plain.value_and_costate(time_to_go, state)
+            scale = np.abs(plain_costate).max()
+            np.testing.assert_allclose(values, plain_values, rtol=1e-5, atol=1e-4)
+            np.testing.assert_allclose(costate, plain_costate, rtol=0, atol=2e-5 * scale)
+            exact_values, exact_costate = network.double().value_and_costate(torch.as_tensor(time_to_go),
+                                                                           torch.as_tensor(state))
+            np.testing.assert_allclose(costate, exact_costate.numpy(), rtol=0, atol=5e-5 * scale)
+            np.testing.assert_allclose(values, exact_values.numpy(), rtol=1e-5, atol=1e-4)
+
+
+def test_kernel_with_adaptive_activation_and_every_block_size():
+    """Adaptive tanh slopes are folded into the weights; batch sizes around the 32-state block and 4-row tile."""
+    torch.manual_seed(4)
+    game = make_game("intersection")
+    network = ValueNetwork(game, adaptive=True)
+    with torch.no_grad():
+        for activation in network.mlp.activations:
+            activation.slope.fill_(0.13)
+    compiled, plain = FastValueFunction(network, native=True), FastValueFunction(network, native=False)
+    for count in (1, 3, 4, 5, 31, 32, 33, 65):
+        time_to_go, state = inputs(game, count, seed=count)
+        np.testing.assert_allclose(compiled.value_and_costate(time_to_go, state)[1],
+                                   plain.value_and_costate(time_to_go, state)[1], rtol=1e-4, atol=1e-5)
+
+
+def test_nan_state_gives_nan_not_a_number():
+    """A NaN in one state's input makes that state's values and costates NaN and leaves the others alone."""
+    game = make_game("intersection")
+    fast = FastValueFunction(ValueNetwork(game), native=True)
+    time_to_go, state = inputs(game, 40)
+    state[7, 1] = np.nan
+    values, costate = fast.value_and_costate(time_to_go, state)
+    assert np.isnan(values[7]).all() and np.isnan(costate[7]).all()
+    assert np.isfinite(np.delete(values, 7, axis=0)).all() and np.isfinite(np.delete(costate, 7, axis=0)).all()
+
+
+def test_default_uses_kernel_only_where_it_applies():
+    """native=None: kernel for float32 tanh on the CPU, torch otherwise; native=True on a relu network is an error."""
+    game = make_game("intersection")
+    assert FastValueFunction(ValueNetwork(game)).kernel is not None
+    assert FastValueFunction(ValueNetwork(game), dtype=torch.float64).kernel is None
+    assert FastValueFunction(ValueNetwork(game, activation="relu")).kernel is None
+    with pytest.raises(ValueError, match="tanh network evaluated in float32"):
+        FastValueFunction(ValueNetwork(game, activation="relu"), native=True)
+
+
+def test_pickled_kernel_reloads():
+    """A FastValueFunction with its kernel survives pickling (e.g. to vector-env workers) with equal results."""
+    game = make_game("two_drones")
+    fast = FastValueFunction(ValueNetwork(game), native=True)
+    time_to_go, state = inputs(game, 100)
+    copied = pickle.loads(pickle.dumps(fast))
+    assert copied.kernel is not None
+    np.testing.assert_array_equal(copied.value_and_costate(time_to_go, state)[1],
+                                  fast.value_and_costate(time_to_go, state)[1])
+
+
+def test_disabled_or_failing_build_falls_back_with_a_reason(monkeypatch, tmp_path):
+    """HJGAMES_NATIVE=0 disables the kernel; a compiler that fails gives one warning and the torch path; native=True
+    then raises."""
+    game = make_game("intersection")
+    monkeypatch.setenv("HJGAMES_NATIVE", "0")
+    assert native.kernel() is None and FastValueFunction(ValueNetwork(game)).kernel is None
+    monkeypatch.delenv("HJGAMES_NATIVE")
+    monkeypatch.setattr(native, "_state", {})
+    monkeypatch.setenv("HJGAMES_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    with pytest.warns(RuntimeWarning, match="compiled value kernel unavailable"):
+        assert native.kernel() is None
+    assert FastValueFunction(ValueNetwork(game)).kernel is None
+    with pytest.raises(RuntimeError, match="unavailable"):
+        FastValueFunction(ValueNetwork(game), native=True)
+
+
+def test_build_is_cached_and_atomic(monkeypatch, tmp_path):
+    """A fresh cache directory gets exactly one library (no temporary files left); a second build reuses it."""
+    monkeypatch.setenv("HJGAMES_CACHE_DIR", str(tmp_path))
+    first = native._build()
+    modified = first.stat().st_mtime_ns
+    assert native._build() == first and first.stat().st_mtime_ns == modified
+    assert [path.name for path in tmp_path.iterdir()] == [first.name]
