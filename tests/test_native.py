@@ -137,3 +137,22 @@ def test_build_is_cached_and_atomic(monkeypatch, tmp_path):
     modified = first.stat().st_mtime_ns
     assert native._build() == first and first.stat().st_mtime_ns == modified
     assert [path.name for path in tmp_path.iterdir()] == [first.name]
+
+
+def test_portable_build_without_native_vectors_agrees():
+    """Built for the baseline architecture (no -march=native: split vectors, the scalar tanh), the kernel gives
+    the same numbers as the native build."""
+    game = make_game("lane_change")
+    fast = FastValueFunction(ValueNetwork(game, hidden=(32, 48)), native=True)
+    portable = native._load(native._build(native.PORTABLE_FLAGS))
+    layout = fast.kernel
+    time_to_go, state = inputs(game, 77)
+    batch = np.c_[time_to_go, state].astype(np.float32)
+    layout.library, expected = portable, layout(batch)
+    layout.library = native.kernel()
+    for result, reference in zip(expected, layout(batch)):
+        np.testing.assert_allclose(result, reference, rtol=1e-5, atol=1e-6)
+    values = np.linspace(-9.0, 9.0, 1001, dtype=np.float32)
+    result = np.empty_like(values)
+    portable.hj_tanh(values.size, native._pointer(values), native._pointer(result))
+    np.testing.assert_allclose(result, np.tanh(values.astype(np.float64)), rtol=0, atol=1e-6)

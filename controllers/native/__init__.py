@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 SOURCE = Path(__file__).with_name("value_kernel.c")
+PORTABLE_FLAGS = ("-O2", "-ffp-contract=fast", "-fPIC", "-shared", "-std=c11")  # no -march: the generic code
 FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffp-contract=fast", "-fno-math-errno", "-fPIC", "-shared",
          "-std=c11")
 LANES = 16  # widths are padded to a multiple of this (the kernel's vector length in floats)
@@ -51,12 +52,12 @@ def _compiler() -> str:
     return os.environ.get("CC", "cc")
 
 
-def _build() -> Path:
-    """Compile the kernel (or find it in the cache) and return the library's path; raises with the compiler's
-    message on failure."""
+def _build(flags: tuple[str, ...] = FLAGS) -> Path:
+    """Compile the kernel with ``flags`` (or find it in the cache) and return the library's path; raises with the
+    compiler's message on failure."""
     compiler = _compiler()
     version = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=60, check=True).stdout
-    key = hashlib.sha256("\0".join([SOURCE.read_text(), compiler, version, " ".join(FLAGS), _cpu_signature(),
+    key = hashlib.sha256("\0".join([SOURCE.read_text(), compiler, version, " ".join(flags), _cpu_signature(),
                                     platform.machine()]).encode()).hexdigest()[:16]
     directory = cache_directory()
     library = directory / f"value_kernel-{key}.so"
@@ -66,7 +67,7 @@ def _build() -> Path:
     handle, temporary = tempfile.mkstemp(suffix=".so", dir=directory)
     os.close(handle)
     try:
-        result = subprocess.run([compiler, *FLAGS, str(SOURCE), "-o", temporary], capture_output=True, text=True,
+        result = subprocess.run([compiler, *flags, str(SOURCE), "-o", temporary], capture_output=True, text=True,
                                 timeout=300)
         if result.returncode != 0:
             raise RuntimeError(f"{compiler} failed: {result.stderr.strip()[-2000:]}")
