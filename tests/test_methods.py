@@ -146,3 +146,20 @@ def test_swap_dataset_exchanges_players_and_is_an_involution():
     for name in ("x", "value", "costate", "control", "x0"):
         assert np.array_equal(back[name], data[name]), name
     assert back["metadata"]["game"] == game_parameters(game)
+
+
+def test_collocation_domains_split_the_samples_and_unknown_names_fail_before_training(tmp_path):
+    """'hj+xp' draws half the samples in each box; an unknown domain is refused by fit before any step."""
+    from training.methods.common import sample_states as sample_training_states
+
+    game = make_game("intersection")
+    states = sample_training_states(game, 1001, torch.Generator().manual_seed(0), "hj+xp").numpy()
+    assert states.shape == (1001, 4)
+    for part, name in ((states[:501], "hj"), (states[501:], "xp")):
+        box = game.domains[name]
+        assert np.all(part >= np.asarray(box.low, np.float32)) and np.all(part <= np.asarray(box.high, np.float32))
+    assert states[501:, 0].max() <= 30.0 < states[:501, 0].max()  # the xp half stays in d in [15, 30]
+    settings = dataclasses.replace(METHODS["hl"].tiny(), collocation_domain="hj+nowhere")
+    with pytest.raises(ValueError, match="unknown domain 'nowhere'"):
+        fit(game, "hl", settings, tmp_path / "model.pt", random_dataset(game), progress=False)
+    assert not (tmp_path / "model.pt").exists()

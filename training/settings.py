@@ -83,6 +83,7 @@ class PinnSettings(Common):
     iterations: int = 20000  # residual + boundary steps after pretraining
     growth_fraction: float = 0.8  # share of ``iterations`` over which the window reaches T
     collocation_size: int = 1024  # uniform samples of X_HJ x [0, window] per step
+    collocation_domain: str = "hj"  # game domain(s) of the residual and boundary samples, e.g. "hj" or "hj+xp"
     boundary_weight: float = 1.0  # C1
     residual_weight: float = 1.0  # weight of the L1 HJI residual
     boundary_norm: str = "l1"  # l1 or l2
@@ -99,6 +100,7 @@ class HybridSettings(Common):
     growth_fraction: float = 0.5
     batch_size: int = 512
     collocation_size: int = 512
+    collocation_domain: str = "hj"  # game domain(s) of the residual and boundary samples, e.g. "hj" or "hj+xp"
     value_weight: float = 1.0
     costate_weight: float = 1.0
     costate_loss: bool = True
@@ -128,6 +130,7 @@ class EpigraphSettings(Common):
     iterations: int = 20000
     growth_fraction: float = 0.8
     collocation_size: int = 1024
+    collocation_domain: str = "hj"  # game domain(s) of the residual and boundary samples, e.g. "hj" or "hj+xp"
     boundary_weight: float = 1.0
     residual_weight: float = 0.1
     boundary_norm: str = "l1"

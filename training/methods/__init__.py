@@ -48,6 +48,11 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None,
     module = method_module(method)
     if module.NEEDS_DATA and dataset is None:
         raise ValueError(f"method {method!r} needs a BVP dataset (--data)")
+    domain = getattr(settings, "collocation_domain", None)
+    if domain is not None:  # fail before any training, not at the first residual step
+        from training.methods.common import sample_states
+
+        sample_states(game, 1, torch.Generator(), domain)
     torch.manual_seed(seed)  # network initialisation
     modules = module.networks(game, settings)
     initial = None

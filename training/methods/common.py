@@ -17,18 +17,28 @@ def value_network(game: Game, settings) -> ValueNetwork:
 
 
 def sample_states(game: Game, count: int, generator: torch.Generator, domain: str = "hj") -> torch.Tensor:
-    """``count`` uniform states ``(count, n)`` in ``game.domains[domain]`` (float32)."""
-    box = game.domains[domain]
-    low = torch.as_tensor(box.low, dtype=torch.float32)
-    high = torch.as_tensor(box.high, dtype=torch.float32)
-    return low + torch.rand(count, box.dim, generator=generator) * (high - low)
+    """``count`` uniform states ``(count, n)`` (float32) in ``game.domains[domain]``; ``domain`` may join several
+    domains by "+" ("hj+xp"): equal shares of the count, uniform in each box."""
+    names = domain.split("+")
+    unknown = [name for name in names if name not in game.domains]
+    if unknown:
+        raise ValueError(f"unknown domain {'+'.join(unknown)!r} for {game.name}; choose from {sorted(game.domains)}"
+                         " (several joined by '+')")
+    parts = []
+    for index, name in enumerate(names):
+        box = game.domains[name]
+        share = count // len(names) + (1 if index < count % len(names) else 0)
+        low = torch.as_tensor(box.low, dtype=torch.float32)
+        high = torch.as_tensor(box.high, dtype=torch.float32)
+        parts.append(low + torch.rand(share, box.dim, generator=generator) * (high - low))
+    return parts[0] if len(parts) == 1 else torch.cat(parts)
 
 
-def sample_collocation(game: Game, count: int, window: float, generator: torch.Generator
+def sample_collocation(game: Game, count: int, window: float, generator: torch.Generator, domain: str = "hj"
                        ) -> tuple[torch.Tensor, torch.Tensor]:
-    """PINN samples: tau ``(count,)`` uniform in [0, window], states uniform in X_HJ."""
+    """PINN samples: tau ``(count,)`` uniform in [0, window], states uniform in ``domain`` (default X_HJ)."""
     time_to_go = torch.rand(count, generator=generator) * window
-    return time_to_go, sample_states(game, count, generator)
+    return time_to_go, sample_states(game, count, generator, domain)
 
 
 def window(iteration: int, start: int, length: int, growth_fraction: float, horizon: float) -> float:

@@ -46,12 +46,12 @@ def train(game: Game, settings: EpigraphSettings, trainer: Trainer, dataset=None
     for iteration in trainer.iterations(start + settings.iterations):
         levels = sample_levels(count, settings, trainer.generator)
         if iteration < start:
-            state = sample_states(game, count, trainer.generator)
+            state = sample_states(game, count, trainer.generator, settings.collocation_domain)
             trainer.step({"boundary": epigraph_boundary_loss(game, a, b, state, levels, settings.boundary_norm)},
                          weights)
             continue
         tau_max = window(iteration, start, settings.iterations, settings.growth_fraction, game.horizon)
-        time_to_go, state = sample_collocation(game, count, tau_max, trainer.generator)
+        time_to_go, state = sample_collocation(game, count, tau_max, trainer.generator, settings.collocation_domain)
         terms = {
             "residual": reduce(epigraph_residual(game, a, b, time_to_go, state, levels), "l1"),
             "boundary": epigraph_boundary_loss(game, a, b, state, levels, settings.boundary_norm),

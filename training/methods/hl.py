@@ -30,7 +30,8 @@ def train(game: Game, settings: HybridSettings, trainer: Trainer, dataset) -> No
                                   scale)
         if iteration >= start:
             tau_max = window(iteration, start, settings.iterations, settings.growth_fraction, game.horizon)
-            time_to_go, state = sample_collocation(game, settings.collocation_size, tau_max, trainer.generator)
+            time_to_go, state = sample_collocation(game, settings.collocation_size, tau_max, trainer.generator,
+                                                   settings.collocation_domain)
             terms["residual"] = reduce(hji_residual(game, network, time_to_go, state), "l1")
             terms["boundary"] = boundary_loss(game, network, state, settings.boundary_norm)
         trainer.step(terms, weights)

@@ -23,11 +23,12 @@ def train(game: Game, settings: PinnSettings, trainer: Trainer, dataset=None) ->
     weights = {"boundary": settings.boundary_weight, "residual": settings.residual_weight}
     for iteration in trainer.iterations(start + settings.iterations):
         if iteration < start:
-            state = sample_states(game, settings.collocation_size, trainer.generator)
+            state = sample_states(game, settings.collocation_size, trainer.generator, settings.collocation_domain)
             trainer.step({"boundary": boundary_loss(game, network, state, settings.boundary_norm)}, weights)
             continue
         tau_max = window(iteration, start, settings.iterations, settings.growth_fraction, game.horizon)
-        time_to_go, state = sample_collocation(game, settings.collocation_size, tau_max, trainer.generator)
+        time_to_go, state = sample_collocation(game, settings.collocation_size, tau_max, trainer.generator,
+                                               settings.collocation_domain)
         terms = {
             "residual": reduce(hji_residual(game, network, time_to_go, state), "l1"),
             "boundary": boundary_loss(game, network, state, settings.boundary_norm),

@@ -36,13 +36,14 @@ def train(game: Game, settings: HardeningSettings, trainer: Trainer, dataset=Non
     weights = {"boundary": settings.boundary_weight, "residual": settings.residual_weight}
     for iteration in trainer.iterations(start + per_stage * settings.stages):
         if iteration < start:
-            state = sample_states(game, settings.collocation_size, trainer.generator)
+            state = sample_states(game, settings.collocation_size, trainer.generator, settings.collocation_domain)
             trainer.step({"boundary": boundary_loss(game, network, state, settings.boundary_norm)}, weights)
             continue
         stage = (iteration - start) // per_stage
         softened = dataclasses.replace(game, penalty_slope=slope(stage, settings, game.penalty_slope))
         tau_max = window(iteration, start, per_stage, settings.growth_fraction, game.horizon)
-        time_to_go, state = sample_collocation(game, settings.collocation_size, tau_max, trainer.generator)
+        time_to_go, state = sample_collocation(game, settings.collocation_size, tau_max, trainer.generator,
+                                               settings.collocation_domain)
         terms = {
             "residual": reduce(hji_residual(softened, network, time_to_go, state), "l1"),
             "boundary": boundary_loss(softened, network, state, settings.boundary_norm),
