@@ -135,3 +135,12 @@ def test_datasets_concatenate_in_order_and_refuse_another_game(tmp_path, game, s
     other["metadata"] = {**other["metadata"], "game": {"name": "lane_change"}}
     with pytest.raises(ValueError, match="different games"):
         concatenate([load(first), other])
+    older = load(second)  # made before a game parameter existed: its default is assumed
+    older["metadata"] = {**older["metadata"], "game": {key: value for key, value in
+                                                        older["metadata"]["game"].items() if key != "penalty_boxes"}}
+    assert concatenate([load(first), older])["metadata"]["count"] == 2
+    from training.commands.train import check_dataset_game
+
+    check_dataset_game(older, game)
+    with pytest.raises(ValueError, match="swap-players"):
+        check_dataset_game(older, make_game("intersection", types=("a", "na")))

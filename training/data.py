@@ -218,7 +218,8 @@ def concatenate(datasets: list[dict]) -> dict:
         return datasets[0]
     first = datasets[0]
     for other in datasets[1:]:
-        if other["metadata"].get("game") != first["metadata"].get("game"):
+        games = [dataset["metadata"].get("game") for dataset in (first, other)]
+        if None not in games and canonical_parameters(games[0]) != canonical_parameters(games[1]):
             raise ValueError(f"cannot concatenate datasets of different games: {first['metadata'].get('game')} "
                              f"and {other['metadata'].get('game')}")
         if other["t"].shape[1:] != first["t"].shape[1:] or not np.allclose(other["t"][0], first["t"][0]):

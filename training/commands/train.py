@@ -82,11 +82,12 @@ def collision_free_trajectories(dataset: dict) -> dict:
 
 def check_dataset_game(dataset, game) -> None:
     """Refuse a dataset whose recorded game differs from the one being trained."""
-    from hjgames_env.games import game_parameters
+    from hjgames_env.games import canonical_parameters, game_parameters
 
     meta = dataset["metadata"] if isinstance(dataset, dict) else getattr(dataset, "metadata", {}) or {}
     stored = meta.get("game")
-    if stored is not None and stored != game_parameters(game):
+    # canonical: parameters added after the dataset was made take their defaults
+    if stored is not None and canonical_parameters(stored) != game_parameters(game):
         raise ValueError(f"the dataset is for {stored}, not {game_parameters(game)} (use --swap-players for the "
                          f"swapped types)")
 
