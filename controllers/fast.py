@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -69,14 +70,15 @@ class _Weights:
 class FastValueFunction:
     """Value and costate of a :class:`ValueNetwork` without autograd (value-function interface of ValuePolicy).
 
-    Batch-1 calls (:meth:`costate_single`, :meth:`controls_single`) run in numpy float64; batched calls
-    (:meth:`value_and_costate`) run the same formulas in ``dtype`` (the network's dtype by default; float32 is
-    about 3x faster than float64 on a CPU): for tanh networks in float32 on a CPU by the compiled kernel of
-    :mod:`controllers.native` (fused, cache-blocked; ``native=None`` uses it where it builds, True requires it,
-    False never), else in torch (vectorised activations, BLAS, any device). On a CPU a batch is cut into chunks
-    of 4,096 rows (8,192 for the kernel) that ``threads`` Python threads share, torch running single-threaded in each (default: all
-    cores; torch's own OpenMP threads gain little on chunks this small and, spinning, slow down many-fold on a
-    shared CPU). Results do not depend on ``threads``.
+    Batch-1 calls (:meth:`costate_single`, :meth:`controls_single`) run in numpy float64, or through the compiled
+    kernel where batched calls use it. Batched calls (:meth:`value_and_costate`) run the same formulas in
+    ``dtype`` (the network's dtype by default; float32 is about 3x faster than float64 on a CPU): for tanh
+    networks in float32 on a CPU by the compiled kernel of :mod:`controllers.native` (fused, cache-blocked;
+    ``native=None`` uses it where it builds, True requires it, False never), else in torch (vectorised
+    activations, BLAS, any device). On a CPU a batch is cut into chunks of 4,096 rows (8,192 for the kernel) that
+    ``threads`` Python threads share, torch running single-threaded in each (default: all cores; torch's own
+    OpenMP threads gain little on chunks this small and, spinning, slow down many-fold on a shared CPU).
+    Results do not depend on ``threads``.
     """
 
     def __init__(self, network: ValueNetwork, dtype: torch.dtype | None = None, device: str = "cpu",
@@ -119,7 +121,9 @@ class FastValueFunction:
         if self.threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         self._pool: ThreadPoolExecutor | None = None
+        self._pool_lock = threading.Lock()
         self._prepare_single()
+        self.native = native
         self.kernel = self._native_kernel(native, parts)
         # states per chunk: the torch path keeps the (chunk R, H) activations in cache; the kernel blocks by 32
         # states itself, and larger chunks spread the per-chunk Python work thinner
@@ -137,9 +141,11 @@ class FastValueFunction:
             raise ValueError("native=True needs a tanh network evaluated in float32 on the CPU; got "
                              f"{self.activation}, {self.dtype}, {self.device}")
         library = native_kernel.kernel()
-        if library is None:
+        too_deep = len(self.scales) > native_kernel.MAX_LAYERS
+        if library is None or too_deep:
             if native:
-                raise RuntimeError("native=True but the compiled value kernel is unavailable (see the warning)")
+                reason = f"more than {native_kernel.MAX_LAYERS} layers" if too_deep else "see the warning"
+                raise RuntimeError(f"native=True but the compiled value kernel is unavailable ({reason})")
             return None
         first, first_bias, hidden, (output, output_bias) = parts
         scales = self.scales
@@ -149,7 +155,16 @@ class FastValueFunction:
 
     def __getstate__(self) -> dict:
         """Picklable (e.g. for vector-env or Ray workers): the thread pool is rebuilt on first use."""
-        return {**self.__dict__, "_pool": None}
+        return {**self.__dict__, "_pool": None, "_pool_lock": None}
+
+    def __setstate__(self, state: dict) -> None:
+        """A process without the compiled kernel takes the torch path (unless native=True asked for the kernel)."""
+        self.__dict__.update(state)
+        self._pool_lock = threading.Lock()
+        if self.kernel is not None and self.kernel.library is None:
+            if self.native:
+                raise RuntimeError("native=True but the compiled value kernel is unavailable in this process")
+            self.kernel, self.chunk = None, 4096
 
     def _map_chunks(self, function, *arrays: torch.Tensor) -> list:
         """``function`` over row chunks of ``arrays`` (shared by the thread pool on a CPU), in order."""
@@ -159,8 +174,9 @@ class FastValueFunction:
         part = lambda i: function(*(array[i:i + self.chunk] for array in arrays))  # noqa: E731
         starts = range(0, count, self.chunk)
         if self.threads > 1 and self.device.type == "cpu":
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="hjgames-value")
+            with self._pool_lock:  # threads making their first call together share one pool
+                if self._pool is None:
+                    self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="hjgames-value")
             return list(self._pool.map(part, starts))
         return [part(i) for i in starts]
 
@@ -281,8 +297,9 @@ class FastValueFunction:
     def value_and_costate_torch(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
         """(V (B, 2), p (B, 2, n)) as torch tensors of ``dtype`` on ``device`` (inputs: any float tensors)."""
         if self.kernel is not None and not (torch.is_tensor(state) and state.device.type != "cpu"):
-            values, costate = self._native_value_and_costate(*self._checked_numpy(torch.as_tensor(time_to_go).numpy(),
-                                                                                  torch.as_tensor(state).numpy()))
+            as_numpy = lambda a: torch.as_tensor(a).detach().cpu().numpy()  # noqa: E731
+            values, costate = self._native_value_and_costate(*self._checked_numpy(as_numpy(time_to_go),
+                                                                                  as_numpy(state)))
             return torch.from_numpy(values).to(self.dtype), torch.from_numpy(costate).to(self.dtype)
         time_to_go, state = torch.as_tensor(time_to_go).double(), torch.as_tensor(state).double()
         parts = self._single_threaded(self._map_chunks, self._chunk_value_and_costate, time_to_go, state)
@@ -320,7 +337,8 @@ class FastValueFunction:
         """Both players' optimal controls ``(B,), (B, n) -> (B, 2, m)`` (numpy float64), chunk by chunk: only the
         controls leave the thread pool (game.optimal_control of the float64 costates, as ValuePolicy.controls)."""
         if self.kernel is not None:
-            return np.concatenate(self._map_chunks(self._native_chunk_controls, *self._checked_numpy(time_to_go, state)))
+            arrays = self._checked_numpy(time_to_go, state)
+            return np.concatenate(self._map_chunks(self._native_chunk_controls, *arrays))
         parts = self._single_threaded(self._map_chunks, self._chunk_controls, *self._checked(time_to_go, state))
         return torch.cat(parts).cpu().double().numpy()
 
@@ -341,7 +359,18 @@ class FastValueFunction:
         self._plain_tanh = self.activation == "tanh" and all(scale == 1.0 for scale in self.scales)
 
     def costate_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
-        """p (2, n) for one state ``(n,)`` in numpy float64 (batch-1 fast path; no checks, no value output)."""
+        """p (2, n) for one state ``(n,)`` as float64 (batch-1 fast path; no checks, no value output): the compiled
+        kernel in float32 where it is used, else numpy in float64."""
+        if self.kernel is not None:
+            inputs = np.empty((1, 1 + self.state_dim), np.float32)
+            inputs[0, 0], inputs[0, 1:] = time_to_go, state
+            values, gradient = np.empty((1, 2), np.float32), np.empty((1, 2, 1 + self.state_dim), np.float32)
+            self.kernel.into(inputs, values, gradient)
+            costate = gradient[0, :, 1:].astype(np.float64)
+            if self.terminal_form:
+                exact = np.asarray(state, dtype=np.float64)[None]
+                costate = self.terminal_gradient(exact)[0] + (time_to_go / self.horizon) * costate
+            return costate
         weights = self.numpy_weights
         pre = self._first_state @ state
         pre += self._first_bias

@@ -3,7 +3,9 @@ game; its tanh; NaN propagation; fallbacks and clear errors when it cannot be us
 
 from __future__ import annotations
 
+import os
 import pickle
+import shutil
 
 import numpy as np
 import pytest
@@ -32,6 +34,10 @@ def test_tanh_matches_numpy_and_keeps_nan():
     y = native.tanh(x.astype(np.float32)).astype(np.float64)
     np.testing.assert_allclose(y, np.tanh(x), rtol=0, atol=1e-6)
     assert np.all(np.abs(y) <= 1.0)
+    saturated = np.abs(x) >= 9.0  # where float32 tanh is 1: exactly +-1, so 1 - h^2 = 0 as in torch
+    np.testing.assert_array_equal(y[saturated], np.sign(x[saturated]))
+    tail = native.tanh(np.array([9.0, -9.5, np.inf], np.float32))  # the scalar code (no whole vector)
+    np.testing.assert_array_equal(tail, [1.0, -1.0, 1.0])
     np.testing.assert_array_equal(native.tanh(-x.astype(np.float32)), -native.tanh(x.astype(np.float32)))
     for count in (16, 17):  # NaN in the vector part and in the scalar tail
         values = np.zeros(count, np.float32)
@@ -64,6 +70,9 @@ def test_kernel_equals_torch_path(name, parameters):
                                                                            torch.as_tensor(state))
             np.testing.assert_allclose(costate, exact_costate.numpy(), rtol=0, atol=5e-5 * scale)
             np.testing.assert_allclose(values, exact_values.numpy(), rtol=1e-5, atol=1e-4)
+            for index in (0, 500):  # the batch-1 path runs the same kernel
+                np.testing.assert_allclose(compiled.costate_single(time_to_go[index], state[index]), costate[index],
+                                           rtol=1e-6, atol=1e-6 * scale)
 
 
 def test_kernel_with_adaptive_activation_and_every_block_size():
@@ -92,6 +101,30 @@ def test_nan_state_gives_nan_not_a_number():
     assert np.isfinite(np.delete(values, 7, axis=0)).all() and np.isfinite(np.delete(costate, 7, axis=0)).all()
 
 
+def test_infinite_state_with_padded_widths_matches_torch():
+    """Padding units (width 60 -> 64) stay zero for an infinite input instead of turning inf * 0 into NaN."""
+    torch.manual_seed(5)
+    game = make_game("intersection")
+    network = ValueNetwork(game, hidden=(60, 60))
+    time_to_go, state = inputs(game, 5)
+    state[1, 0], state[3, 3] = np.inf, -np.inf
+    compiled, plain = FastValueFunction(network, native=True), FastValueFunction(network, native=False)
+    for result, reference in zip(compiled.value_and_costate(time_to_go, state),
+                                 plain.value_and_costate(time_to_go, state)):
+        assert np.isfinite(reference).all()
+        np.testing.assert_allclose(result, reference, rtol=1e-4, atol=1e-5)
+
+
+def test_tensors_that_require_grad_are_accepted():
+    """value_and_costate_torch takes tensors with requires_grad (detached), like the torch path."""
+    game = make_game("intersection")
+    fast = FastValueFunction(ValueNetwork(game), native=True)
+    time_to_go, state = inputs(game, 8)
+    state_tensor = torch.tensor(state, requires_grad=True)
+    values, costate = fast.value_and_costate_torch(torch.tensor(time_to_go), state_tensor)
+    np.testing.assert_allclose(costate.numpy(), fast.value_and_costate(time_to_go, state)[1], rtol=1e-6, atol=1e-7)
+
+
 def test_default_uses_kernel_only_where_it_applies():
     """native=None: kernel for float32 tanh on the CPU, torch otherwise; native=True on a relu network is an error."""
     game = make_game("intersection")
@@ -113,6 +146,22 @@ def test_pickled_kernel_reloads():
                                   fast.value_and_costate(time_to_go, state)[1])
 
 
+def test_unpickled_where_no_kernel_falls_back_to_torch(monkeypatch):
+    """A pickled FastValueFunction opened in a process without the kernel takes the torch path (same numbers)
+    unless native=True was asked for."""
+    game = make_game("intersection")
+    fast, required = FastValueFunction(ValueNetwork(game)), FastValueFunction(ValueNetwork(game), native=True)
+    time_to_go, state = inputs(game, 50)
+    payload, required_payload = pickle.dumps(fast), pickle.dumps(required)
+    monkeypatch.setattr(native, "kernel", lambda: None)
+    copied = pickle.loads(payload)
+    assert copied.kernel is None and copied.chunk == 4096
+    np.testing.assert_allclose(copied.value_and_costate(time_to_go, state)[1],
+                               fast.value_and_costate(time_to_go, state)[1], rtol=1e-4, atol=1e-6)
+    with pytest.raises(RuntimeError, match="unavailable in this process"):
+        pickle.loads(required_payload)
+
+
 def test_disabled_or_failing_build_falls_back_with_a_reason(monkeypatch, tmp_path):
     """HJGAMES_NATIVE=0 disables the kernel; a compiler that fails gives one warning and the torch path; native=True
     then raises."""
@@ -130,13 +179,29 @@ def test_disabled_or_failing_build_falls_back_with_a_reason(monkeypatch, tmp_pat
         FastValueFunction(ValueNetwork(game), native=True)
 
 
-def test_build_is_cached_and_atomic(monkeypatch, tmp_path):
-    """A fresh cache directory gets exactly one library (no temporary files left); a second build reuses it."""
+def test_build_is_cached_atomic_and_readable(monkeypatch, tmp_path):
+    """A fresh cache directory gets exactly one library, readable by other users (no temporary files left); a
+    second build reuses it; a stale temporary file of a killed build is removed."""
     monkeypatch.setenv("HJGAMES_CACHE_DIR", str(tmp_path))
+    stale = tmp_path / f"{native.BUILD_PREFIX}killed.so"
+    stale.write_bytes(b"")
+    os.utime(stale, (0, 0))
     first = native._build()
     modified = first.stat().st_mtime_ns
     assert native._build() == first and first.stat().st_mtime_ns == modified
     assert [path.name for path in tmp_path.iterdir()] == [first.name]
+    assert first.stat().st_mode & 0o044 == 0o044
+
+
+def test_compiler_with_arguments_and_unwritable_cache(monkeypatch, tmp_path):
+    """CC may carry arguments; a cache directory that cannot be made falls back to a private temporary one."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("HJGAMES_CACHE_DIR", str(blocker / "cache"))
+    monkeypatch.setenv("CC", f"{shutil.which('cc') or 'cc'} -w")
+    library = native._build()
+    assert library.exists() and not str(library).startswith(str(blocker))
+    assert native._load(library).hj_value_gradient is not None
 
 
 def test_portable_build_without_native_vectors_agrees():

@@ -15,7 +15,9 @@ import os
 import platform
 import subprocess
 import tempfile
+import shlex
 import threading
+import time
 import warnings
 from pathlib import Path
 
@@ -23,8 +25,10 @@ import numpy as np
 
 SOURCE = Path(__file__).with_name("value_kernel.c")
 PORTABLE_FLAGS = ("-O2", "-ffp-contract=fast", "-fPIC", "-shared", "-std=c11")  # no -march: the generic code
-FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffp-contract=fast", "-fno-math-errno", "-fPIC", "-shared",
-         "-std=c11")
+FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffp-contract=fast", "-fno-math-errno", "-fPIC",
+         "-shared", "-std=c11")
+BUILD_PREFIX = ".value_kernel-build-"
+MAX_LAYERS = 64  # the kernel's limit on hidden layers
 LANES = 16  # widths are padded to a multiple of this (the kernel's vector length in floats)
 
 _lock = threading.Lock()
@@ -48,41 +52,64 @@ def _cpu_signature() -> str:
         return platform.processor() + platform.machine()
 
 
-def _compiler() -> str:
-    return os.environ.get("CC", "cc")
+def _compiler() -> list[str]:
+    """The C compiler command (``$CC``, which may carry arguments, e.g. "ccache gcc"; default ``cc``)."""
+    return shlex.split(os.environ.get("CC", "cc"))
+
+
+def _writable(directory: Path) -> Path:
+    """``directory``, created if needed, or a private temporary one where it cannot be written."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        if os.access(directory, os.W_OK | os.X_OK):
+            return directory
+    except OSError:
+        pass
+    fallback = Path(tempfile.gettempdir()) / f"hjgames-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
+    fallback.mkdir(mode=0o700, exist_ok=True)
+    return fallback
 
 
 def _build(flags: tuple[str, ...] = FLAGS) -> Path:
     """Compile the kernel with ``flags`` (or find it in the cache) and return the library's path; raises with the
     compiler's message on failure."""
     compiler = _compiler()
-    version = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=60, check=True).stdout
-    key = hashlib.sha256("\0".join([SOURCE.read_text(), compiler, version, " ".join(flags), _cpu_signature(),
-                                    platform.machine()]).encode()).hexdigest()[:16]
-    directory = cache_directory()
-    library = directory / f"value_kernel-{key}.so"
-    if library.exists():
-        return library
-    directory.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(suffix=".so", dir=directory)
+    version = subprocess.run([*compiler, "--version"], capture_output=True, text=True, timeout=60, check=True).stdout
+    key = hashlib.sha256("\0".join([SOURCE.read_text(), " ".join(compiler), version, " ".join(flags),
+                                    _cpu_signature(), platform.machine()]).encode()).hexdigest()[:16]
+    name = f"value_kernel-{key}.so"
+    for directory in dict.fromkeys([cache_directory(), _writable(cache_directory())]):
+        if (directory / name).exists() and os.access(directory / name, os.R_OK):
+            return directory / name
+    directory = _writable(cache_directory())
+    for stale in directory.glob(f"{BUILD_PREFIX}*"):  # left by a build that was killed over an hour ago
+        try:
+            if time.time() - stale.stat().st_mtime > 3600:
+                stale.unlink()
+        except OSError:
+            pass
+    handle, temporary = tempfile.mkstemp(prefix=BUILD_PREFIX, suffix=".so", dir=directory)
     os.close(handle)
     try:
-        result = subprocess.run([compiler, *flags, str(SOURCE), "-o", temporary], capture_output=True, text=True,
+        result = subprocess.run([*compiler, *flags, str(SOURCE), "-o", temporary], capture_output=True, text=True,
                                 timeout=300)
         if result.returncode != 0:
-            raise RuntimeError(f"{compiler} failed: {result.stderr.strip()[-2000:]}")
-        os.replace(temporary, library)  # atomic: concurrent builders leave one complete file
+            raise RuntimeError(f"{' '.join(compiler)} failed: {result.stderr.strip()[-2000:]}")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o755 & ~umask)  # mkstemp made it private; a shared cache must be readable
+        os.replace(temporary, directory / name)  # atomic: concurrent builders leave one complete file
     finally:
         if os.path.exists(temporary):
             os.unlink(temporary)
-    return library
+    return directory / name
 
 
 def _load(path: Path):
     library = ctypes.CDLL(str(path))
     pointer = ctypes.POINTER
     float_p, int_p = pointer(ctypes.c_float), pointer(ctypes.c_int)
-    library.hj_value_gradient.argtypes = [ctypes.c_int] * 5 + [int_p] + [float_p] * 11
+    library.hj_value_gradient.argtypes = [ctypes.c_int] * 5 + [ctypes.c_void_p] * 13  # addresses: cheapest to pass
     library.hj_value_gradient.restype = ctypes.c_int
     library.hj_tanh.argtypes = [ctypes.c_int, float_p, float_p]
     library.hj_tanh.restype = None
@@ -100,8 +127,8 @@ def kernel():
             except Exception as error:  # no compiler, failed build, unloadable library: use the torch path
                 _state["library"] = None
                 warnings.warn(f"hjgames: compiled value kernel unavailable ({error}); using the slower torch path. "
-                              "Install a C compiler (e.g. gcc) or set HJGAMES_NATIVE=0 to silence this.",
-                              RuntimeWarning, stacklevel=3)
+                              "It needs a working C compiler ($CC, default cc); set HJGAMES_NATIVE=0 to silence "
+                              "this.", RuntimeWarning, stacklevel=3)
         return _state["library"]
 
 
@@ -116,7 +143,8 @@ def padded(width: int) -> int:
 
 class TanhKernel:
     """A plain-tanh MLP's folded weights laid out for ``hj_value_gradient`` (float32, widths padded with zero
-    units): first_t (R, K, H_0) = A_i^T, first (R, H_0, K padded), first_bias (R, H_0), hidden [(W_l (H_l, H_{l-1}), b_l)], output (O, H)."""
+    units): first_t (R, K, H_0) = A_i^T, first (R, H_0, K padded), first_bias (R, H_0), hidden
+    [(W_l (H_l, H_{l-1}), b_l)], output (O, H)."""
 
     def __init__(self, library, first: np.ndarray, first_bias: np.ndarray, hidden: list, output: np.ndarray,
                  output_bias: np.ndarray) -> None:
@@ -126,6 +154,9 @@ class TanhKernel:
         if self.passes * self.outputs != 2:
             raise ValueError(f"need passes x outputs = 2, got {self.passes} x {self.outputs}")
         widths = [width] + [w.shape[0] for w, _ in hidden]
+        if len(widths) > MAX_LAYERS:
+            raise ValueError(f"the kernel takes at most {MAX_LAYERS} hidden layers, got {len(widths)}")
+        self.units = np.array(widths, dtype=np.intc)
         self.widths = np.array([padded(w) for w in widths], dtype=np.intc)
         pad = self.widths
         first_t = np.zeros((rows, inputs, pad[0]), np.float32)
@@ -152,6 +183,7 @@ class TanhKernel:
         self.output = np.zeros((self.outputs, pad[-1]), np.float32)
         self.output[:, :output.shape[1]] = output
         self.output_bias = np.ascontiguousarray(output_bias, dtype=np.float32)
+        self._addresses: list[int] | None = None  # of the arrays above, taken on first use
 
     def __call__(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """inputs (B, K) float32 -> (N (B, 2), dN/dinputs (B, 2, K)) float32."""
@@ -161,24 +193,32 @@ class TanhKernel:
             raise ValueError(f"need inputs (B, {self.inputs}), got {inputs.shape}")
         values = np.empty((count, 2), np.float32)
         gradient = np.empty((count, 2, self.inputs), np.float32)
-        status = self.library.hj_value_gradient(
-            count, self.inputs, self.passes, self.outputs, len(self.widths),
-            self.widths.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), _pointer(self.first_t),
-            _pointer(self.first), _pointer(self.first_bias), _pointer(self.hidden_t), _pointer(self.hidden), _pointer(self.hidden_bias),
-            _pointer(self.output), _pointer(self.output_bias), _pointer(inputs), _pointer(values), _pointer(gradient))
-        if status != 0:
-            raise RuntimeError("hj_value_gradient failed (bad sizes or out of memory)")
+        self.into(inputs, values, gradient)
         return values, gradient
 
-    def __getstate__(self) -> dict:
-        """Picklable: the library handle is reloaded in the receiving process."""
-        return {**self.__dict__, "library": None}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self.library = kernel()
+    def into(self, inputs: np.ndarray, values: np.ndarray, gradient: np.ndarray) -> None:
+        """The kernel on C-contiguous float32 arrays inputs (B, K), writing values (B, 2) and gradient (B, 2, K)
+        (no checks: the batch-1 fast path; :meth:`__call__` checks and allocates)."""
         if self.library is None:
             raise RuntimeError("the compiled value kernel is unavailable in this process")
+        if self._addresses is None:
+            self._addresses = [array.ctypes.data for array in (
+                self.widths, self.units, self.first_t, self.first, self.first_bias, self.hidden_t, self.hidden,
+                self.hidden_bias, self.output, self.output_bias)]
+        status = self.library.hj_value_gradient(inputs.shape[0], self.inputs, self.passes, self.outputs,
+                                                len(self.widths), *self._addresses, inputs.ctypes.data,
+                                                values.ctypes.data, gradient.ctypes.data)
+        if status != 0:
+            raise RuntimeError("hj_value_gradient failed (bad sizes or out of memory)")
+
+    def __getstate__(self) -> dict:
+        """Picklable: the library handle (and the weights' addresses) are renewed in the receiving process."""
+        return {**self.__dict__, "library": None, "_addresses": None}
+
+    def __setstate__(self, state: dict) -> None:
+        """The library of the receiving process, or None where it has none (FastValueFunction then falls back)."""
+        self.__dict__.update(state)
+        self.library = kernel()
 
 
 def tanh(values: np.ndarray) -> np.ndarray:

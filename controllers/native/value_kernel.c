@@ -67,6 +67,7 @@ static void product(int rows, int K, int N, const float *X, int ldx, const float
 /* tanh in float32: Eigen's rational approximation x P(x^2) / Q(x^2), clamped at |x| = 7.905 where it reaches
  * +-1 (NaN passes through); max error 3e-7. Vectors of 16; the AVX-512 build divides by rcp14 and a Newton step. */
 #define TANH_BOUND 7.90531110763549805f
+#define TANH_ONE 9.0f /* float32 tanh is 1 (to rounding) from here on: h = +-1 exactly, 1 - h^2 = 0 */
 /* numerator P (odd part, times x) and denominator Q of the rational function, by Horner in x2 = x^2 */
 #define TANH_P(x2) (((((-2.76076847742355e-16f * (x2) + 2.00018790482477e-13f) * (x2) - 8.60467152213735e-11f) \
     * (x2) + 5.12229709037114e-08f) * (x2) + 1.48572235717979e-05f) * (x2) + 6.37261928875436e-04f) * (x2) \
@@ -75,6 +76,8 @@ static void product(int rows, int K, int N, const float *X, int ldx, const float
     * (x2) + 4.89352518554385e-03f
 
 static inline float tanh_approx(float x) {
+    if (x >= TANH_ONE) return 1.0f;
+    if (x <= -TANH_ONE) return -1.0f;
     x = x > TANH_BOUND ? TANH_BOUND : x;
     x = x < -TANH_BOUND ? -TANH_BOUND : x;
     const float x2 = x * x;
@@ -85,17 +88,30 @@ static inline float tanh_approx(float x) {
 static void activate(int count, float *z) {
 #if defined(__AVX512F__)
     const __m512 high = _mm512_set1_ps(TANH_BOUND), low = _mm512_set1_ps(-TANH_BOUND);
+    const __m512 one_bound = _mm512_set1_ps(TANH_ONE), one = _mm512_set1_ps(1.0f), sign = _mm512_set1_ps(-0.0f);
     for (int j = 0; j < count; j += LANES) {
         /* max/min return their second operand for NaN: a NaN input stays NaN */
-        vf x = (vf)_mm512_max_ps(low, _mm512_min_ps(high, _mm512_loadu_ps(z + j)));
+        const __m512 input = _mm512_loadu_ps(z + j);
+        vf x = (vf)_mm512_max_ps(low, _mm512_min_ps(high, input));
         vf x2 = x * x, q = (TANH_Q(x2));
         vf r = (vf)_mm512_rcp14_ps((__m512)q);
         r = r * (2.0f - q * r);
-        _mm512_storeu_ps(z + j, (__m512)(x * (TANH_P(x2)) * r));
+        __m512 result = (__m512)(x * (TANH_P(x2)) * r);
+        /* |input| >= TANH_ONE: +-1 exactly (the sign taken from the input; NaN compares false and stays) */
+        const __mmask16 saturated = _mm512_cmp_ps_mask(_mm512_abs_ps(input), one_bound, _CMP_GE_OQ);
+        result = _mm512_mask_blend_ps(saturated, result, _mm512_or_ps(_mm512_and_ps(input, sign), one));
+        _mm512_storeu_ps(z + j, result);
     }
 #else
     for (int j = 0; j < count; j++) z[j] = tanh_approx(z[j]);
 #endif
+}
+
+/* h[r, units:width] = 0 for every row: padding units stay exactly zero even where an input is infinite
+ * (their zero weights would make inf * 0 = NaN, which the zero outgoing weights would spread as NaN * 0) */
+static void clear_padding(int rows, int units, int width, float *h) {
+    if (units == width) return;
+    for (int r = 0; r < rows; r++) memset(h + (size_t)r * width + units, 0, sizeof(float) * (width - units));
 }
 
 /* seed *= 1 - h^2 elementwise */
@@ -123,16 +139,17 @@ void hj_tanh(int count, const float *x, float *y) {
 /* Values (count, 2) and gradients (count, 2, K) of the network at inputs x (count, K); see the file comment.
  * first_t: R blocks of A_i^T (K, H_0); first: R blocks of A_i (H_0, KP) zero-padded to KP = K rounded up to 16 columns; first_bias: R blocks of c_i (H_0); hidden_t / hidden / hidden_bias: for
  * l = 1 .. L-1 the blocks W_l^T (H_{l-1}, H_l), W_l (H_l, H_{l-1}), b_l (H_l), concatenated; output (O, H_{L-1}),
- * output_bias (O); R * O == 2. Returns 0, or -1 on bad sizes or failed allocation (nothing written then). */
-int hj_value_gradient(int count, int K, int R, int O, int L, const int *widths, const float *first_t,
-                      const float *first, const float *first_bias, const float *hidden_t, const float *hidden,
+ * output_bias (O); R * O == 2. widths: the L layer widths, multiples of 16; units: the true widths (the
+ * rest is zero padding). Returns 0, or -1 on bad sizes or failed allocation (nothing written then). */
+int hj_value_gradient(int count, int K, int R, int O, int L, const int *widths, const int *units,
+                      const float *first_t, const float *first, const float *first_bias, const float *hidden_t, const float *hidden,
                       const float *hidden_bias, const float *output, const float *output_bias, const float *x,
                       float *values, float *gradient) {
     if (count < 0 || K < 1 || L < 1 || L > 64 || R * O != 2 || R < 1 || O < 1) return -1;
     const int KP = (K + LANES - 1) / LANES * LANES;
     size_t offsets[65], total = 0, widest = KP;
     for (int l = 0; l < L; l++) {
-        if (widths[l] < LANES || widths[l] % LANES) return -1;
+        if (widths[l] < LANES || widths[l] % LANES || units[l] < 1 || units[l] > widths[l]) return -1;
         offsets[l] = total;
         total += (size_t)R * BLOCK * widths[l];
         if ((size_t)widths[l] > widest) widest = widths[l];
@@ -154,12 +171,14 @@ int hj_value_gradient(int count, int K, int R, int O, int L, const int *widths, 
             product(padded, K, widths[0], inputs, K, first_t + (size_t)i * K * widths[0],
                     first_bias + (size_t)i * widths[0], h);
             activate(padded * widths[0], h);
+            clear_padding(padded, units[0], widths[0], h);
             const float *weights = hidden_t, *bias = hidden_bias;
             for (int l = 1; l < L; l++) {
                 float *below = memory + offsets[l - 1] + (size_t)i * BLOCK * widths[l - 1];
                 float *above = memory + offsets[l] + (size_t)i * BLOCK * widths[l];
                 product(padded, widths[l - 1], widths[l], below, widths[l - 1], weights, bias, above);
                 activate(padded * widths[l], above);
+                clear_padding(padded, units[l], widths[l], above);
                 weights += (size_t)widths[l - 1] * widths[l];
                 bias += widths[l];
             }
