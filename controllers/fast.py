@@ -14,44 +14,19 @@ tests check it against autograd).
 
 from __future__ import annotations
 
-import math
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
-from scipy.special import erf
 
 from hjgames_env.games import namespace, state_dim
 from hjgames_env.games.core import Array
 
 from . import native as native_kernel
 from .network import ValueNetwork
-
-
-def _activation(name: str, scale: float, z: Array) -> tuple[Array, Array]:
-    """(phi(s z), s phi'(s z)) elementwise, numpy or torch."""
-    xp = namespace(z)
-    if scale != 1.0:
-        z = scale * z
-    if name == "tanh":
-        h = xp.tanh(z)
-        derivative = 1.0 - h * h
-    elif name == "relu":
-        positive = z > 0
-        h = z * positive
-        derivative = positive.astype(z.dtype) if xp is np else positive.to(z.dtype)
-    elif name == "sin":
-        h = xp.sin(z)
-        derivative = xp.cos(z)
-    else:
-        cdf = 0.5 * (1.0 + (erf if xp is np else xp.special.erf)(z * (1.0 / math.sqrt(2.0))))
-        h = z * cdf
-        derivative = cdf + z * xp.exp(-0.5 * z * z) * (1.0 / math.sqrt(2.0 * math.pi))
-    if scale != 1.0:
-        derivative = scale * derivative
-    return h, derivative
+from .network import activation_and_derivative as _activation
 
 
 class _Weights:

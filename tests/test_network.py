@@ -228,3 +228,41 @@ def test_input_frequency_scales_the_first_layer_and_survives_fast_path_and_check
     assert loaded.architecture["input_frequency"] == 4.0
     with pytest.raises(ValueError, match="input_frequency"):
         ValueNetwork(game, input_frequency=0.0)
+
+
+def autograd_derivatives(network, time_to_go, state):
+    """V, dV/dtau, dV/dx by autograd with the graph kept (the reference for ValueNetwork.derivatives)."""
+    time_to_go = time_to_go.clone().requires_grad_(True)
+    state = state.clone().requires_grad_(True)
+    values = network(time_to_go, state)
+    parts = [torch.autograd.grad(values[:, i].sum(), (time_to_go, state), create_graph=True) for i in (0, 1)]
+    return values, torch.stack([p[0] for p in parts], -1), torch.stack([p[1] for p in parts], -2)
+
+
+@pytest.mark.parametrize("name,parameters", GAMES)
+@pytest.mark.parametrize("activation", ACTIVATIONS)
+def test_explicit_derivatives_equal_autograd_with_parameter_gradients(name, parameters, activation):
+    """ValueNetwork.derivatives (explicit chain rule, one graph) = autograd's values, dV/dtau and dV/dx, and a loss
+    on them has the same parameter gradients (what training uses): every structure, terminal form, adaptive
+    slopes, an input frequency."""
+    torch.manual_seed(2)
+    game = make_game(name, **parameters)
+    for structure in structures(game):
+        for terminal_form in (False, True):
+            network = ValueNetwork(game, hidden=(24, 16), activation=activation, adaptive=activation != "relu",
+                                   structure=structure, terminal_form=terminal_form, value_scale=7.0,
+                                   input_frequency=1.5 if activation == "tanh" else 1.0).double()
+            perturb_adaptive(network)
+            time_to_go, state = (torch.as_tensor(a) for a in inputs(game, count=9, seed=3))
+            explicit = network.derivatives(time_to_go, state)
+            reference = autograd_derivatives(network, time_to_go, state)
+            for ours, theirs in zip(explicit, reference):
+                np.testing.assert_allclose(ours.detach().numpy(), theirs.detach().numpy(), rtol=1e-9, atol=1e-9)
+            gradients = []
+            for derivatives in (explicit, reference):
+                network.zero_grad()
+                values, time_derivative, costate = derivatives
+                (values.abs().mean() + (time_derivative ** 2).mean() + costate.abs().sum(-1).mean()).backward()
+                gradients.append([parameter.grad.clone() for parameter in network.parameters()])
+            for ours, theirs in zip(*gradients):
+                np.testing.assert_allclose(ours.numpy(), theirs.numpy(), rtol=1e-8, atol=1e-10)

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import torch
 
+from controllers.network import ValueNetwork
 from hjgames_env.games import Game, hamiltonian
 
 
@@ -35,7 +36,14 @@ def reduce(residual: torch.Tensor, norm: str = "l1") -> torch.Tensor:
 
 def derivatives(network: torch.nn.Module, time_to_go: torch.Tensor, state: torch.Tensor,
                 create_graph: bool = True) -> Derivatives:
-    """V (B, 2), dV/dtau (B, 2) and dV/dx (B, 2, n) by autograd (graph kept for training when asked)."""
+    """V (B, 2), dV/dtau (B, 2) and dV/dx (B, 2, n) (graph kept for training when asked): a ValueNetwork's explicit
+    chain rule (:meth:`controllers.network.ValueNetwork.derivatives`, one backward pass in training), autograd for
+    any other module."""
+    if isinstance(network, ValueNetwork):
+        values, time_derivative, costate = network.derivatives(time_to_go.detach(), state.detach())
+        if not create_graph:
+            values, time_derivative, costate = values.detach(), time_derivative.detach(), costate.detach()
+        return Derivatives(values, time_derivative, costate)
     time_to_go = time_to_go.detach().requires_grad_(True)
     state = state.detach().requires_grad_(True)
     values = network(time_to_go, state)
