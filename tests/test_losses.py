@@ -89,3 +89,47 @@ def test_costate_normalisation_weighs_each_component_by_its_spread(game):
     assert math.isclose(float(weighted), float(expected), rel_tol=1e-6)
     with pytest.raises(ValueError, match="costate_normalisation"):
         points.costate_scale("whiten")
+
+
+class AutogradOnly(torch.nn.Module):
+    """A ValueNetwork hidden behind a plain module: the losses then take autograd's path (the reference)."""
+
+    def __init__(self, network):
+        super().__init__()
+        self.network = network
+
+    def forward(self, time_to_go, state):
+        return self.network(time_to_go, state)
+
+
+@pytest.mark.parametrize("name", ["intersection", "two_drones"])
+def test_explicit_paths_equal_autograd_for_residuals_and_their_gradients(name):
+    """HJI and epigraph residuals from ValueNetwork.derivatives equal autograd's, parameter gradients included."""
+    from controllers import ValueNetwork
+    from hjgames_env.games import make_game, sample_states
+
+    torch.manual_seed(6)
+    game = make_game(name)
+    a, b = ValueNetwork(game, hidden=(16, 16)).double(), ValueNetwork(game, hidden=(16, 16)).double()
+    rng = np.random.default_rng(1)
+    state = torch.as_tensor(sample_states(game, "hj", 40, rng))
+    time_to_go = torch.as_tensor(rng.uniform(0, game.horizon, 40))
+    level = torch.as_tensor(rng.uniform(-50, 50, (40, 2)))
+    a_side = (a(time_to_go, state) >= b(time_to_go, state) - level).double().mean()
+    assert 0.1 < a_side < 0.9  # both branches of max(A, B - z) are exercised
+    cases = [(lambda f: losses.hji_residual(game, f(a), time_to_go, state), [a]),
+             (lambda f: losses.epigraph_residual(game, f(a), f(b), time_to_go, state, level), [a, b])]
+    for residual_of, networks in cases:
+        results = []
+        for wrap in (lambda network: network, AutogradOnly):
+            for network in networks:
+                network.zero_grad()
+            residual = residual_of(wrap)
+            residual.abs().mean().backward()
+            gradients = [torch.zeros_like(p) if p.grad is None else p.grad.clone()
+                         for network in networks for p in network.parameters()]
+            results.append((residual.detach(), gradients))
+        (explicit, explicit_gradients), (reference, reference_gradients) = results
+        torch.testing.assert_close(explicit, reference, rtol=1e-9, atol=1e-9)
+        for ours, theirs in zip(explicit_gradients, reference_gradients):
+            torch.testing.assert_close(ours, theirs, rtol=1e-8, atol=1e-10)

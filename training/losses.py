@@ -109,20 +109,30 @@ def epigraph_residual(game: Game, a_network: torch.nn.Module, b_network: torch.n
     = (-dV_i/dz_i) * H_i(x, p~_i, u*) where p~_i = (dV_i/dx) / (-dV_i/dz_i) (floored at ``floor``), so the game's
     closed-form controls apply; l_i is the control effort only (EL uses the hard constraint c, not the penalty).
     """
-    time_to_go = time_to_go.detach().requires_grad_(True)
-    state = state.detach().requires_grad_(True)
-    level = level.detach().requires_grad_(True)
-    values = augmented_value(a_network(time_to_go, state), b_network(time_to_go, state), level)
-    time_parts, state_parts, level_parts = [], [], []
-    for player in range(2):
-        d_tau, d_state, d_level = torch.autograd.grad(values[:, player].sum(), (time_to_go, state, level),
-                                                      create_graph=True)
-        time_parts.append(d_tau)
-        state_parts.append(d_state)
-        level_parts.append(d_level[:, player])
-    time_derivative = torch.stack(time_parts, -1)
-    gradient = torch.stack(state_parts, -2)  # (B, 2, n)
-    weight = -torch.stack(level_parts, -1)  # (B, 2): -dV_i/dz_i in {0, 1} for the max structure
+    if isinstance(a_network, ValueNetwork) and isinstance(b_network, ValueNetwork):  # explicit chain rule
+        state, level = state.detach(), level.detach()
+        a, b = a_network.derivatives(time_to_go.detach(), state), b_network.derivatives(time_to_go.detach(), state)
+        shifted = b[0] - level
+        a_side = a[0] >= shifted  # V_hat = A there (dV/dz = 0), else B - z (dV/dz = -1)
+        values = torch.where(a_side, a[0], shifted)
+        time_derivative = torch.where(a_side, a[1], b[1])
+        gradient = torch.where(a_side[..., None], a[2], b[2])  # (B, 2, n)
+        weight = (~a_side).to(values.dtype)  # (B, 2): -dV_i/dz_i
+    else:
+        time_to_go = time_to_go.detach().requires_grad_(True)
+        state = state.detach().requires_grad_(True)
+        level = level.detach().requires_grad_(True)
+        values = augmented_value(a_network(time_to_go, state), b_network(time_to_go, state), level)
+        time_parts, state_parts, level_parts = [], [], []
+        for player in range(2):
+            d_tau, d_state, d_level = torch.autograd.grad(values[:, player].sum(), (time_to_go, state, level),
+                                                          create_graph=True)
+            time_parts.append(d_tau)
+            state_parts.append(d_state)
+            level_parts.append(d_level[:, player])
+        time_derivative = torch.stack(time_parts, -1)
+        gradient = torch.stack(state_parts, -2)  # (B, 2, n)
+        weight = -torch.stack(level_parts, -1)  # (B, 2): -dV_i/dz_i in {0, 1} for the max structure
     costate = gradient / weight.clamp_min(floor)[..., None]
     control = game.optimal_control(state, costate)
     flow = (gradient * game.dynamics(state, control)[..., None, :]).sum(-1)
