@@ -36,7 +36,8 @@ ADAPTIVE_FACTOR = 10.0  # Jagtap et al.: phi(n a z) with n = 10, a initialised t
 def activation_and_derivative(name: str, scale, z):
     """(phi(s z), s phi'(s z)) elementwise, numpy or torch (differentiable in torch, s a float or a tensor)."""
     xp = np if isinstance(z, np.ndarray) else torch
-    if scale != 1.0:
+    scaled = isinstance(scale, torch.Tensor) or scale != 1.0  # a tensor (adaptive slope) stays in the graph even at 1
+    if scaled:
         z = scale * z
     if name == "tanh":
         h = xp.tanh(z)
@@ -52,7 +53,7 @@ def activation_and_derivative(name: str, scale, z):
         cdf = 0.5 * (1.0 + (erf if xp is np else xp.special.erf)(z * (1.0 / math.sqrt(2.0))))
         h = z * cdf
         derivative = cdf + z * xp.exp(-0.5 * z * z) * (1.0 / math.sqrt(2.0 * math.pi))
-    if scale != 1.0:
+    if scaled:
         derivative = scale * derivative
     return h, derivative
 
@@ -217,7 +218,7 @@ class ValueNetwork(nn.Module):
         dN/dz = W_0^T D_0 W_1^T D_1 ... W_L^T D_L w with D_k = diag(s_k phi'(s_k pre_k)), both players' ego passes
         stacked in one batch. A training loss on these needs one backward pass instead of autograd's double
         backward (about 1.7x faster per step on a CPU; equal to autograd, tested). With ``terminal_form`` the
-        terminal cost's gradient is taken by autograd as a constant (it has no parameters).
+        terminal cost's gradient is taken by autograd (differentiable in x where the state requires grad).
         """
         time_to_go, state = self._check(time_to_go, state)
         joint, horizon, batch, n = self.structure == "joint", self.game.horizon, state.shape[0], state.shape[1]
@@ -251,10 +252,12 @@ class ValueNetwork(nn.Module):
         costate = self.value_scale * state_part
         if self.terminal_form:
             weight = (time_to_go / horizon)[:, None]
-            with torch.enable_grad():
-                leaf = state.detach().requires_grad_(True)
+            with torch.enable_grad():  # grad g: kept differentiable in x only where the state requires grad
+                tracked = state.requires_grad
+                leaf = state if tracked else state.detach().requires_grad_(True)
                 terminal = self.game.terminal_cost(leaf)
-                terminal_gradient = torch.stack([torch.autograd.grad(terminal[:, i].sum(), leaf, retain_graph=i == 0)[0]
+                terminal_gradient = torch.stack([torch.autograd.grad(terminal[:, i].sum(), leaf, create_graph=tracked,
+                                                                     retain_graph=tracked or i == 0)[0]
                                                  for i in (0, 1)], dim=1)
             time_derivative = values / horizon + weight * time_derivative
             costate = terminal_gradient + weight[..., None] * costate

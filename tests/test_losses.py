@@ -133,3 +133,24 @@ def test_explicit_paths_equal_autograd_for_residuals_and_their_gradients(name):
         torch.testing.assert_close(explicit, reference, rtol=1e-9, atol=1e-9)
         for ours, theirs in zip(explicit_gradients, reference_gradients):
             torch.testing.assert_close(ours, theirs, rtol=1e-8, atol=1e-10)
+
+
+def test_autograd_derivatives_without_graph_are_detached():
+    """derivatives(create_graph=False) on a plain module: both players' gradients, nothing left attached."""
+    from controllers import ValueNetwork
+    from hjgames_env.games import make_game, sample_states
+
+    game = make_game("intersection")
+    module = AutogradOnly(ValueNetwork(game, hidden=(8,)))
+    state = torch.as_tensor(sample_states(game, "hj", 5, np.random.default_rng(0)), dtype=torch.float32)
+    result = losses.derivatives(module, torch.ones(5), state, create_graph=False)
+    assert all(not part.requires_grad for part in result) and result.costate.shape == (5, 2, 4)
+
+
+def test_empty_collocation_domain_names_are_refused():
+    from hjgames_env.games import make_game
+    from training.methods.common import sample_states as sample_training_states
+
+    for domain in ("", "hj+", "+xp"):
+        with pytest.raises(ValueError, match="empty domain name"):
+            sample_training_states(make_game("intersection"), 4, torch.Generator(), domain)

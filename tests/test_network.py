@@ -266,3 +266,34 @@ def test_explicit_derivatives_equal_autograd_with_parameter_gradients(name, para
                 gradients.append([parameter.grad.clone() for parameter in network.parameters()])
             for ours, theirs in zip(*gradients):
                 np.testing.assert_allclose(ours.numpy(), theirs.numpy(), rtol=1e-8, atol=1e-10)
+
+
+def test_explicit_derivatives_train_adaptive_slopes_in_float32_at_initialisation():
+    """float32, slopes at their initial 1 / n (scale exactly 1.0): the slopes still get autograd's gradients."""
+    torch.manual_seed(4)
+    game = make_game("intersection")
+    network = ValueNetwork(game, hidden=(16, 16), adaptive=True, input_frequency=1.0)
+    assert all(float(activation.scale()) == 1.0 for activation in network.mlp.activations)
+    time_to_go, state = (torch.as_tensor(a, dtype=torch.float32) for a in inputs(game, count=7, seed=4))
+    gradients = []
+    for derivatives in (network.derivatives(time_to_go, state), autograd_derivatives(network, time_to_go, state)):
+        network.zero_grad()
+        (derivatives[0].abs().mean() + derivatives[2].abs().mean()).backward()
+        gradients.append([activation.slope.grad for activation in network.mlp.activations])
+    for ours, theirs in zip(*gradients):
+        assert ours is not None and theirs is not None
+        torch.testing.assert_close(ours, theirs, rtol=1e-4, atol=1e-6)
+
+
+def test_explicit_costate_is_differentiable_in_the_state_with_the_terminal_form():
+    """With a state that requires grad, d(dV/dx)/dx includes the terminal cost's Hessian, as autograd's does."""
+    torch.manual_seed(5)
+    game = make_game("intersection")
+    network = ValueNetwork(game, hidden=(16,), terminal_form=True).double()
+    time_to_go, state = (torch.as_tensor(a) for a in inputs(game, count=4, seed=5))
+    hessians = []
+    for derivatives in (network.derivatives, lambda t, x: autograd_derivatives(network, t, x)):
+        leaf = state.clone().requires_grad_(True)
+        costate = derivatives(time_to_go, leaf)[2]
+        hessians.append(torch.autograd.grad(costate[:, 0, 1].sum(), leaf)[0])
+    torch.testing.assert_close(hessians[0], hessians[1], rtol=1e-9, atol=1e-9)

@@ -49,9 +49,12 @@ def derivatives(network: torch.nn.Module, time_to_go: torch.Tensor, state: torch
     values = network(time_to_go, state)
     time_parts, state_parts = [], []
     for player in range(2):
-        d_tau, d_state = torch.autograd.grad(values[:, player].sum(), (time_to_go, state), create_graph=create_graph)
+        d_tau, d_state = torch.autograd.grad(values[:, player].sum(), (time_to_go, state), create_graph=create_graph,
+                                             retain_graph=True)
         time_parts.append(d_tau)
         state_parts.append(d_state)
+    if not create_graph:
+        values = values.detach()
     return Derivatives(values, torch.stack(time_parts, -1), torch.stack(state_parts, -2))
 
 
@@ -108,6 +111,8 @@ def epigraph_residual(game: Game, a_network: torch.nn.Module, b_network: torch.n
     With z' = -l_i, the augmented Hamiltonian is H~_i = min_u [dV_i/dx . f - dV_i/dz_i l_i]
     = (-dV_i/dz_i) * H_i(x, p~_i, u*) where p~_i = (dV_i/dx) / (-dV_i/dz_i) (floored at ``floor``), so the game's
     closed-form controls apply; l_i is the control effort only (EL uses the hard constraint c, not the penalty).
+    For value networks the derivatives come from their explicit chain rule; at an exact tie A_i = B_i - z_i that
+    path takes A's branch where autograd's maximum would split the gradient in halves (a set of measure zero).
     """
     if isinstance(a_network, ValueNetwork) and isinstance(b_network, ValueNetwork):  # explicit chain rule
         state, level = state.detach(), level.detach()

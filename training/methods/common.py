@@ -20,6 +20,9 @@ def sample_states(game: Game, count: int, generator: torch.Generator, domain: st
     """``count`` uniform states ``(count, n)`` (float32) in ``game.domains[domain]``; ``domain`` may join several
     domains by "+" ("hj+xp"): equal shares of the count, uniform in each box."""
     names = domain.split("+")
+    if not all(names):
+        raise ValueError(f"empty domain name in {domain!r}; give game domains joined by '+', e.g. 'hj+xp' "
+                         f"(choose from {sorted(game.domains)})")
     unknown = [name for name in names if name not in game.domains]
     if unknown:
         raise ValueError(f"unknown domain {'+'.join(unknown)!r} for {game.name}; choose from {sorted(game.domains)}"
