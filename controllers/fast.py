@@ -246,12 +246,19 @@ class FastValueFunction:
             costate = self.terminal_gradient(exact).to(self.dtype) + weight[..., None] * costate
         return values, costate
 
+    def _kernel_outputs(self, time_to_go, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel on [tau, x]: (C,) or a float, (C, n) -> float32 (N (C, 2), dN/d[tau, x] (C, 2, n + 1))."""
+        count = state.shape[0]
+        inputs = np.empty((count, 1 + self.state_dim), np.float32)
+        inputs[:, 0], inputs[:, 1:] = time_to_go, state
+        values, gradient = np.empty((count, 2), np.float32), np.empty((count, 2, 1 + self.state_dim), np.float32)
+        self.kernel.into(inputs, values, gradient)
+        return values, gradient
+
     def _native_chunk(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One chunk through the compiled kernel: float64 (C,), (C, n) -> float64 (V (C, 2), p (C, 2, n)); the
         network in float32 (value_scale folded in), the terminal form's g and grad g in float64."""
-        inputs = np.empty((state.shape[0], 1 + self.state_dim), np.float32)
-        inputs[:, 0], inputs[:, 1:] = time_to_go, state
-        values, gradient = self.kernel(inputs)
+        values, gradient = self._kernel_outputs(time_to_go, state)
         values, costate = values.astype(np.float64), gradient[..., 1:].astype(np.float64)
         if self.terminal_form:
             weight = time_to_go / self.horizon
@@ -336,12 +343,8 @@ class FastValueFunction:
     def costate_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
         """p (2, n) for one state ``(n,)`` as float64 (batch-1 fast path; no checks, no value output): the compiled
         kernel in float32 where it is used, else numpy in float64."""
-        if self.kernel is not None:
-            inputs = np.empty((1, 1 + self.state_dim), np.float32)
-            inputs[0, 0], inputs[0, 1:] = time_to_go, state
-            values, gradient = np.empty((1, 2), np.float32), np.empty((1, 2, 1 + self.state_dim), np.float32)
-            self.kernel.into(inputs, values, gradient)
-            costate = gradient[0, :, 1:].astype(np.float64)
+        if self.kernel is not None:  # _native_chunk for one state, without its batch conversions (a hot path)
+            costate = self._kernel_outputs(time_to_go, np.asarray(state)[None])[1][0, :, 1:].astype(np.float64)
             if self.terminal_form:
                 exact = np.asarray(state, dtype=np.float64)[None]
                 costate = self.terminal_gradient(exact)[0] + (time_to_go / self.horizon) * costate
