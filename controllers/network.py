@@ -187,15 +187,19 @@ class ValueNetwork(nn.Module):
             return state, state
         return state, swap_players(state)
 
-    def _network(self, time_to_go: torch.Tensor, inputs: torch.Tensor, player: int) -> torch.Tensor:
-        """Player ``player``'s network output N_i on physical inputs ``(B,), (B, n) -> (B,)``."""
+    def _mlp_inputs(self, time_to_go: torch.Tensor, inputs: torch.Tensor, player: int) -> torch.Tensor:
+        """Player ``player``'s MLP input [tau_hat, normalised z_i, (role)] from physical ``(B,), (B, n)``."""
         name = "first" if (player == 0 or self.structure == "joint") else "second"
         normalised = (inputs - getattr(self, f"center_{name}")) / getattr(self, f"half_width_{name}")
         tau_hat = (2.0 / self.game.horizon) * time_to_go[:, None] - 1.0
         columns = [tau_hat, normalised]
         if self.structure == "player_input":
             columns.append(torch.full_like(tau_hat, 1.0 if player == 0 else -1.0))
-        output = self.mlp(torch.cat(columns, dim=-1))
+        return torch.cat(columns, dim=-1)
+
+    def _network(self, time_to_go: torch.Tensor, inputs: torch.Tensor, player: int) -> torch.Tensor:
+        """Player ``player``'s network output N_i on physical inputs ``(B,), (B, n) -> (B,)``."""
+        output = self.mlp(self._mlp_inputs(time_to_go, inputs, player))
         return output[:, player] if self.structure == "joint" else output[:, 0]
 
     def _value(self, time_to_go: torch.Tensor, state: torch.Tensor, inputs: tuple) -> torch.Tensor:
@@ -222,14 +226,8 @@ class ValueNetwork(nn.Module):
         """
         time_to_go, state = self._check(time_to_go, state)
         joint, horizon, batch, n = self.structure == "joint", self.game.horizon, state.shape[0], state.shape[1]
-        tau_hat = (2.0 / horizon) * time_to_go[:, None] - 1.0
-        rows = []
-        for player, inputs in enumerate(self.player_inputs(time_to_go, state)[:1 if joint else 2]):
-            name = "first" if player == 0 else "second"
-            columns = [tau_hat, (inputs - getattr(self, f"center_{name}")) / getattr(self, f"half_width_{name}")]
-            if self.structure == "player_input":
-                columns.append(torch.full_like(tau_hat, 1.0 if player == 0 else -1.0))
-            rows.append(torch.cat(columns, dim=-1))
+        rows = [self._mlp_inputs(time_to_go, inputs, player)
+                for player, inputs in enumerate(self.player_inputs(time_to_go, state)[:1 if joint else 2])]
         hidden = rows[0] if joint else torch.cat(rows)  # (R B, inputs): player i's pass in rows i B .. (i + 1) B
         slopes = []
         for layer, activation in zip(self.mlp.layers[:-1], self.mlp.activations):
@@ -259,9 +257,10 @@ class ValueNetwork(nn.Module):
                 terminal_gradient = torch.stack([torch.autograd.grad(terminal[:, i].sum(), leaf, create_graph=tracked,
                                                                      retain_graph=tracked or i == 0)[0]
                                                  for i in (0, 1)], dim=1)
+            terminal = terminal if tracked else terminal.detach()
             time_derivative = values / horizon + weight * time_derivative
             costate = terminal_gradient + weight[..., None] * costate
-            values = self.game.terminal_cost(state) + weight * values
+            values = terminal + weight * values
         return values, time_derivative, costate
 
     def value_and_costate(
