@@ -117,9 +117,8 @@ def epigraph_residual(game: Game, a_network: torch.nn.Module, b_network: torch.n
     if isinstance(a_network, ValueNetwork) and isinstance(b_network, ValueNetwork):  # explicit chain rule
         state, level = state.detach(), level.detach()
         a, b = a_network.derivatives(time_to_go.detach(), state), b_network.derivatives(time_to_go.detach(), state)
-        shifted = b[0] - level
-        a_side = a[0] >= shifted  # V_hat = A there (dV/dz = 0), else B - z (dV/dz = -1)
-        values = torch.where(a_side, a[0], shifted)
+        values = augmented_value(a[0], b[0], level)
+        a_side = a[0] >= b[0] - level  # V_hat = A there (dV/dz = 0), else B - z (dV/dz = -1)
         time_derivative = torch.where(a_side, a[1], b[1])
         gradient = torch.where(a_side[..., None], a[2], b[2])  # (B, 2, n)
         weight = (~a_side).to(values.dtype)  # (B, 2): -dV_i/dz_i
