@@ -219,5 +219,5 @@ def test_portable_build_without_native_vectors_agrees():
         np.testing.assert_allclose(result, reference, rtol=1e-5, atol=1e-6)
     values = np.linspace(-9.0, 9.0, 1001, dtype=np.float32)
     result = np.empty_like(values)
-    portable.hj_tanh(values.size, native._pointer(values), native._pointer(result))
+    portable.hj_tanh(values.size, values.ctypes.data, result.ctypes.data)
     np.testing.assert_allclose(result, np.tanh(values.astype(np.float64)), rtol=0, atol=1e-6)

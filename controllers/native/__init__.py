@@ -13,9 +13,9 @@ import ctypes
 import hashlib
 import os
 import platform
+import shlex
 import subprocess
 import tempfile
-import shlex
 import threading
 import time
 import warnings
@@ -78,10 +78,10 @@ def _build(flags: tuple[str, ...] = FLAGS) -> Path:
     key = hashlib.sha256("\0".join([SOURCE.read_text(), " ".join(compiler), version, " ".join(flags),
                                     _cpu_signature(), platform.machine()]).encode()).hexdigest()[:16]
     name = f"value_kernel-{key}.so"
-    for directory in dict.fromkeys([cache_directory(), _writable(cache_directory())]):
-        if (directory / name).exists() and os.access(directory / name, os.R_OK):
-            return directory / name
-    directory = _writable(cache_directory())
+    directory = _writable(cache_directory())  # the cache, or the private fallback where it cannot be written
+    for place in dict.fromkeys([cache_directory(), directory]):
+        if (place / name).exists() and os.access(place / name, os.R_OK):
+            return place / name
     for stale in directory.glob(f"{BUILD_PREFIX}*"):  # left by a build that was killed over an hour ago
         try:
             if time.time() - stale.stat().st_mtime > 3600:
@@ -107,11 +107,9 @@ def _build(flags: tuple[str, ...] = FLAGS) -> Path:
 
 def _load(path: Path):
     library = ctypes.CDLL(str(path))
-    pointer = ctypes.POINTER
-    float_p, int_p = pointer(ctypes.c_float), pointer(ctypes.c_int)
     library.hj_value_gradient.argtypes = [ctypes.c_int] * 5 + [ctypes.c_void_p] * 13  # addresses: cheapest to pass
     library.hj_value_gradient.restype = ctypes.c_int
-    library.hj_tanh.argtypes = [ctypes.c_int, float_p, float_p]
+    library.hj_tanh.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
     library.hj_tanh.restype = None
     return library
 
@@ -130,10 +128,6 @@ def kernel():
                               "It needs a working C compiler ($CC, default cc); set HJGAMES_NATIVE=0 to silence "
                               "this.", RuntimeWarning, stacklevel=3)
         return _state["library"]
-
-
-def _pointer(array: np.ndarray):
-    return array.ctypes.data_as(ctypes.POINTER(ctypes.c_float))
 
 
 def padded(width: int) -> int:
@@ -228,5 +222,5 @@ def tanh(values: np.ndarray) -> np.ndarray:
         raise RuntimeError("the compiled value kernel is unavailable")
     values = np.ascontiguousarray(values, dtype=np.float32)
     result = np.empty_like(values)
-    library.hj_tanh(values.size, _pointer(values), _pointer(result))
+    library.hj_tanh(values.size, values.ctypes.data, result.ctypes.data)
     return result
