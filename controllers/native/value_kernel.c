@@ -18,6 +18,7 @@
 #endif
 
 #define BLOCK 32 /* states per block (a multiple of 4) */
+#define MAX_LAYERS 64 /* hidden layers at most (controllers/native/__init__.py says the same) */
 #define LANES 16
 
 typedef float vf __attribute__((vector_size(64)));
@@ -137,29 +138,31 @@ void hj_tanh(int count, const float *x, float *y) {
 }
 
 /* Values (count, 2) and gradients (count, 2, K) of the network at inputs x (count, K); see the file comment.
- * first_t: R blocks of A_i^T (K, H_0); first: R blocks of A_i (H_0, KP) zero-padded to KP = K rounded up to 16 columns; first_bias: R blocks of c_i (H_0); hidden_t / hidden / hidden_bias: for
- * l = 1 .. L-1 the blocks W_l^T (H_{l-1}, H_l), W_l (H_l, H_{l-1}), b_l (H_l), concatenated; output (O, H_{L-1}),
- * output_bias (O); R * O == 2. widths: the L layer widths, multiples of 16; units: the true widths (the
- * rest is zero padding). Returns 0, or -1 on bad sizes or failed allocation (nothing written then). */
+ * first_t: R blocks of A_i^T (K, H_0); first: R blocks of A_i (H_0, KP), zero-padded to KP = K rounded up to 16
+ * columns; first_bias: R blocks of c_i (H_0); hidden_t / hidden / hidden_bias: for l = 1 .. L-1 the blocks
+ * W_l^T (H_{l-1}, H_l), W_l (H_l, H_{l-1}), b_l (H_l), concatenated; output (O, H_{L-1}), output_bias (O);
+ * R * O == 2. widths: the L layer widths, multiples of 16; units: the true widths (the rest is zero padding).
+ * Returns 0, or -1 on bad sizes or failed allocation (nothing written then). */
 int hj_value_gradient(int count, int K, int R, int O, int L, const int *widths, const int *units,
-                      const float *first_t, const float *first, const float *first_bias, const float *hidden_t, const float *hidden,
-                      const float *hidden_bias, const float *output, const float *output_bias, const float *x,
+                      const float *first_t, const float *first, const float *first_bias, const float *hidden_t,
+                      const float *hidden, const float *hidden_bias, const float *output, const float *output_bias,
+                      const float *x,
                       float *values, float *gradient) {
-    if (count < 0 || K < 1 || L < 1 || L > 64 || R * O != 2 || R < 1 || O < 1) return -1;
+    if (count < 0 || K < 1 || L < 1 || L > MAX_LAYERS || R * O != 2 || R < 1 || O < 1) return -1;
     const int KP = (K + LANES - 1) / LANES * LANES;
-    size_t offsets[65], total = 0, widest = KP;
+    size_t offsets[MAX_LAYERS], total = 0, widest = KP, hidden_size = 0;
     for (int l = 0; l < L; l++) {
         if (widths[l] < LANES || widths[l] % LANES || units[l] < 1 || units[l] > widths[l]) return -1;
         offsets[l] = total;
         total += (size_t)R * BLOCK * widths[l];
         if ((size_t)widths[l] > widest) widest = widths[l];
+        if (l > 0) hidden_size += (size_t)widths[l - 1] * widths[l];  /* floats of all W_l */
     }
     /* activations of every layer and pass, two seed buffers, padded inputs */
     size_t floats = total + 2 * BLOCK * widest + (size_t)BLOCK * K;
     float *memory = aligned_alloc(64, ((floats * sizeof(float) + 63) / 64) * 64);
     if (!memory) return -1;
     float *seed = memory + total, *next = seed + BLOCK * widest, *inputs = next + BLOCK * widest;
-    memset(inputs, 0, sizeof(float) * BLOCK * K);
 
     for (int start = 0; start < count; start += BLOCK) {
         const int rows = count - start < BLOCK ? count - start : BLOCK;
@@ -197,13 +200,11 @@ int hj_value_gradient(int count, int K, int R, int O, int L, const int *widths, 
                 }
                 for (int s = rows; s < padded; s++) memset(seed + (size_t)s * top, 0, sizeof(float) * top);
                 /* back through the hidden layers, last first: seed_{l-1} = (seed_l W_l) * (1 - h_{l-1}^2) */
-                const float *weights = hidden;
-                size_t back = 0;
-                for (int l = 1; l < L; l++) back += (size_t)widths[l - 1] * widths[l];
+                size_t back = hidden_size;
                 for (int l = L - 1; l >= 1; l--) {
-                    back -= (size_t)widths[l - 1] * widths[l];
+                    back -= (size_t)widths[l - 1] * widths[l];  /* W_l starts here in ``hidden`` */
                     const float *below = memory + offsets[l - 1] + (size_t)i * BLOCK * widths[l - 1];
-                    product(padded, widths[l], widths[l - 1], seed, widths[l], weights + back, NULL, next);
+                    product(padded, widths[l], widths[l - 1], seed, widths[l], hidden + back, NULL, next);
                     pull(padded * widths[l - 1], next, below);
                     float *swap = seed;
                     seed = next;
