@@ -50,9 +50,9 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None,
         raise ValueError(f"method {method!r} needs a BVP dataset (--data)")
     domain = getattr(settings, "collocation_domain", None)
     if domain is not None:  # fail before any training, not at the first residual step
-        from training.methods.common import sample_states
+        from training.methods.common import domain_names
 
-        sample_states(game, 1, torch.Generator(), domain)
+        domain_names(game, domain)
     torch.manual_seed(seed)  # network initialisation
     modules = module.networks(game, settings)
     initial = None

@@ -16,9 +16,8 @@ def value_network(game: Game, settings) -> ValueNetwork:
                         input_frequency=settings.input_frequency, structure=settings.structure)
 
 
-def sample_states(game: Game, count: int, generator: torch.Generator, domain: str = "hj") -> torch.Tensor:
-    """``count`` uniform states ``(count, n)`` (float32) in ``game.domains[domain]``; ``domain`` may join several
-    domains by "+" ("hj+xp"): equal shares of the count, uniform in each box."""
+def domain_names(game: Game, domain: str) -> list[str]:
+    """The game domains named by ``domain`` (one name, or several joined by "+"); a clear error otherwise."""
     names = domain.split("+")
     if not all(names):
         raise ValueError(f"empty domain name in {domain!r}; give game domains joined by '+', e.g. 'hj+xp' "
@@ -27,6 +26,13 @@ def sample_states(game: Game, count: int, generator: torch.Generator, domain: st
     if unknown:
         raise ValueError(f"unknown domain {'+'.join(unknown)!r} for {game.name}; choose from {sorted(game.domains)}"
                          " (several joined by '+')")
+    return names
+
+
+def sample_states(game: Game, count: int, generator: torch.Generator, domain: str = "hj") -> torch.Tensor:
+    """``count`` uniform states ``(count, n)`` (float32) in ``game.domains[domain]``; ``domain`` may join several
+    domains by "+" ("hj+xp"): equal shares of the count, uniform in each box."""
+    names = domain_names(game, domain)
     parts = []
     for index, name in enumerate(names):
         box = game.domains[name]
