@@ -26,7 +26,8 @@ def test_resume_after_a_spent_budget_continues_to_the_end(tmp_path, method):
     data = exact_dataset(game)
     fit(game, method, base, tmp_path / "straight.pt", data, seed=3, progress=False)
     interrupted = tmp_path / "interrupted.pt"
-    trainer = fit(game, method, base, interrupted, data, seed=3, progress=False, minutes=0.0)
+    with pytest.warns(RuntimeWarning, match=r"budget stopped training at iteration 0 of \d+.*--resume"):
+        trainer = fit(game, method, base, interrupted, data, seed=3, progress=False, minutes=0.0)
     assert trainer.iteration == 0 and trainer.stopped_early
     assert not checkpoint.read(interrupted)["metadata"]["completed"]
     resumed = fit(game, method, base, interrupted, data, seed=3, progress=False, resume=True)

@@ -17,6 +17,7 @@ import dataclasses
 import os
 import pathlib
 import time
+import warnings
 from typing import Callable, Iterator
 
 import torch
@@ -97,6 +98,12 @@ class Trainer:
             while self.iteration < total:
                 if self.minutes is not None and self.elapsed >= 60.0 * self.minutes:
                     self.stopped_early = True
+                    warnings.warn(
+                        f"{self.metadata.get('method', 'training')}: the {self.minutes:g}-minute budget stopped "
+                        f"training at iteration {self.iteration} of {total}, before its schedules (learning-rate "
+                        f"decay, tau-window, hardening stages) finished: {self.out} is not the configured run's "
+                        f"result (metadata completed=False). Continue it with --resume and a larger --minutes, or "
+                        f"lower --iterations to fit the budget.", RuntimeWarning, stacklevel=2)
                     break
                 yield self.iteration
                 self.elapsed = session_start_elapsed + time.perf_counter() - self._started

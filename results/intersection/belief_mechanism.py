@@ -38,7 +38,69 @@ def passing_order(game, x: np.ndarray) -> tuple[float, float]:
     return float(second_first.mean()), float((second_first != arrives_second_first).mean())
 
 
-def beliefs(test_set: str, true_types: tuple[str, str], prior: str, method: str, empathetic: bool) -> None:
+def recoverable(game, result, switch, collided, method, true_types, count) -> None:
+    """For ``count`` colliding belief runs: is the state where both first act on the true pair still solvable?
+
+    Solves the true game's BVP from that state over the remaining horizon and rolls the true pair's value policy
+    (complete information, same dt) from it: a collision-free equilibrium the policy misses is the policy's fault.
+    """
+    import dataclasses
+
+    from controllers import ValuePolicy, pretrained
+    from hjgames_env.simulator import rollout
+    from training.bvp import solve_equilibrium
+
+    rows = np.flatnonzero(collided & (switch > 0))[:count]
+    policy = ValuePolicy.load(pretrained.path("intersection", true_types, method))
+    dt = float(result.times[1] - result.times[0])
+    free = policy_free = failed = feasible = 0
+    lost_steps = []
+    for row in rows:
+        step = int(switch[row])
+        remaining = game.horizon - step * dt
+        state = result.states[row, step]
+        short = dataclasses.replace(game, horizon=remaining)
+        equilibrium = solve_equilibrium(short, state)
+        closed = rollout(short, policy.controls, state[None], dt=dt, samples=50)
+        status = "failed" if not equilibrium.converged else "colliding" if equilibrium.collision else "collision-free"
+        free, failed = free + (status == "collision-free"), failed + (status == "failed")
+        policy_free += bool(not closed.collision[0])
+        avoidable = physically_avoidable(short, state, dt)
+        feasible += avoidable
+        lost = next((k for k in range(1, step + 1) if not physically_avoidable(
+            dataclasses.replace(game, horizon=game.horizon - k * dt), result.states[row, k], dt)), -1)
+        lost_steps.append(lost)
+        print(f"    state {row}: step {step}, x {np.round(state, 2).tolist()}, equilibrium {status}, "
+              f"{'avoidable' if avoidable else f'unavoidable by any controls from step {lost}'}, "
+              f"policy from there {'collides' if closed.collision[0] else 'free'}, gap {arrival_gap(game, state[None])[0]:.3f}")
+    print(f"  of {len(rows)} colliding runs: from the switch state {feasible} can avoid the collision at all, {free} "
+          f"have a collision-free lowest-cost equilibrium ({failed} BVPs failed), the {method} policy alone avoids "
+          f"collision from {policy_free}")
+    lost_steps = np.array(lost_steps)
+    print(f"  first step from which the collision is unavoidable: " + ", ".join(
+        f"step {k}: {(lost_steps == k).sum()}" for k in np.unique(lost_steps[lost_steps > 0])))
+
+
+def physically_avoidable(game, state: np.ndarray, dt: float) -> bool:
+    """Whether any controls avoid the collision from ``state (4,)``: one car at full throttle, the other braking.
+
+    In this 1-D game that pair separates the cars most for a given order of passage, so the collision is
+    unavoidable from ``state`` exactly when both orders collide.
+    """
+    from hjgames_env.simulator import rollout
+
+    low, high = game.control_low, game.control_high
+    for first in (0, 1):
+        controls = np.empty((1, 2, 1))
+        controls[0, first], controls[0, 1 - first] = high[0], low[0]
+        result = rollout(game, lambda time_to_go, x: np.repeat(controls, len(x), 0), state[None], dt=dt, samples=50)
+        if not result.collision[0]:
+            return True
+    return False
+
+
+def beliefs(test_set: str, true_types: tuple[str, str], prior: str, method: str, empathetic: bool,
+            recover: int = 0) -> None:
     from controllers import ValuePolicy, pretrained
     from controllers.belief import TYPE_PAIRS, BeliefAgents, BeliefSettings
     from hjgames_env.simulator import rollout
@@ -58,6 +120,8 @@ def beliefs(test_set: str, true_types: tuple[str, str], prior: str, method: str,
     switch = np.where(on_true.any(0), on_true.argmax(0), -1)
     collided = result.collision & counted
     gap = arrival_gap(game, x0)
+    if recover:
+        recoverable(game, result, switch, collided, method, true_types, recover)
     print(f"{method} {'empathetic' if empathetic else 'non-empathetic'}, prior {prior}, true {true_types}: "
           f"{100 * collided[counted].mean():.2f} % of {counted.sum()} counted states collide")
     for name, rows in (("colliding", collided), ("others", counted & ~collided)):
@@ -88,6 +152,7 @@ def main() -> None:
     parser.add_argument("--prior", default="a", choices=("a", "na"))
     parser.add_argument("--method", default="hl")
     parser.add_argument("--non-empathetic", action="store_true")
+    parser.add_argument("--recover", type=int, default=0, help="check this many colliding runs' switch states")
     parser.add_argument("--types", default="a,na")
     parser.add_argument("--count", type=int, default=100)
     parser.add_argument("--seed", type=int, default=21)
@@ -104,7 +169,8 @@ def main() -> None:
                   f"reverses the constant-speed arrival order in {100 * reversed_share:.1f} %")
     else:
         for path in args.test_sets:
-            beliefs(path, tuple(args.true.split(",")), args.prior, args.method, not args.non_empathetic)
+            beliefs(path, tuple(args.true.split(",")), args.prior, args.method, not args.non_empathetic,
+                    args.recover)
 
 
 if __name__ == "__main__":
