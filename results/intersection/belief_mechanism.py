@@ -2,13 +2,17 @@
 
     python results/intersection/belief_mechanism.py passing TEST_SET [TEST_SET ...]
     python results/intersection/belief_mechanism.py beliefs TEST_SET --true na,na --prior a [--method hl] [--non-empathetic]
+        [--recover N]
     python results/intersection/belief_mechanism.py solve --types a,na --count 100 --seed 21 --penalty-boxes shared
 
 ``passing``: for each BVP test set, the share of equilibria in which player 2 leaves the aggressive box first, and
 the share in which the order of passage reverses the constant-speed arrival order (one player overtakes the other's
 turn). ``beliefs``: rolls the belief agents (shipped checkpoints, the paper's settings: dt 0.05 s, priors 0.8 / 0.2)
 from the test states and prints, for the colliding and the other counted states, the arrival gap at x0 and the step
-at which both players first act on the true type pair. ``solve``: the passing order of fresh BVP equilibria from
+at which both players first act on the true type pair; ``--recover N`` then takes, for up to N colliding runs, the
+state at that step and reports whether any controls still avoid the collision from it (and from which step on none
+do), whether the true game's lowest-cost equilibrium from it is collision-free (BVP over the remaining horizon), and
+whether the true pair's policy alone avoids it. ``solve``: the passing order of fresh BVP equilibria from
 ``count`` seeded X_GT states, for either penalty form of the game (``--penalty-boxes paper`` or ``shared``, the
 authors' single term).
 """
