@@ -70,6 +70,20 @@ def test_collision_rate_on_known_outcomes():
     assert "| collision_rate | 0.6667 |" in markdown_table(metrics)
 
 
+def test_collision_free_maes_leave_out_colliding_equilibria():
+    """A colliding equilibrium's large value error enters value_mae but not value_mae_collision_free."""
+    game = make_game("intersection")
+    test_set = coasting_test_set(game, [HEAD_ON, APART, TWINS], collision=[False, False, True],
+                                 converged=[True, True, True])
+    test_set["value"][2] = [41.0, 53.0]  # errors 31 and 33 on the colliding equilibrium's trajectory
+    test_set["control"][2] = 2.5  # control error 2.5 there
+    metrics = evaluate(ValuePolicy(CoastingValueFunction(game)), test_set).metrics
+    assert metrics["value_mae"] == pytest.approx((2.0 + 2.0 + 32.0) / 3)
+    assert metrics["value_mae_collision_free"] == pytest.approx(2.0)
+    assert metrics["control_mae"] == pytest.approx((0.5 + 0.5 + 2.5) / 3)
+    assert metrics["control_mae_collision_free"] == pytest.approx(0.5)
+
+
 def test_coarse_sampling_misses_the_graze():
     """With 2 samples per 20 ms step the 5 ms graze falls between sample points: the fine check matters."""
     game = make_game("intersection")

@@ -5,7 +5,8 @@ collisions checked at ``samples`` points per step). Metrics over the test states
 - ``collision_rate``: among states whose BVP equilibrium is collision-free, the fraction whose rollout collides
   (the paper's Col.%); ``raw_collision_fraction``: the fraction of all rollouts that collide;
 - ``value_mae`` = mean |V_i - V_hat_i| and ``control_mae`` = mean |u_i - u_hat_i| at the BVP trajectory points
-  (u_hat = game.optimal_control(x, dV_hat/dx)); ``costate_mae`` likewise;
+  (u_hat = game.optimal_control(x, dV_hat/dx)); ``costate_mae`` likewise; ``*_collision_free``: the same over the
+  trajectories whose equilibrium is collision-free (the states the collision rate counts);
 - each player's realised closed-loop cost J_i against the equilibrium cost V_i(0, x0).
 """
 
@@ -106,6 +107,10 @@ def evaluate(policy, dataset, settings: EvaluationSettings = EvaluationSettings(
         "cost_gap_mean": (realised - equilibrium).mean(0).tolist(),
         "cost_gap_median": np.median(realised - equilibrium, axis=0).tolist(),
         "cost_gap_mean_collision_free": (realised[free] - equilibrium[free]).mean(0).tolist() if free.any() else None,
+        # the same MAEs over the trajectories of collision-free equilibria only (a colliding one pays the penalty,
+        # values of 100-1,000, and dominates the mean on X_XP)
+        "value_mae_collision_free": _mean(value_error.reshape(len(free), -1)[free]),
+        "control_mae_collision_free": _mean(control_error.reshape(len(free), -1)[free]),
         "dt": settings.dt,
         "samples_per_step": settings.samples,
     }

@@ -35,7 +35,8 @@ PAPER_INTERSECTION = {("a", "a"): "0.00% / 0.20%, MAE 0.46", ("a", "na"): "3.50%
 METHOD_ORDER = ("hl", "vh", "el", "sl", "pinn")
 ACTIVATIONS = ("tanh", "relu", "sin", "gelu")
 METRIC_KEYS = ("collision_rate", "value_mae", "control_mae", "n_states", "n_collision_free_equilibria",
-               "n_closed_loop_collision", "raw_collision_fraction", "n_test_states")
+               "n_closed_loop_collision", "raw_collision_fraction", "n_test_states", "value_mae_collision_free",
+               "control_mae_collision_free")
 
 
 def add_arguments(parser) -> None:
