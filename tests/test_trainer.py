@@ -2,6 +2,7 @@
 
 import argparse
 import dataclasses
+import warnings
 
 import pytest
 import torch
@@ -29,6 +30,11 @@ def test_resume_after_a_spent_budget_continues_to_the_end(tmp_path, method):
     with pytest.warns(RuntimeWarning, match=r"budget stopped training at iteration 0 of \d+.*--resume"):
         trainer = fit(game, method, base, interrupted, data, seed=3, progress=False, minutes=0.0)
     assert trainer.iteration == 0 and trainer.stopped_early
+    with warnings.catch_warnings():  # saved before warning: with warnings raised as errors nothing is lost
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(RuntimeWarning, match="budget stopped"):
+            fit(game, method, base, tmp_path / "strict.pt", data, seed=3, progress=False, minutes=0.0)
+    assert checkpoint.read(tmp_path / "strict.pt")["metadata"]["completed"] is False
     assert not checkpoint.read(interrupted)["metadata"]["completed"]
     resumed = fit(game, method, base, interrupted, data, seed=3, progress=False, resume=True)
     assert resumed.iteration == resumed.total

@@ -98,12 +98,6 @@ class Trainer:
             while self.iteration < total:
                 if self.minutes is not None and self.elapsed >= 60.0 * self.minutes:
                     self.stopped_early = True
-                    warnings.warn(
-                        f"{self.metadata.get('method', 'training')}: the {self.minutes:g}-minute budget stopped "
-                        f"training at iteration {self.iteration} of {total}, before its schedules (learning-rate "
-                        f"decay, tau-window, hardening stages) finished: {self.out} is not the configured run's "
-                        f"result (metadata completed=False). Continue it with --resume and a larger --minutes, or "
-                        f"lower --iterations to fit the budget.", RuntimeWarning, stacklevel=2)
                     break
                 yield self.iteration
                 self.elapsed = session_start_elapsed + time.perf_counter() - self._started
@@ -114,6 +108,13 @@ class Trainer:
         finally:
             bar.close()
         self.save()
+        if self.stopped_early:  # after saving, so that warnings-as-errors lose nothing
+            warnings.warn(
+                f"{self.metadata.get('method', 'training')}: the {self.minutes:g}-minute budget stopped training at "
+                f"iteration {self.iteration} of {total}, before its schedule finished (learning-rate decay and any "
+                f"curriculum: tau-window, hardening stages): {self.out} is not the configured run's result "
+                f"(metadata completed=False). Continue it with --resume and a larger --minutes, or lower "
+                f"--iterations to fit the budget.", RuntimeWarning, stacklevel=2)
 
     def step(self, terms: dict[str, torch.Tensor], weights: dict[str, float]) -> float:
         """One Adam step on sum_k w_k * term_k; logs the terms; returns the weighted total."""

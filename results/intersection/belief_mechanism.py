@@ -54,7 +54,9 @@ def recoverable(game, result, switch, collided, method, true_types, count) -> No
     from hjgames_env.simulator import rollout
     from training.bvp import solve_equilibrium
 
-    rows = np.flatnonzero(collided & (switch > 0))[:count]
+    before = collided & (switch > 0) & (result.collision_step < switch)  # crashed before both acted on the truth
+    rows = np.flatnonzero(collided & (switch > 0) & ~before)[:count]
+    print(f"  {before.sum()} colliding runs collided before both players acted on the true pair (left out below)")
     policy = ValuePolicy.load(pretrained.path("intersection", true_types, method))
     dt = float(result.times[1] - result.times[0])
     free = policy_free = failed = feasible = 0
@@ -71,7 +73,7 @@ def recoverable(game, result, switch, collided, method, true_types, count) -> No
         policy_free += bool(not closed.collision[0])
         avoidable = physically_avoidable(short, state, dt)
         feasible += avoidable
-        lost = next((k for k in range(1, step + 1) if not physically_avoidable(
+        lost = next((k for k in range(step + 1) if not physically_avoidable(
             dataclasses.replace(game, horizon=game.horizon - k * dt), result.states[row, k], dt)), -1)
         lost_steps.append(lost)
         print(f"    state {row}: step {step}, x {np.round(state, 2).tolist()}, equilibrium {status}, "
@@ -82,18 +84,22 @@ def recoverable(game, result, switch, collided, method, true_types, count) -> No
           f"collision from {policy_free}")
     lost_steps = np.array(lost_steps)
     print(f"  first step from which the collision is unavoidable: " + ", ".join(
-        f"step {k}: {(lost_steps == k).sum()}" for k in np.unique(lost_steps[lost_steps > 0])))
+        f"step {k}: {(lost_steps == k).sum()}" for k in np.unique(lost_steps[lost_steps >= 0])))
 
 
 def physically_avoidable(game, state: np.ndarray, dt: float) -> bool:
     """Whether any controls avoid the collision from ``state (4,)``: one car at full throttle, the other braking.
 
-    In this 1-D game that pair separates the cars most for a given order of passage, so the collision is
-    unavoidable from ``state`` exactly when both orders collide.
+    While no car can stop within the horizon (both speeds above |u_min| times it: positions only increase, so each
+    car's time in the box is one interval), that pair separates the cars most for a given order of passage, and the
+    collision is unavoidable from ``state`` exactly when both orders collide. Slower states raise ValueError (a car
+    that reverses could enter and leave the box, which this test does not cover).
     """
     from hjgames_env.simulator import rollout
 
     low, high = game.control_low, game.control_high
+    if min(state[1], state[3]) < -low[0] * game.horizon:
+        raise ValueError(f"a car can stop within the horizon from {state.tolist()}: the two-order test is not exact")
     for first in (0, 1):
         controls = np.empty((1, 2, 1))
         controls[0, first], controls[0, 1 - first] = high[0], low[0]
