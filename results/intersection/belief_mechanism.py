@@ -71,10 +71,11 @@ def recoverable(game, result, switch, collided, method, true_types, count) -> No
         status = "failed" if not equilibrium.converged else "colliding" if equilibrium.collision else "collision-free"
         free, failed = free + (status == "collision-free"), failed + (status == "failed")
         policy_free += bool(not closed.collision[0])
-        avoidable = physically_avoidable(short, state, dt)
-        feasible += avoidable
+        # once no controls avoid the collision, none do later: avoidable at the switch iff never lost up to it
         lost = next((k for k in range(step + 1) if not physically_avoidable(
             dataclasses.replace(game, horizon=game.horizon - k * dt), result.states[row, k], dt)), -1)
+        avoidable = lost < 0
+        feasible += avoidable
         lost_steps.append(lost)
         print(f"    state {row}: step {step}, x {np.round(state, 2).tolist()}, equilibrium {status}, "
               f"{'avoidable' if avoidable else f'unavoidable by any controls from step {lost}'}, "
