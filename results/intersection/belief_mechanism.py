@@ -61,19 +61,22 @@ def recoverable(game, result, switch, collided, method, true_types, count) -> No
     dt = float(result.times[1] - result.times[0])
     free = policy_free = failed = feasible = 0
     lost_steps = []
+    def from_step(k: int):
+        """The game over the horizon left after step k."""
+        return dataclasses.replace(game, horizon=game.horizon - k * dt)
+
     for row in rows:
         step = int(switch[row])
-        remaining = game.horizon - step * dt
         state = result.states[row, step]
-        short = dataclasses.replace(game, horizon=remaining)
+        short = from_step(step)
         equilibrium = solve_equilibrium(short, state)
         closed = rollout(short, policy.controls, state[None], dt=dt, samples=50)
         status = "failed" if not equilibrium.converged else "colliding" if equilibrium.collision else "collision-free"
         free, failed = free + (status == "collision-free"), failed + (status == "failed")
         policy_free += bool(not closed.collision[0])
         # once no controls avoid the collision, none do later: avoidable at the switch iff never lost up to it
-        lost = next((k for k in range(step + 1) if not physically_avoidable(
-            dataclasses.replace(game, horizon=game.horizon - k * dt), result.states[row, k], dt)), -1)
+        lost = next((k for k in range(step + 1) if not physically_avoidable(from_step(k), result.states[row, k], dt)),
+                    -1)
         avoidable = lost < 0
         feasible += avoidable
         lost_steps.append(lost)
@@ -99,7 +102,7 @@ def physically_avoidable(game, state: np.ndarray, dt: float) -> bool:
     from hjgames_env.simulator import rollout
 
     low, high = game.control_low, game.control_high
-    if min(state[1], state[3]) < -low[0] * game.horizon:
+    if state[1::2].min() < -low[0] * game.horizon:  # the speeds v_1, v_2 of x = (d_1, v_1, d_2, v_2)
         raise ValueError(f"a car can stop within the horizon from {state.tolist()}: the two-order test is not exact")
     for first in (0, 1):
         controls = np.empty((1, 2, 1))
