@@ -53,7 +53,7 @@ def test_exact_augmented_value_has_zero_epigraph_residual():
     levels = torch.rand(state.shape[0], 2, dtype=torch.float64, generator=torch.Generator().manual_seed(2)) * 6 - 2
     residual = losses.epigraph_residual(game, a, ExactValue(game), time_to_go, state, levels)
     assert residual.abs().max() < 1e-10
-    assert losses.epigraph_boundary_loss(game, a, ExactValue(game), state, levels) < 1e-12
+    assert losses.epigraph_boundary_loss(game, a, ExactValue(game), state) < 1e-12
     wrong = losses.epigraph_residual(game, a, ExactValue(game, sign=-1.0), time_to_go, state, levels)
     assert wrong.abs().mean() > 0.05
 
@@ -89,6 +89,37 @@ def test_costate_normalisation_weighs_each_component_by_its_spread(game):
     assert math.isclose(float(weighted), float(expected), rel_tol=1e-6)
     with pytest.raises(ValueError, match="costate_normalisation"):
         points.costate_scale("whiten")
+
+
+def test_relative_costate_error_counts_large_costates_by_their_relative_error(game):
+    """Reference 10: a point whose target norm is under 10 counts its plain error, one near 100 its error / (norm / 10)."""
+    points = SupervisedPoints(exact_dataset(game), game)
+    time_to_go, state, value, costate = [t.double() for t in points.sample(2, torch.Generator().manual_seed(2))]
+    n = costate.shape[-1]
+    network = ConstantCostate(torch.zeros(2, 2, n, dtype=torch.float64))
+    target = torch.full((2, 2, n), -0.5, dtype=torch.float64)
+    target[0, :, 0], target[1, :, 0] = 1.0, 100.0  # the network's costate is 0: the error is the target itself
+    errors = torch.linalg.vector_norm(network.costate - target, dim=-1)  # (2, 2)
+    plain = losses.supervised_losses(network, time_to_go, state, value, target)["costate"]
+    relative = losses.supervised_losses(network, time_to_go, state, value, target,
+                                        costate_reference=10.0)["costate"]
+    assert math.isclose(float(plain), float(errors.mean()), rel_tol=1e-9)
+    norms = torch.linalg.vector_norm(target, dim=-1)
+    assert float(norms[0].max()) < 10.0 < float(norms[1].min())  # first point absolute, second relative
+    expected = (2 * float(norms[0, 0]) + 2 * 10.0) / 4  # ||t|| / (||t|| / 10) = 10 for the large target
+    assert math.isclose(float(relative), float(expected), rel_tol=1e-9)
+    assert points.costate_scale("relative") is None
+
+
+class ConstantCostate(torch.nn.Module):
+    """dV/dx = a fixed costate (B, 2, n) through V = sum_k costate_k x_k (values irrelevant here)."""
+
+    def __init__(self, costate):
+        super().__init__()
+        self.costate = costate
+
+    def forward(self, time_to_go, state):
+        return (self.costate * state[:, None, :]).sum(-1) + 0 * time_to_go[:, None]
 
 
 class AutogradOnly(torch.nn.Module):

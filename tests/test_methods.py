@@ -163,3 +163,55 @@ def test_collocation_domains_split_the_samples_and_unknown_names_fail_before_tra
     with pytest.raises(ValueError, match="unknown domain 'nowhere'"):
         fit(game, "hl", settings, tmp_path / "model.pt", random_dataset(game), progress=False)
     assert not (tmp_path / "model.pt").exists()
+
+
+def test_future_constraint_is_the_worst_constraint_value_still_ahead():
+    """Two cars driving through the intersection box: the label at t is max over s >= t of c(x(s)), by hand."""
+    from training.methods.common import future_constraint
+
+    game = make_game("intersection")
+    d = np.array([30.0, 34.0, 36.5, 38.0, 45.0])  # both cars at the same place: inside the box at 36.5
+    trajectory = np.stack([d, np.full(5, 18.0), d, np.full(5, 18.0)], -1)[None]
+    constraint = np.asarray(game.constraint(trajectory))  # (1, 5, 2)
+    labels = future_constraint(game, trajectory)
+    assert labels.shape == (1, 5, 2)
+    assert np.allclose(labels[0, :3], constraint[0, 2]) and constraint[0, 2, 0] > 0  # the box centre is ahead
+    assert np.allclose(labels[0, 3:], [constraint[0, 3], constraint[0, 4]])  # past it: only what is left
+    assert np.all(np.diff(labels[0], axis=0) <= 0)
+
+
+def test_epigraph_boundary_pins_each_network():
+    """A(x, 0) = c(x) and B(x, 0) = g(x) give zero loss; an A off by one metre costs 1 (L1) even where g - z > c."""
+    from training.losses import epigraph_boundary_loss
+
+    game = make_game("intersection")
+    state = torch.as_tensor(sample_states(game, "hj", 64, 0))
+    exact_a = lambda tau, x: game.constraint(x)  # noqa: E731
+    exact_b = lambda tau, x: game.terminal_cost(x)  # noqa: E731
+    assert epigraph_boundary_loss(game, exact_a, exact_b, state) < 1e-9
+    shifted = lambda tau, x: game.constraint(x) + 1.0  # noqa: E731
+    assert np.isclose(float(epigraph_boundary_loss(game, shifted, exact_b, state)), 1.0)
+
+
+def test_supervised_el_needs_collision_free_data_and_costate_loss_needs_data(tmp_path):
+    game = make_game("intersection")
+    dataset = random_dataset(game)
+    dataset["collision"][0] = True
+    with pytest.raises(ValueError, match="collision-free"):
+        fit(game, "el", METHODS["el"].tiny(), tmp_path / "m.pt", dataset, progress=False)
+    with pytest.raises(ValueError, match="needs BVP data"):
+        fit(game, "el", dataclasses.replace(METHODS["el"].tiny(), costate_loss=True), tmp_path / "m.pt", None,
+            progress=False)
+
+
+def test_supervised_el_fits_a_to_the_constraint_labels(tmp_path):
+    """Pretraining alone on the LQ data: A moves to the constant label c = -1 and B's value error falls."""
+    game = ScalarLQ()
+    settings = dataclasses.replace(METHODS["el"].tiny(), pretrain_iterations=300, iterations=1, hidden=(16, 16),
+                                   learning_rate=1e-2, batch_size=64, collocation_size=64, log_every=10,
+                                   checkpoint_every=1000, value_scale=1.0, costate_loss=True)
+    trainer = fit(game, "el", settings, tmp_path / "m.pt", exact_dataset(game), progress=False)
+    rows = np.genfromtxt(trainer.log_path, delimiter=",", names=True, dtype=None, encoding=None)
+    for term in ("constraint", "value"):
+        series = rows["value"][rows["term"] == term]
+        assert series[-1] < 0.3 * series[0], term

@@ -72,19 +72,22 @@ def boundary_loss(game: Game, network: torch.nn.Module, state: torch.Tensor, nor
 
 
 def supervised_losses(network: torch.nn.Module, time_to_go: torch.Tensor, state: torch.Tensor, value: torch.Tensor,
-                      costate: torch.Tensor | None, costate_scale: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                      costate: torch.Tensor | None, costate_scale: torch.Tensor | None = None,
+                      costate_reference: float | None = None) -> dict[str, torch.Tensor]:
     """Paper eq. (supervised): mean |V_hat - V| and mean ||s * (dV_hat/dx - lambda)|| (omitted when costate is None).
 
     ``costate_scale`` s ``(2, n)`` weighs each player's costate components (None: 1, the paper's plain norm).
+    ``costate_reference`` r: each point's error is divided by max(1, ||lambda_i|| / r), so costates far beyond r
+    (where the closed-form control has long saturated) count by their relative error (None: plain).
     """
     if costate is None:
         return {"value": (network(time_to_go, state) - value).abs().mean()}
     d = derivatives(network, time_to_go, state)
-    return {
-        "value": (d.values - value).abs().mean(),
-        "costate": torch.linalg.vector_norm((d.costate - costate) * (1.0 if costate_scale is None else costate_scale),
-                                            dim=-1).mean(),
-    }
+    error = torch.linalg.vector_norm((d.costate - costate) * (1.0 if costate_scale is None else costate_scale),
+                                     dim=-1)
+    if costate_reference is not None:
+        error = error / torch.clamp(torch.linalg.vector_norm(costate, dim=-1) / costate_reference, min=1.0)
+    return {"value": (d.values - value).abs().mean(), "costate": error.mean()}
 
 
 # --- Epigraphical learning: augmented value V_i(x, z_i, tau) = max(A_i(x, tau), B_i(x, tau) - z_i) ---------------
@@ -96,12 +99,22 @@ def augmented_value(a_values: torch.Tensor, b_values: torch.Tensor, level: torch
 
 
 def epigraph_boundary_loss(game: Game, a_network: torch.nn.Module, b_network: torch.nn.Module, state: torch.Tensor,
-                           level: torch.Tensor, norm: str = "l1") -> torch.Tensor:
-    """phi(V_hat_i(x, z, 0) - max(c_i(x), g_i(x) - z_i)); ``level`` z is ``(B, 2)``."""
+                           norm: str = "l1") -> torch.Tensor:
+    """phi(A_i(x, 0) - c_i(x)) + phi(B_i(x, 0) - g_i(x)): ``(B, n) -> ()``.
+
+    V_hat_i(x, z, 0) = max(c_i, g_i - z) for every z of a range that reaches both branches holds iff A_i(x, 0) = c_i
+    and B_i(x, 0) = g_i; pinning each network separately (as the authors' code does) gives both a target at every
+    sample, where the loss on the max left A free wherever g - z > c (most samples, since c is tens of metres below 0).
+    """
     zero = torch.zeros(state.shape[0], dtype=state.dtype)
-    predicted = augmented_value(a_network(zero, state), b_network(zero, state), level)
-    target = torch.maximum(game.constraint(state), game.terminal_cost(state) - level)
-    return reduce(predicted - target, norm)
+    return (reduce(a_network(zero, state) - game.constraint(state), norm)
+            + reduce(b_network(zero, state) - game.terminal_cost(state), norm))
+
+
+def constraint_supervision_loss(a_network: torch.nn.Module, time_to_go: torch.Tensor, state: torch.Tensor,
+                                future_constraint: torch.Tensor) -> torch.Tensor:
+    """mean |A_i(x, tau) - max_{s >= t} c_i(x(s))| on BVP trajectory points (paper §V-B EL variant)."""
+    return (a_network(time_to_go, state) - future_constraint).abs().mean()
 
 
 def epigraph_residual(game: Game, a_network: torch.nn.Module, b_network: torch.nn.Module, time_to_go: torch.Tensor,

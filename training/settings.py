@@ -70,7 +70,9 @@ class SupervisedSettings(Common):
     value_weight: float = 1.0  # C_value
     costate_weight: float = 1.0  # C2
     costate_loss: bool = True  # include the costate term (ablation switch)
-    costate_normalisation: str = "none"  # "none" (paper: plain norm) or "std" (each component / its spread)
+    costate_normalisation: str = "none"  # "none" (paper: plain norm), "std" (each component / its spread), or
+    # "relative" (a point's error / max(1, ||lambda|| / costate_reference))
+    costate_reference: float = 20.0  # cars: |p_v| = 2 u_max = 20 is where u = -p_v / 2 saturates
 
     PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
 
@@ -104,7 +106,9 @@ class HybridSettings(Common):
     value_weight: float = 1.0
     costate_weight: float = 1.0
     costate_loss: bool = True
-    costate_normalisation: str = "none"  # "none" (paper: plain norm) or "std" (each component / its spread)
+    costate_normalisation: str = "none"  # "none" (paper: plain norm), "std" (each component / its spread), or
+    # "relative" (a point's error / max(1, ||lambda|| / costate_reference))
+    costate_reference: float = 20.0  # cars: |p_v| = 2 u_max = 20 is where u = -p_v / 2 saturates
     boundary_weight: float = 1.0
     residual_weight: float = 0.01  # 0.1 measured worse on (a,a) (results/intersection)
     boundary_norm: str = "l1"
@@ -126,7 +130,7 @@ class HardeningSettings(PinnSettings):
 class EpigraphSettings(Common):
     """EL: A/B networks, V_hat = max(A, B - z) with z sampled in ``level_range``; hard constraint c."""
 
-    pretrain_iterations: int = 2000  # augmented boundary-only steps
+    pretrain_iterations: int = 2000  # boundary pins only (plus the supervised terms when data is given)
     iterations: int = 20000
     growth_fraction: float = 0.8
     collocation_size: int = 1024
@@ -136,9 +140,10 @@ class EpigraphSettings(Common):
     boundary_norm: str = "l1"
     level_low: float = -1.05e-4  # z_min (paper, case 1)
     level_high: float = 300.0  # z_max
-    costate_loss: bool = False  # add HL-style supervision of B (paper §V-B variant) when data is given
+    costate_loss: bool = False  # with data: also supervise dB/dx on the BVP costates (paper §V-B variant)
     costate_weight: float = 1.0
-    value_weight: float = 1.0
+    value_weight: float = 1.0  # with data: |B - V| on the BVP values
+    constraint_weight: float = 1.0  # with data: |A - max_{s >= t} c(x(s))| on the BVP trajectories
     batch_size: int = 512
 
     PRESETS: typing.ClassVar[dict] = {

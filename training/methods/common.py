@@ -60,10 +60,24 @@ def _field(dataset, name: str):
     return dataset[name] if isinstance(dataset, dict) else getattr(dataset, name)
 
 
-class SupervisedPoints:
-    """BVP trajectory points flattened to (tau, x, V, lambda) tensors; only converged trajectories are kept."""
+#: "none": the paper's plain norm; "std": each component over its spread; "relative": beyond a reference norm, the
+#: error relative to ||lambda|| (see training.losses.supervised_losses).
+COSTATE_NORMALISATIONS = ("none", "std", "relative")
 
-    def __init__(self, dataset, game: Game) -> None:
+
+def future_constraint(game: Game, trajectories: np.ndarray) -> np.ndarray:
+    """max_{s >= t} c_i(x(s)) along each trajectory (on its time grid): ``(M, K, n) -> (M, K, 2)``."""
+    constraint = np.asarray(game.constraint(np.asarray(trajectories, dtype=np.float64)))
+    return np.ascontiguousarray(np.maximum.accumulate(constraint[:, ::-1], axis=1)[:, ::-1])
+
+
+class SupervisedPoints:
+    """BVP trajectory points flattened to (tau, x, V, lambda) tensors; only converged trajectories are kept.
+
+    ``constraint_labels``: also the worst future constraint value max_{s >= t} c(x(s)) of each point (EL's A target).
+    """
+
+    def __init__(self, dataset, game: Game, constraint_labels: bool = False) -> None:
         converged = np.asarray(_field(dataset, "converged"), dtype=bool)
         if not converged.any():
             raise ValueError("the dataset has no converged trajectory to learn from")
@@ -75,23 +89,39 @@ class SupervisedPoints:
         self.value = as_tensor(np.asarray(_field(dataset, "value"))[converged]).reshape(-1, 2)
         self.costate = as_tensor(np.asarray(_field(dataset, "costate"))[converged]).reshape(-1, 2, n)
         self.trajectories = int(converged.sum())
+        self.future_constraint = None
+        if constraint_labels:
+            trajectories = np.asarray(_field(dataset, "x"))[converged]
+            self.future_constraint = as_tensor(future_constraint(game, trajectories)).reshape(-1, 2)
 
     def costate_scale(self, normalisation: str) -> torch.Tensor | None:
-        """Per-component costate weights ``(2, n)``: None ("none"), or 1 / (std over the points) ("std")."""
-        if normalisation == "none":
-            return None
+        """Per-component costate weights ``(2, n)``: None ("none", "relative"), or 1 / (std over the points) ("std")."""
+        if normalisation not in COSTATE_NORMALISATIONS:
+            raise ValueError(f"costate_normalisation must be one of {COSTATE_NORMALISATIONS}, got {normalisation!r}")
         if normalisation != "std":
-            raise ValueError(f"costate_normalisation must be 'none' or 'std', got {normalisation!r}")
+            return None
         spread = self.costate.std(0)
         return 1.0 / torch.clamp(spread, min=1e-3 * float(spread.max()))
+
+    def costate_options(self, settings) -> dict:
+        """Keyword arguments of :func:`training.losses.supervised_losses` for the settings' costate normalisation."""
+        reference = settings.costate_reference if settings.costate_normalisation == "relative" else None
+        return {"costate_scale": self.costate_scale(settings.costate_normalisation), "costate_reference": reference}
 
     def __len__(self) -> int:
         return self.time_to_go.shape[0]
 
-    def sample(self, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
-        """A minibatch (tau (B,), x (B, n), V (B, 2), lambda (B, 2, n)) drawn with replacement."""
+    def sample(self, count: int, generator: torch.Generator, constraint_labels: bool = False
+               ) -> tuple[torch.Tensor, ...]:
+        """A minibatch (tau (B,), x (B, n), V (B, 2), lambda (B, 2, n)) drawn with replacement; with
+        ``constraint_labels`` also the future constraint value (B, 2) (the points must have been built with it)."""
         index = torch.randint(len(self), (count,), generator=generator)
-        return self.time_to_go[index], self.state[index], self.value[index], self.costate[index]
+        batch = (self.time_to_go[index], self.state[index], self.value[index], self.costate[index])
+        if not constraint_labels:
+            return batch
+        if self.future_constraint is None:
+            raise ValueError("these points carry no constraint labels; build them with constraint_labels=True")
+        return batch + (self.future_constraint[index],)
 
 
 def supervised_weights(settings) -> dict[str, float]:

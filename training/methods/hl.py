@@ -20,14 +20,14 @@ def train(game: Game, settings: HybridSettings, trainer: Trainer, dataset) -> No
     """L_2 (supervised) alone for ``pretrain_iterations``, then L_1 + L_2 (paper: 'the hybrid method minimizes')."""
     network = trainer.modules["value"]
     points = SupervisedPoints(dataset, game)
-    scale = points.costate_scale(settings.costate_normalisation)
+    options = points.costate_options(settings)
     start = settings.pretrain_iterations
     weights = {**supervised_weights(settings), "boundary": settings.boundary_weight,
                "residual": settings.residual_weight}
     for iteration in trainer.iterations(start + settings.iterations):
         time_to_go, state, value, costate = points.sample(settings.batch_size, trainer.generator)
         terms = supervised_losses(network, time_to_go, state, value, costate if settings.costate_loss else None,
-                                  scale)
+                                  **options)
         if iteration >= start:
             tau_max = window(iteration, start, settings.iterations, settings.growth_fraction, game.horizon)
             time_to_go, state = sample_collocation(game, settings.collocation_size, tau_max, trainer.generator,

@@ -20,10 +20,10 @@ def train(game: Game, settings: SupervisedSettings, trainer: Trainer, dataset) -
     """Minibatch Adam on the supervised loss for ``settings.iterations`` steps."""
     network = trainer.modules["value"]
     points = SupervisedPoints(dataset, game)
-    scale = points.costate_scale(settings.costate_normalisation)
+    options = points.costate_options(settings)
     weights = supervised_weights(settings)
     for _ in trainer.iterations(settings.iterations):
         time_to_go, state, value, costate = points.sample(settings.batch_size, trainer.generator)
         terms = supervised_losses(network, time_to_go, state, value, costate if settings.costate_loss else None,
-                                  scale)
+                                  **options)
         trainer.step(terms, weights)
