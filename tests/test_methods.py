@@ -215,3 +215,27 @@ def test_supervised_el_fits_a_to_the_constraint_labels(tmp_path):
     for term in ("constraint", "value"):
         series = rows["value"][rows["term"] == term]
         assert series[-1] < 0.3 * series[0], term
+
+
+def test_init_starts_hl_from_the_checkpoint_and_el_from_it_as_b(tmp_path):
+    """--init: HL's network (EL's B network) starts from the SL checkpoint; another architecture is refused."""
+    from controllers.checkpoint import load
+    from controllers.epigraph import load as load_epigraph
+
+    game = make_game("intersection")
+    dataset = random_dataset(game)
+    supervised = dataclasses.replace(SupervisedSettings.tiny(), hidden=(16, 16))
+    fit(game, "sl", supervised, tmp_path / "sl.pt", dataset, progress=False)
+    reference = load(tmp_path / "sl.pt", game=game).network.state_dict()
+    still = {"hidden": (16, 16), "learning_rate": 1e-12, "final_learning_rate": 1e-12, "pretrain_iterations": 1,
+             "iterations": 1}
+    for method in ("hl", "el"):
+        settings = dataclasses.replace(METHODS[method].tiny(), **still)
+        fit(game, method, settings, tmp_path / f"{method}.pt", dataset, progress=False, init=str(tmp_path / "sl.pt"))
+        started = (load_epigraph(tmp_path / "el.pt", game=game).b if method == "el"
+                   else load(tmp_path / "hl.pt", game=game).network)
+        for name, tensor in started.state_dict().items():
+            torch.testing.assert_close(tensor, reference[name], atol=1e-6, rtol=0)
+    with pytest.raises(ValueError, match="architecture"):
+        fit(game, "hl", dataclasses.replace(HybridSettings.tiny(), hidden=(8, 8)), tmp_path / "x.pt", dataset,
+            progress=False, init=str(tmp_path / "sl.pt"))

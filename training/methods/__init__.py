@@ -41,7 +41,8 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None,
     """Train ``method`` on ``game`` (BVP ``dataset`` for sl/hl), writing the checkpoint ``out``; return the trainer.
 
     ``init``: a value-network checkpoint whose weights start the run (e.g. HL's supervised phase taken from an SL
-    run: ``--init sl.pt --pretrain-iterations 0``); its metadata is kept under ``init``.
+    run: ``--init sl.pt --pretrain-iterations 0``; for EL it starts the B network, the cost-to-go); its metadata is
+    kept under ``init``.
     """
     import torch
 
@@ -60,7 +61,11 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None,
         from controllers.checkpoint import load
 
         network, initial = load(init, game=game)
-        modules["value"].load_state_dict(network.state_dict())
+        target = modules["b" if method == "el" else "value"]
+        if network.architecture != target.architecture:
+            raise ValueError(f"--init {init} has the architecture {network.architecture}, but this run builds "
+                             f"{target.architecture}; pass the same --hidden/--activation/... as that run")
+        target.load_state_dict(network.state_dict())
     metadata = {"method": method, "seed": seed, "game": game_parameters(game), "data_path": data_path,
                 "data_seconds": data_seconds, "torch_threads": torch.get_num_threads(),
                 "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
