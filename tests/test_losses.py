@@ -92,7 +92,7 @@ def test_costate_normalisation_weighs_each_component_by_its_spread(game):
 
 
 def test_relative_costate_error_counts_large_costates_by_their_relative_error(game):
-    """Reference 10: a point whose target norm is under 10 counts its plain error, one near 100 its error / (norm / 10)."""
+    """Reference 10: a target of norm under 10 counts its plain error, one near 100 its error / (norm / 10)."""
     points = SupervisedPoints(exact_dataset(game), game)
     time_to_go, state, value, costate = [t.double() for t in points.sample(2, torch.Generator().manual_seed(2))]
     n = costate.shape[-1]
@@ -109,6 +109,20 @@ def test_relative_costate_error_counts_large_costates_by_their_relative_error(ga
     expected = (2 * float(norms[0, 0]) + 2 * 10.0) / 4  # ||t|| / (||t|| / 10) = 10 for the large target
     assert math.isclose(float(relative), float(expected), rel_tol=1e-9)
     assert points.costate_scale("relative") is None
+
+
+def test_costate_options_pass_the_reference_only_for_relative(game):
+    import dataclasses
+
+    from training.settings import SupervisedSettings
+
+    points = SupervisedPoints(exact_dataset(game), game)
+    settings = SupervisedSettings.tiny()
+    assert points.costate_options(settings) == {"costate_scale": None, "costate_reference": None}
+    relative = dataclasses.replace(settings, costate_normalisation="relative", costate_reference=7.0)
+    assert points.costate_options(relative) == {"costate_scale": None, "costate_reference": 7.0}
+    with pytest.raises(ValueError, match="costate_reference"):
+        points.costate_options(dataclasses.replace(relative, costate_reference=0.0))
 
 
 class ConstantCostate(torch.nn.Module):

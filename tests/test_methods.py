@@ -166,18 +166,25 @@ def test_collocation_domains_split_the_samples_and_unknown_names_fail_before_tra
 
 
 def test_future_constraint_is_the_worst_constraint_value_still_ahead():
-    """Two cars driving through the intersection box: the label at t is max over s >= t of c(x(s)), by hand."""
-    from training.methods.common import future_constraint
+    """Car 1 drives through the box while car 2 waits in it, on the (a,na) game: by hand, per player."""
+    from training.methods.common import SupervisedPoints, future_constraint
 
-    game = make_game("intersection")
-    d = np.array([30.0, 34.0, 36.5, 38.0, 45.0])  # both cars at the same place: inside the box at 36.5
-    trajectory = np.stack([d, np.full(5, 18.0), d, np.full(5, 18.0)], -1)[None]
-    constraint = np.asarray(game.constraint(trajectory))  # (1, 5, 2)
+    game = make_game("intersection", types=("a", "na"))
+    first = np.array([30.0, 33.0, 35.0, 37.0, 45.0])
+    second = np.full(5, 36.5)  # the box centre, 2.25 m inside its edges
+    trajectory = np.stack([first, np.full(5, 18.0), second, np.zeros(5)], -1)[None]
     labels = future_constraint(game, trajectory)
-    assert labels.shape == (1, 5, 2)
-    assert np.allclose(labels[0, :3], constraint[0, 2]) and constraint[0, 2, 0] > 0  # the box centre is ahead
-    assert np.allclose(labels[0, 3:], [constraint[0, 3], constraint[0, 4]])  # past it: only what is left
-    assert np.all(np.diff(labels[0], axis=0) <= 0)
+    # player 1 (a): c_1 = min(2.25 - |d_1 - 36.5|, 2.25) = 2.25 - |d_1 - 36.5| inside; the worst ahead is at 37.0
+    assert np.allclose(labels[0, :, 0], [1.75, 1.75, 1.75, 1.75, 2.25 - 8.5])
+    # player 2 (na): c_2 = min(inside(d_2, own na box), 2.25 - |d_1 - 36.5|): the same while car 2 sits deep inside
+    assert np.allclose(labels[0, :, 1], labels[0, :, 0])
+    dataset = {"t": np.linspace(0, 3, 5)[None], "x": trajectory, "value": np.zeros((1, 5, 2)),
+               "costate": np.zeros((1, 5, 2, 4)), "converged": np.array([True])}
+    points = SupervisedPoints(dataset, game, constraint_labels=True)
+    torch.testing.assert_close(points.future_constraint, torch.as_tensor(labels.reshape(-1, 2), dtype=torch.float32))
+    other = np.stack([np.full(5, 36.5), np.zeros(5), np.array([30.0, 32.0, 33.0, 33.5, 34.0]), np.full(5, 1.0)], -1)
+    labels = future_constraint(game, other[None])  # car 2 creeps into the na box, not into the collision box
+    assert np.all(labels[0, :, 0] < 0) and labels[0, -1, 1] > 0 > labels[0, 0, 0]
 
 
 def test_epigraph_boundary_pins_each_network():
@@ -193,15 +200,26 @@ def test_epigraph_boundary_pins_each_network():
     assert np.isclose(float(epigraph_boundary_loss(game, shifted, exact_b, state)), 1.0)
 
 
-def test_supervised_el_needs_collision_free_data_and_costate_loss_needs_data(tmp_path):
+def test_supervised_el_keeps_only_trajectories_that_meet_its_constraint(tmp_path):
+    """A colliding trajectory is dropped with a warning and counted in the metadata; none left is an error."""
+    from controllers.epigraph import load as load_epigraph
+
     game = make_game("intersection")
     dataset = random_dataset(game)
     dataset["collision"][0] = True
-    with pytest.raises(ValueError, match="collision-free"):
+    with pytest.warns(RuntimeWarning, match="keeps 2 of 3 trajectories: 1 collide"):
         fit(game, "el", METHODS["el"].tiny(), tmp_path / "m.pt", dataset, progress=False)
+    counts = load_epigraph(tmp_path / "m.pt", game=game).metadata["el_supervision"]
+    assert counts == {"trajectories": 3, "kept": 2, "colliding": 1, "violating_constraint": 0}
+    dataset["collision"][:] = True
+    with pytest.raises(ValueError, match="none of the dataset's 3"):
+        fit(game, "el", METHODS["el"].tiny(), tmp_path / "m2.pt", dataset, progress=False)
+
+
+def test_el_costate_loss_needs_data(tmp_path):
     with pytest.raises(ValueError, match="needs BVP data"):
-        fit(game, "el", dataclasses.replace(METHODS["el"].tiny(), costate_loss=True), tmp_path / "m.pt", None,
-            progress=False)
+        fit(make_game("intersection"), "el", dataclasses.replace(METHODS["el"].tiny(), costate_loss=True),
+            tmp_path / "m.pt", None, progress=False)
 
 
 def test_supervised_el_fits_a_to_the_constraint_labels(tmp_path):
@@ -236,6 +254,6 @@ def test_init_starts_hl_from_the_checkpoint_and_el_from_it_as_b(tmp_path):
                    else load(tmp_path / "hl.pt", game=game).network)
         for name, tensor in started.state_dict().items():
             torch.testing.assert_close(tensor, reference[name], atol=1e-6, rtol=0)
-    with pytest.raises(ValueError, match="architecture"):
-        fit(game, "hl", dataclasses.replace(HybridSettings.tiny(), hidden=(8, 8)), tmp_path / "x.pt", dataset,
-            progress=False, init=str(tmp_path / "sl.pt"))
+    with pytest.raises(ValueError, match="architecture"):  # same shapes, another output scale: refused, not loaded
+        fit(game, "el", dataclasses.replace(METHODS["el"].tiny(), hidden=(16, 16), value_scale=1.0), tmp_path / "x.pt",
+            dataset, progress=False, init=str(tmp_path / "sl.pt"))

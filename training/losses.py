@@ -77,8 +77,8 @@ def supervised_losses(network: torch.nn.Module, time_to_go: torch.Tensor, state:
     """Paper eq. (supervised): mean |V_hat - V| and mean ||s * (dV_hat/dx - lambda)|| (omitted when costate is None).
 
     ``costate_scale`` s ``(2, n)`` weighs each player's costate components (None: 1, the paper's plain norm).
-    ``costate_reference`` r: each point's error is divided by max(1, ||lambda_i|| / r), so costates far beyond r
-    (where the closed-form control has long saturated) count by their relative error (None: plain).
+    ``costate_reference`` r: each point's error is divided by max(1, ||lambda_i|| / r), so costates of norm beyond
+    r count by their relative error (None: plain).
     """
     if costate is None:
         return {"value": (network(time_to_go, state) - value).abs().mean()}

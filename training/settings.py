@@ -72,7 +72,8 @@ class SupervisedSettings(Common):
     costate_loss: bool = True  # include the costate term (ablation switch)
     costate_normalisation: str = "none"  # "none" (paper: plain norm), "std" (each component / its spread), or
     # "relative" (a point's error / max(1, ||lambda|| / costate_reference))
-    costate_reference: float = 20.0  # cars: |p_v| = 2 u_max = 20 is where u = -p_v / 2 saturates
+    costate_reference: float = 20.0  # "relative": costate norm beyond which errors count relative (cars: the
+    # control u = -p_v / 2 is saturated once |p_v| > 20; set it per game)
 
     PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
 
@@ -108,7 +109,8 @@ class HybridSettings(Common):
     costate_loss: bool = True
     costate_normalisation: str = "none"  # "none" (paper: plain norm), "std" (each component / its spread), or
     # "relative" (a point's error / max(1, ||lambda|| / costate_reference))
-    costate_reference: float = 20.0  # cars: |p_v| = 2 u_max = 20 is where u = -p_v / 2 saturates
+    costate_reference: float = 20.0  # "relative": costate norm beyond which errors count relative (cars: the
+    # control u = -p_v / 2 is saturated once |p_v| > 20; set it per game)
     boundary_weight: float = 1.0
     residual_weight: float = 0.01  # 0.1 measured worse on (a,a) (results/intersection)
     boundary_norm: str = "l1"

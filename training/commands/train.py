@@ -32,7 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--minutes", type=float, default=None, help="training wall-clock budget")
     parser.add_argument("--resume", action="store_true", help="continue from OUT.train.pt")
-    parser.add_argument("--init", default=None, help="start from this value-network checkpoint's weights (EL: its B network)")
+    parser.add_argument("--init", default=None,
+                        help="start from this value-network checkpoint's weights (EL: its B network)")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_settings_arguments(parser)

@@ -38,7 +38,9 @@ def exporter(method: str, modules: dict):
 def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None, *, seed: int = 0,
         minutes: float | None = None, resume: bool = False, progress: bool = True,
         data_seconds: float | None = None, data_path: str | None = None, init: str | None = None) -> Trainer:
-    """Train ``method`` on ``game`` (BVP ``dataset`` for sl/hl), writing the checkpoint ``out``; return the trainer.
+    """Train ``method`` on ``game`` (BVP ``dataset``: needed by sl/hl, optional for el), writing ``out``.
+
+    Returns the trainer.
 
     ``init``: a value-network checkpoint whose weights start the run (e.g. HL's supervised phase taken from an SL
     run: ``--init sl.pt --pretrain-iterations 0``; for EL it starts the B network, the cost-to-go); its metadata is

@@ -56,6 +56,11 @@ def window(iteration: int, start: int, length: int, growth_fraction: float, hori
     return horizon * min(1.0, max(0.0, (iteration - start + 1) / growth))
 
 
+def field(dataset, name: str):
+    """An array (or the metadata) of a training.data dataset: a dict key or an attribute."""
+    return _field(dataset, name)
+
+
 def _field(dataset, name: str):
     return dataset[name] if isinstance(dataset, dict) else getattr(dataset, name)
 
@@ -106,22 +111,25 @@ class SupervisedPoints:
     def costate_options(self, settings) -> dict:
         """Keyword arguments of :func:`training.losses.supervised_losses` for the settings' costate normalisation."""
         reference = settings.costate_reference if settings.costate_normalisation == "relative" else None
+        if reference is not None and not reference > 0:
+            raise ValueError(f"costate_reference must be a positive costate norm, got {reference!r}")
         return {"costate_scale": self.costate_scale(settings.costate_normalisation), "costate_reference": reference}
 
     def __len__(self) -> int:
         return self.time_to_go.shape[0]
 
-    def sample(self, count: int, generator: torch.Generator, constraint_labels: bool = False
-               ) -> tuple[torch.Tensor, ...]:
-        """A minibatch (tau (B,), x (B, n), V (B, 2), lambda (B, 2, n)) drawn with replacement; with
-        ``constraint_labels`` also the future constraint value (B, 2) (the points must have been built with it)."""
+    def sample(self, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
+        """A minibatch (tau (B,), x (B, n), V (B, 2), lambda (B, 2, n)) drawn with replacement."""
         index = torch.randint(len(self), (count,), generator=generator)
-        batch = (self.time_to_go[index], self.state[index], self.value[index], self.costate[index])
-        if not constraint_labels:
-            return batch
+        return self.time_to_go[index], self.state[index], self.value[index], self.costate[index]
+
+    def sample_with_constraint(self, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
+        """As :meth:`sample`, plus each point's future constraint value ``(B, 2)`` (built with constraint_labels)."""
         if self.future_constraint is None:
             raise ValueError("these points carry no constraint labels; build them with constraint_labels=True")
-        return batch + (self.future_constraint[index],)
+        index = torch.randint(len(self), (count,), generator=generator)
+        return (self.time_to_go[index], self.state[index], self.value[index], self.costate[index],
+                self.future_constraint[index])
 
 
 def supervised_weights(settings) -> dict[str, float]:

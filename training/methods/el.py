@@ -1,12 +1,14 @@
 """Epigraphical learning (EL): A/B networks, V_hat_i(x, z, tau) = max(A_i, B_i - z_i), z sampled in a range.
 
 The game's value is recovered as the least z with V_hat <= 0 (:mod:`controllers.epigraph`). Given a dataset of
-collision-free BVP trajectories, EL is also supervised (the paper's §V-B variant, as in the authors' code): B on the
+BVP trajectories (those that meet EL's hard constraint are used), EL is also supervised (the paper's §V-B variant, as in the authors' code): B on the
 BVP values (and costates with ``costate_loss``), A on the worst future constraint value max_{s >= t} c(x(s)) of each
 trajectory point, first alone for ``pretrain_iterations`` (with the boundary pins), then beside the residual.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 import torch
@@ -15,7 +17,8 @@ from controllers.network import ValueNetwork
 from hjgames_env.games import Game
 from training.losses import (constraint_supervision_loss, epigraph_boundary_loss, epigraph_residual, reduce,
                              supervised_losses)
-from training.methods.common import SupervisedPoints, sample_collocation, sample_states, value_network, window
+from training.methods.common import (SupervisedPoints, field, future_constraint, sample_collocation, sample_states,
+                                     value_network, window)
 from training.settings import EpigraphSettings
 from training.trainer import Trainer
 
@@ -38,20 +41,32 @@ def sample_levels(count: int, settings: EpigraphSettings, generator: torch.Gener
     return settings.level_low + torch.rand(count, 2, generator=generator) * (settings.level_high - settings.level_low)
 
 
-def supervised_points(game: Game, dataset) -> SupervisedPoints:
-    """The dataset's points with constraint labels; a clear error if any trajectory's equilibrium collides.
+def supervised_points(game: Game, dataset) -> tuple[SupervisedPoints, dict]:
+    """The dataset's points with constraint labels, keeping only trajectories feasible for EL's hard constraint.
 
-    B is the cost-to-go without the soft penalty, so only collision-free equilibria (whose values carry at most the
-    penalty's tails) are fit for its targets, as in the authors' "safe" EL data.
+    B is the cost-to-go without the soft penalty, so a trajectory is kept only if its equilibrium is collision-free
+    (``collision``, checked on a 1 ms grid) and c_i <= 0 at every point of its time grid for both players (c_i uses
+    the player's own type box, larger than the collision box for a non-aggressive player, whose equilibria often
+    graze it and pay the penalty; a graze between grid points is not seen). Returns the points and the counts.
     """
-    converged = np.asarray(dataset["converged"] if isinstance(dataset, dict) else dataset.converged, dtype=bool)
-    collision = np.asarray(dataset["collision"] if isinstance(dataset, dict) else dataset.collision, dtype=bool)
-    colliding = int((collision & converged).sum())
-    if colliding:
-        raise ValueError(f"EL's supervision needs collision-free BVP trajectories, but {colliding} of the dataset's "
-                         f"{int(converged.sum())} equilibria collide (their values include the soft penalty); "
-                         "pass --collision-free-only")
-    return SupervisedPoints(dataset, game, constraint_labels=True)
+    converged = np.asarray(field(dataset, "converged"), dtype=bool)
+    colliding = np.asarray(field(dataset, "collision"), dtype=bool) & converged
+    violating = (future_constraint(game, np.asarray(field(dataset, "x")))[:, 0].max(-1) > 0) & converged
+    keep = converged & ~colliding & ~violating
+    counts = {"trajectories": int(converged.sum()), "kept": int(keep.sum()), "colliding": int(colliding.sum()),
+              "violating_constraint": int((violating & ~colliding).sum())}
+    if not keep.any():
+        raise ValueError(f"EL's supervision needs trajectories that meet its hard constraint c <= 0, but none of the "
+                         f"dataset's {counts['trajectories']} converged equilibria does ({counts['colliding']} "
+                         f"collide, {counts['violating_constraint']} more enter a player's own type box while the "
+                         "other is in the collision box); train EL without --data, or on other data")
+    if not keep[converged].all():
+        warnings.warn(f"EL supervision keeps {counts['kept']} of {counts['trajectories']} trajectories: "
+                      f"{counts['colliding']} collide and {counts['violating_constraint']} more violate EL's "
+                      "constraint c (a player's own type box) on the data's time grid", RuntimeWarning, stacklevel=3)
+    subset = {name: np.asarray(field(dataset, name)) for name in ("t", "x", "value", "costate")}
+    subset["converged"] = keep
+    return SupervisedPoints(subset, game, constraint_labels=True), counts
 
 
 def train(game: Game, settings: EpigraphSettings, trainer: Trainer, dataset=None) -> None:
@@ -60,7 +75,10 @@ def train(game: Game, settings: EpigraphSettings, trainer: Trainer, dataset=None
     if settings.costate_loss and dataset is None:
         raise ValueError("EL's costate loss needs BVP data (--data); without data EL is the plain residual method")
     a, b = trainer.modules["a"], trainer.modules["b"]
-    points = supervised_points(game, dataset) if dataset is not None else None
+    points = None
+    if dataset is not None:
+        points, counts = supervised_points(game, dataset)
+        trainer.metadata["el_supervision"] = counts
     start = settings.pretrain_iterations
     weights = {"boundary": settings.boundary_weight, "residual": settings.residual_weight,
                "value": settings.value_weight, "costate": settings.costate_weight,
@@ -70,8 +88,8 @@ def train(game: Game, settings: EpigraphSettings, trainer: Trainer, dataset=None
     def supervised_terms() -> dict:
         if points is None:
             return {}
-        time_to_go, state, value, costate, constraint = points.sample(settings.batch_size, trainer.generator,
-                                                                      constraint_labels=True)
+        time_to_go, state, value, costate, constraint = points.sample_with_constraint(settings.batch_size,
+                                                                                      trainer.generator)
         terms = supervised_losses(b, time_to_go, state, value, costate if settings.costate_loss else None)
         terms["constraint"] = constraint_supervision_loss(a, time_to_go, state, constraint)
         return terms
