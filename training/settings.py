@@ -125,7 +125,9 @@ class HardeningSettings(PinnSettings):
     stages: int = 10  # hardening stages, each ``iterations // stages`` steps
     initial_slope: float = 0.05  # gamma of the first stage; the last stage uses the game's own slope
 
-    PRESETS: typing.ClassVar[dict] = {name: {} for name in GAMES}
+    # constant learning rate (as the authors'): a cosine decay leaves the last, hardest stages too small a rate to
+    # remove the soft stages' bias (intersection (a,a), 102k: 3.26 % -> 1.20 % collisions, value MAE 29.8 -> 9.21)
+    PRESETS: typing.ClassVar[dict] = {name: {"schedule": "constant"} for name in GAMES}
 
 
 @dataclasses.dataclass(frozen=True)
