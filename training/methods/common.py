@@ -58,10 +58,6 @@ def window(iteration: int, start: int, length: int, growth_fraction: float, hori
 
 def field(dataset, name: str):
     """An array (or the metadata) of a training.data dataset: a dict key or an attribute."""
-    return _field(dataset, name)
-
-
-def _field(dataset, name: str):
     return dataset[name] if isinstance(dataset, dict) else getattr(dataset, name)
 
 
@@ -83,20 +79,20 @@ class SupervisedPoints:
     """
 
     def __init__(self, dataset, game: Game, constraint_labels: bool = False) -> None:
-        converged = np.asarray(_field(dataset, "converged"), dtype=bool)
+        converged = np.asarray(field(dataset, "converged"), dtype=bool)
         if not converged.any():
             raise ValueError("the dataset has no converged trajectory to learn from")
-        t = np.asarray(_field(dataset, "t"))[converged]
-        n = np.asarray(_field(dataset, "x")).shape[-1]
+        t = np.asarray(field(dataset, "t"))[converged]
+        n = np.asarray(field(dataset, "x")).shape[-1]
         as_tensor = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
         self.time_to_go = as_tensor(game.horizon - t).reshape(-1)
-        self.state = as_tensor(np.asarray(_field(dataset, "x"))[converged]).reshape(-1, n)
-        self.value = as_tensor(np.asarray(_field(dataset, "value"))[converged]).reshape(-1, 2)
-        self.costate = as_tensor(np.asarray(_field(dataset, "costate"))[converged]).reshape(-1, 2, n)
+        self.state = as_tensor(np.asarray(field(dataset, "x"))[converged]).reshape(-1, n)
+        self.value = as_tensor(np.asarray(field(dataset, "value"))[converged]).reshape(-1, 2)
+        self.costate = as_tensor(np.asarray(field(dataset, "costate"))[converged]).reshape(-1, 2, n)
         self.trajectories = int(converged.sum())
         self.future_constraint = None
         if constraint_labels:
-            trajectories = np.asarray(_field(dataset, "x"))[converged]
+            trajectories = np.asarray(field(dataset, "x"))[converged]
             self.future_constraint = as_tensor(future_constraint(game, trajectories)).reshape(-1, 2)
 
     def costate_scale(self, normalisation: str) -> torch.Tensor | None:
@@ -147,13 +143,13 @@ def swap_dataset(dataset) -> dict:
     """
     from hjgames_env.games import game_from_parameters, game_parameters, swap_players
 
-    swapped = {name: np.asarray(_field(dataset, name)) for name in
+    swapped = {name: np.asarray(field(dataset, name)) for name in
                ("t", "x", "value", "costate", "control", "collision", "converged", "x0")}
     swapped["x"], swapped["x0"] = swap_players(swapped["x"]), swap_players(swapped["x0"])
     swapped["value"] = swapped["value"][..., ::-1].copy()
     swapped["costate"] = swap_players(swapped["costate"][..., ::-1, :])
     swapped["control"] = swapped["control"][..., ::-1, :].copy()
-    metadata = dict(_field(dataset, "metadata") or {})
+    metadata = dict(field(dataset, "metadata") or {})
     if "game" in metadata:
         metadata["game"] = game_parameters(game_from_parameters(metadata["game"]).swapped())
     metadata["swapped_players"] = True

@@ -1,9 +1,10 @@
 """Epigraphical learning (EL): A/B networks, V_hat_i(x, z, tau) = max(A_i, B_i - z_i), z sampled in a range.
 
 The game's value is recovered as the least z with V_hat <= 0 (:mod:`controllers.epigraph`). Given a dataset of
-BVP trajectories (those that meet EL's hard constraint are used), EL is also supervised (the paper's §V-B variant, as in the authors' code): B on the
-BVP values (and costates with ``costate_loss``), A on the worst future constraint value max_{s >= t} c(x(s)) of each
-trajectory point, first alone for ``pretrain_iterations`` (with the boundary pins), then beside the residual.
+BVP trajectories (those that meet EL's hard constraint are used), EL is also supervised, as in the paper's §V-B
+variant and the authors' code: B on the BVP values (and costates with ``costate_loss``), A on the worst future
+constraint value max_{s >= t} c(x(s)) of each trajectory point; first alone for ``pretrain_iterations`` (with the
+boundary pins), then beside the residual.
 """
 
 from __future__ import annotations
