@@ -126,7 +126,8 @@ class HardeningSettings(PinnSettings):
     initial_slope: float = 0.05  # gamma of the first stage; the last stage uses the game's own slope
 
     # constant learning rate (as the authors'): a cosine decay leaves the last, hardest stages too small a rate to
-    # remove the soft stages' bias (intersection (a,a), 102k: 3.26 % -> 1.20 % collisions, value MAE 29.8 -> 9.21)
+    # remove the soft stages' bias (intersection (a,a), 102k: 3.26 % -> 1.20 % collisions, value MAE 29.8 -> 9.21;
+    # (a,na) 2.81 -> 1.20 %; (na,na) 7.93 -> 12.9 %, MAE lower on all three: results/intersection/README.md)
     PRESETS: typing.ClassVar[dict] = {name: {"schedule": "constant"} for name in GAMES}
 
 
