@@ -59,12 +59,13 @@ def recoverable(game, result, switch, collided, method, true_types, count) -> No
     print(f"  {before.sum()} colliding runs collided before both players acted on the true pair (left out below)")
     policy = ValuePolicy.load(pretrained.path("intersection", true_types, method))
     dt = float(result.times[1] - result.times[0])
-    free = policy_free = failed = feasible = 0
-    lost_steps = []
+
     def from_step(k: int):
         """The game over the horizon left after step k."""
         return dataclasses.replace(game, horizon=game.horizon - k * dt)
 
+    free = policy_free = failed = feasible = 0
+    lost_steps = []
     for row in rows:
         step = int(switch[row])
         state = result.states[row, step]
