@@ -2,6 +2,10 @@
 
 A subcommand module defines ``add_arguments(parser: argparse.ArgumentParser) -> None`` and
 ``run(args: argparse.Namespace) -> int``; it is imported only when its subcommand is used.
+
+A user mistake (a bad value, a missing file, a busy or foreign folder) prints one line saying what was wrong and
+exits with status 2; ``--debug`` shows the traceback instead. SIGINT/SIGTERM exit with 128 + the signal number after
+saying what was kept.
 """
 
 from __future__ import annotations
@@ -9,6 +13,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+
+from training.atomic import FolderBusy
+from training.interrupts import Interrupted
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -22,6 +29,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "baseline": ("training.commands.baseline", "RL baselines (PPO, SAC) on the same games"),
     "record": ("training.record", "evaluate a checkpoint into a results row; regenerate the results tables"),
 }
+
+#: exceptions that report a user mistake (bad input, a path that is missing, busy or holds something else)
+USER_ERRORS = (ValueError, OSError, FolderBusy)
+
+DEBUG_HELP = "show the full traceback of an error"
 
 
 def _available() -> dict[str, object]:
@@ -38,10 +50,12 @@ def _available() -> dict[str, object]:
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every available subcommand."""
     parser = argparse.ArgumentParser(prog="hjgames", description=__doc__.splitlines()[0])
+    parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
     subparsers = parser.add_subparsers(dest="command", required=True)
     for name, module in _available().items():
         sub = subparsers.add_parser(name, help=COMMANDS[name][1], description=COMMANDS[name][1])
         module.add_arguments(sub)
+        sub.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
         sub.set_defaults(run=module.run)
     return parser
 
@@ -49,7 +63,24 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``hjgames`` and ``python -m training``."""
     args = build_parser().parse_args(argv)
-    return int(args.run(args) or 0)
+    if getattr(args, "debug", False):
+        return int(args.run(args) or 0)
+    try:
+        return int(args.run(args) or 0)
+    except Interrupted as interrupt:
+        print(f"hjgames {args.command}: {interrupt}", file=sys.stderr)
+        return 128 + interrupt.signal_number
+    except USER_ERRORS as error:
+        print(f"hjgames {args.command}: error: {one_line(error)} (--debug shows the traceback)", file=sys.stderr)
+        return 2
+
+
+def one_line(error: BaseException) -> str:
+    """The error's message on one line (its type when it has no message)."""
+    text = " ".join(str(error).split())
+    if isinstance(error, OSError) and error.filename is not None and error.strerror:
+        text = f"{error.filename}: {error.strerror}"
+    return text or type(error).__name__
 
 
 if __name__ == "__main__":

@@ -3,33 +3,47 @@
 File format (one directory per dataset):
 
 - ``manifest.json``: ``metadata`` = {game: game_parameters(game), settings: BVPSettings fields, seed, domain,
-  method, count, shard_size, time_step, versions: {hjgames, numpy, scipy, torch, python}}; written first.
+  method, count, shard_size, time_step, states_sha256, shard_states_sha256: [one per shard], versions: {hjgames,
+  numpy, scipy, torch, python}}; written after ``states.npy``, before any shard.
 - ``states.npy``: the N initial states ``(N, n)`` float64, in dataset order.
 - ``shard_00000.npz`` ...: shard k holds states ``k*shard_size ...`` with arrays ``index (S,)``, ``x0 (S, n)``,
-  ``t (K,)``, ``x (S, K, n)``, ``value (S, K, 2)``, ``costate (S, K, 2, n)``, ``control (S, K, 2, m)``,
-  ``collision (S,)`` bool (1 ms grid), ``converged (S,)`` bool, ``reason (S,)`` str (empty when converged),
-  ``guesses_tried (S,)``, ``seconds (S,)``. A failed state keeps its row, NaN-filled, ``converged`` False.
+  ``states_sha256`` (the hash of its ``x0``, :func:`states_hash`), ``t (K,)``, ``x (S, K, n)``, ``value (S, K, 2)``,
+  ``costate (S, K, 2, n)``, ``control (S, K, 2, m)``, ``collision (S,)`` bool (1 ms grid), ``converged (S,)`` bool,
+  ``reason (S,)`` str (empty when converged), ``guesses_tried (S,)``, ``seconds (S,)``. A failed state keeps its
+  row, NaN-filled, ``converged`` False.
+- ``.lock``: the writer lock (training.atomic): one ``generate`` per folder at a time; a second one is refused.
 
-Shards are written to a temporary name and moved into place with ``os.replace``, so a shard file is either
-complete or absent; rerunning the same command skips existing shards and computes only the missing ones.
-:func:`load` concatenates the shards into arrays shaped as in COMMON.md (``t`` repeated to ``(N, K)``).
+Every file is written to a temporary name, flushed and moved into place with ``os.replace``, so it is either
+complete or absent. Rerunning the same command verifies the existing shards (readable, the expected indices, the
+hash of the expected states), moves a bad one into ``set_aside/`` with a warning and computes it again with the
+missing ones. :func:`load` verifies every shard the same way, refuses a bad one by name, and concatenates them into
+arrays shaped as in COMMON.md (``t`` repeated to ``(N, K)``). Manifests without hashes (older datasets) are checked
+against ``states.npy``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import platform
+import signal
+import time
+import warnings
+import zipfile
+import zlib
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from multiprocessing import active_children, get_context
 from pathlib import Path
 
 import numpy as np
 
 from hjgames_env.games import (canonical_parameters, control_dim, game_from_parameters, game_parameters, sample_states,
                                state_dim)
+from training.atomic import exclusive_folder, write_json, write_npy, write_npz
 from training.bvp import BVPSettings, resolved, solve_equilibrium
+from training.interrupts import signals_raise
 from training.worker_environment import SINGLE_THREAD, single_threaded_children
 
 ARRAYS = ("t", "x", "value", "costate", "control", "collision", "converged", "x0")
@@ -79,15 +93,23 @@ def solve_states(game, states: np.ndarray, settings: BVPSettings) -> dict[str, n
     return out
 
 
+class DatasetError(ValueError):
+    """A dataset folder that cannot be used as it stands; the message names the file and the way out."""
+
+
+def states_hash(states: np.ndarray) -> str:
+    """SHA-256 of states ``(S, n)`` as float64 (shape included): what a shard or manifest records it holds."""
+    states = np.ascontiguousarray(states, dtype=np.float64)
+    return hashlib.sha256(repr(states.shape).encode() + states.tobytes()).hexdigest()
+
+
 def _shard_path(directory: Path, shard: int) -> Path:
     return directory / f"shard_{shard:05d}.npz"
 
 
-def _write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(temporary, "wb") as handle:
-        np.savez(handle, **arrays)
-    os.replace(temporary, path)
+def _shard_ranges(count: int, shard_size: int) -> list[tuple[int, int, int]]:
+    """(shard, start, stop) of every shard of ``count`` states."""
+    return [(k, start, min(start + shard_size, count)) for k, start in enumerate(range(0, count, shard_size))]
 
 
 def _run_shard(game_description: dict, settings_fields: dict, states: np.ndarray, start: int, path: str) -> int:
@@ -98,48 +120,83 @@ def _run_shard(game_description: dict, settings_fields: dict, states: np.ndarray
     settings = BVPSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in settings_fields.items()})
     arrays = solve_states(game_from_parameters(game_description), states, settings)
     arrays["index"] = np.arange(start, start + len(states))
-    _write_atomic(Path(path), arrays)
+    arrays["states_sha256"] = np.array(states_hash(arrays["x0"]))
+    write_npz(path, arrays)
     return len(states)
+
+
+def _ignore_interrupt() -> None:
+    """Worker initialiser: a terminal's Ctrl-C reaches the whole process group; the parent decides the shutdown."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: BVPSettings | None = None,
              shard_size: int = 25, workers: int | None = None, backend: str = "process", metadata: dict | None = None,
              progress: bool = True) -> Path:
-    """Solve ``states (N, n)`` into ``directory`` (resuming: existing shards are kept); returns the directory."""
+    """Solve ``states (N, n)`` into ``directory`` (resuming: verified shards are kept); returns the directory.
+
+    One writer per directory: :class:`training.atomic.FolderBusy` if another process is generating into it. On
+    SIGINT/SIGTERM the workers are stopped, finished shards kept, and :class:`training.interrupts.Interrupted`
+    raised.
+    """
     settings = resolved(game, settings or BVPSettings())  # per-game defaults recorded as the values used
     states = np.asarray(states, dtype=np.float64)
-    if states.ndim != 2 or states.shape[1] != state_dim(game):
-        raise ValueError(f"states must have shape (N, {state_dim(game)}), got {states.shape}")
+    if states.ndim != 2 or states.shape[1] != state_dim(game) or len(states) == 0:
+        raise ValueError(f"states must have shape (N, {state_dim(game)}) with N >= 1, got {states.shape}")
     if shard_size < 1:
-        raise ValueError("shard_size must be >= 1")
+        raise ValueError(f"shard_size must be >= 1, got {shard_size}")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1 (or None for every core), got {workers}")
     if backend not in ("process", "ray"):
         raise ValueError(f"backend must be 'process' or 'ray', got {backend!r}")
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
+    ranges = _shard_ranges(len(states), shard_size)
     manifest = {"game": game_parameters(game), "settings": dataclasses.asdict(settings), "count": len(states),
-                "shard_size": shard_size, "time_step": settings.time_step, **(metadata or {})}
-    _check_or_write_manifest(directory, manifest, states)
-    shards = [(k, k * shard_size) for k in range(-(-len(states) // shard_size))]
-    todo = [(k, start) for k, start in shards if not _shard_path(directory, k).exists()]
-    jobs = [(manifest["game"], manifest["settings"], states[start : start + shard_size], start,
-             str(_shard_path(directory, k))) for k, start in todo]
-    from tqdm import tqdm
+                "shard_size": shard_size, "time_step": settings.time_step, **(metadata or {}),
+                "states_sha256": states_hash(states),
+                "shard_states_sha256": [states_hash(states[start:stop]) for _, start, stop in ranges]}
+    with exclusive_folder(directory, "generated"):
+        _check_or_write_manifest(directory, manifest, states)
+        todo = [(k, start, stop) for k, start, stop in ranges
+                if not _keep_shard(directory, k, start, stop, manifest["shard_states_sha256"][k])]
+        jobs = [(manifest["game"], manifest["settings"], states[start:stop], start, str(_shard_path(directory, k)))
+                for k, start, stop in todo]
+        from tqdm import tqdm
 
-    bar = tqdm(total=len(states), initial=len(states) - sum(len(job[2]) for job in jobs), disable=not progress,
-               desc=f"bvp {game.name}", unit="state")
-    workers = workers or os.cpu_count() or 1
-    if backend == "ray":
-        _run_ray(jobs, bar)
-    elif workers == 1:
-        for job in jobs:
-            bar.update(_run_shard(*job))
-    else:
-        context = get_context("spawn")
-        with single_threaded_children(), ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        bar = tqdm(total=len(states), initial=len(states) - sum(len(job[2]) for job in jobs), disable=not progress,
+                   desc=f"bvp {game.name}", unit="state")
+        workers = workers or os.cpu_count() or 1
+        try:
+            with signals_raise():
+                if backend == "ray":
+                    _run_ray(jobs, bar)
+                elif workers == 1:
+                    for job in jobs:
+                        bar.update(_run_shard(*job))
+                else:
+                    _run_pool(jobs, workers, bar)
+        finally:
+            bar.close()
+    return directory
+
+
+def _run_pool(jobs: list, workers: int, bar) -> None:
+    """Run the jobs on spawned processes; on any exception (an interrupt included) stop the workers at once."""
+    before = set(active_children())
+    with single_threaded_children():
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_ignore_interrupt)
+        try:
             for future in as_completed([pool.submit(_run_shard, *job) for job in jobs]):
                 bar.update(future.result())
-    bar.close()
-    return directory
+        except BaseException:
+            started = set(active_children()) - before
+            pool.shutdown(wait=False, cancel_futures=True)
+            for child in started:
+                child.terminate()
+            for child in started:
+                child.join(timeout=10)
+            raise
+        pool.shutdown()
 
 
 def _run_ray(jobs: list, bar) -> None:
@@ -151,28 +208,120 @@ def _run_ray(jobs: list, bar) -> None:
         ray.init()
     remote = ray.remote(num_cpus=1, runtime_env={"env_vars": SINGLE_THREAD})(_run_shard)
     pending = [remote.remote(*job) for job in jobs]
-    while pending:
-        done, pending = ray.wait(pending)
-        bar.update(sum(ray.get(done)))
+    try:
+        while pending:
+            done, pending = ray.wait(pending)
+            bar.update(sum(ray.get(done)))
+    except BaseException:
+        for reference in pending:
+            ray.cancel(reference, force=True)
+        raise
+
+
+def read_manifest(directory: str | os.PathLike) -> dict:
+    """The ``metadata`` of ``directory/manifest.json``; :class:`DatasetError` naming the file if absent or corrupt."""
+    path = Path(directory) / "manifest.json"
+    if not path.is_file():
+        raise DatasetError(f"{path} not found: {directory} is not a dataset made by `hjgames data` (or its run has "
+                           "not started writing)")
+    try:
+        return json.loads(path.read_text())["metadata"]
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as error:
+        raise DatasetError(f"{path} is truncated or corrupt ({type(error).__name__}: {error}); delete {directory} "
+                           "and rerun the `hjgames data` command that made it") from None
+
+
+def _read_states(directory: Path) -> np.ndarray:
+    path = directory / "states.npy"
+    try:
+        return np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as error:
+        raise DatasetError(f"{path} is missing or corrupt ({type(error).__name__}: {error}); delete {directory} "
+                           "and rerun the `hjgames data` command that made it") from None
 
 
 def _check_or_write_manifest(directory: Path, manifest: dict, states: np.ndarray) -> None:
     path = directory / "manifest.json"
     if path.exists():
-        old = json.loads(path.read_text())["metadata"]
+        old = read_manifest(directory)
         same = {k: old.get(k) for k in ("game", "settings", "count", "shard_size")}
         same["game"] = canonical_parameters(same["game"]) if same["game"] else None
         if same != json.loads(json.dumps({k: manifest[k] for k in same})):
-            raise ValueError(f"{directory} holds a different dataset (game/settings/count/shard size); "
-                             "use a new --out directory")
-        if not np.array_equal(np.load(directory / "states.npy"), states):
-            raise ValueError(f"{directory} was generated from different initial states; use a new --out directory")
+            raise DatasetError(f"{directory} holds a different dataset (game/settings/count/shard size); "
+                               "use a new --out directory")
+        recorded = old.get("states_sha256")
+        if (recorded is not None and recorded != manifest["states_sha256"]) or not np.array_equal(
+                _read_states(directory), states):
+            raise DatasetError(f"{directory} was generated from different initial states; use a new --out directory")
         return
-    np.save(directory / "states.npy", states)
-    manifest = {**manifest, "versions": versions()}
-    temporary = path.with_name(".manifest.json.tmp")
-    temporary.write_text(json.dumps({"metadata": manifest}, indent=1))
-    os.replace(temporary, path)
+    write_npy(directory / "states.npy", states)  # before the manifest: a manifest always has its states
+    write_json(path, {"metadata": {**manifest, "versions": versions()}})
+
+
+def _read_shard(file: Path) -> dict[str, np.ndarray]:
+    """Every array of a shard, read in full (zip CRCs checked); :class:`DatasetError` if unreadable."""
+    try:
+        with np.load(file, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as error:
+        raise DatasetError(f"{file} is truncated or corrupt ({type(error).__name__}: {error})") from None
+
+
+def _shard_problem(arrays: dict, start: int, stop: int, expected_hash: str | None) -> str | None:
+    """Why a shard's arrays are not the states ``start:stop`` of the dataset (None when they are)."""
+    missing = sorted((set(ARRAYS) | {"index"}) - set(arrays))
+    if missing:
+        return f"lacks the arrays {missing}"
+    if not np.array_equal(arrays["index"], np.arange(start, stop)):
+        return f"holds the states {_describe(arrays['index'])}, not {start}..{stop - 1}"
+    held = states_hash(arrays["x0"])
+    recorded = str(arrays["states_sha256"]) if "states_sha256" in arrays else None
+    if recorded is not None and recorded != held:
+        return "holds states whose hash differs from the one it records"
+    if expected_hash is not None and held != expected_hash:
+        return f"holds other initial states than the manifest's {start}..{stop - 1} (a shard of another dataset)"
+    return None
+
+
+def _describe(index: np.ndarray) -> str:
+    return f"{index[0]}..{index[-1]}" if index.size else "none"
+
+
+def _verified_shard(directory: Path, shard: int, start: int, stop: int, expected_hash: str | None) -> dict:
+    """A shard's arrays after verification; :class:`DatasetError` naming the file otherwise."""
+    file = _shard_path(directory, shard)
+    arrays = _read_shard(file)
+    problem = _shard_problem(arrays, start, stop, expected_hash)
+    if problem is not None:
+        raise DatasetError(f"{file} {problem}")
+    return arrays
+
+
+def _keep_shard(directory: Path, shard: int, start: int, stop: int, expected_hash: str) -> bool:
+    """Whether an existing shard verifies; a bad one is moved into ``set_aside/`` with a warning."""
+    file = _shard_path(directory, shard)
+    if not file.exists():
+        return False
+    try:
+        _verified_shard(directory, shard, start, stop, expected_hash)
+        return True
+    except DatasetError as error:
+        aside = directory / "set_aside"
+        aside.mkdir(exist_ok=True)
+        target = aside / f"{file.name}.{time.strftime('%Y%m%dT%H%M%S')}.{os.getpid()}"
+        os.replace(file, target)
+        warnings.warn(f"{error}; moved to {target} and computed again", RuntimeWarning, stacklevel=3)
+        return False
+
+
+def _expected_hashes(directory: Path, metadata: dict, ranges: list) -> list[str | None]:
+    """Per-shard state hashes: the manifest's, or (older manifests) those of ``states.npy``, or unknown."""
+    if "shard_states_sha256" in metadata:
+        return list(metadata["shard_states_sha256"])
+    if not (directory / "states.npy").exists():
+        return [None] * len(ranges)
+    states = _read_states(directory)
+    return [states_hash(states[start:stop]) for _, start, stop in ranges]
 
 
 def initial_states(game, count: int, domain: str = "gt", seed: int = 0, method: str = "uniform") -> np.ndarray:
@@ -181,24 +330,28 @@ def initial_states(game, count: int, domain: str = "gt", seed: int = 0, method: 
 
 
 def load(path: str | os.PathLike, allow_partial: bool = False) -> dict:
-    """Concatenate a dataset's shards: arrays t (N,K), x (N,K,n), value (N,K,2), costate (N,K,2,n),
+    """Concatenate a dataset's verified shards: arrays t (N,K), x (N,K,n), value (N,K,2), costate (N,K,2,n),
     control (N,K,2,m), collision (N,), converged (N,), x0 (N,n), plus reason, guesses_tried, seconds, index
-    and ``metadata``; missing shards raise unless ``allow_partial``."""
+    and ``metadata``; a bad shard raises :class:`DatasetError`, missing ones too unless ``allow_partial``."""
     directory = Path(path)
-    metadata = json.loads((directory / "manifest.json").read_text())["metadata"]
-    shards = -(-metadata["count"] // metadata["shard_size"])
+    metadata = read_manifest(directory)
+    ranges = _shard_ranges(metadata["count"], metadata["shard_size"])
+    expected = _expected_hashes(directory, metadata, ranges)
     parts = []
-    for shard in range(shards):
+    for (shard, start, stop), expected_hash in zip(ranges, expected):
         file = _shard_path(directory, shard)
         if not file.exists():
             if allow_partial:
                 continue
             raise FileNotFoundError(f"{file} missing: the run is incomplete (rerun the same command to resume)")
-        with np.load(file) as data:
-            parts.append({key: data[key] for key in data.files})
+        try:
+            parts.append(_verified_shard(directory, shard, start, stop, expected_hash))
+        except DatasetError as error:
+            raise DatasetError(f"{error}; rerun the `hjgames data` command that made {directory} to set it aside "
+                               "and compute it again") from None
     if not parts:
         raise FileNotFoundError(f"no shards in {directory}")
-    keys = [key for key in parts[0] if key != "t"]
+    keys = [key for key in parts[0] if key not in ("t", "states_sha256")]
     dataset = {key: np.concatenate([part[key] for part in parts]) for key in keys}
     dataset["t"] = np.repeat(parts[0]["t"][None], len(dataset["x0"]), axis=0)
     dataset["metadata"] = metadata

@@ -3,50 +3,91 @@
     hjgames data --game intersection --types a,a --n 1000 --domain gt --seed 0 --out data/train_a_a
     hjgames data --game intersection --types a,na --test-set --out data/test_a_na_gt          # 600 X_GT
     hjgames data --game intersection --types a,a --test-set --domain xp --out data/test_a_a_xp  # 500 X_XP
+    hjgames data --game intersection --types a,a --validation-set --out data/validation_a_a_gt  # 600 X_GT
     hjgames data --game narrow_road --states my_states.npy --out data/mine
 
 ``--test-set`` means: 600 states from X_GT (500 from X_XP with ``--domain xp``), seed 1000 unless ``--seed``
-is given, output grid 0.02 s unless ``--time-step`` is given. Rerunning a command resumes it.
+is given, output grid 0.02 s unless ``--time-step`` is given. ``--validation-set`` is the same with seed 2000:
+held-out states for choosing settings, disjoint from the test set and from training seeds (0, 1, ...).
+Rerunning a command resumes it; one command at a time may write a folder.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
-TEST_SET_COUNTS = {"gt": 600, "xp": 500}
-TEST_SET_SEED = 1000
-TEST_SET_TIME_STEP = 0.02
+from training.arguments import non_negative_int, positive_float, positive_int
+
+
+@dataclasses.dataclass(frozen=True)
+class HeldOutSet:
+    """A held-out state set: its seed, state count per domain and output time grid."""
+
+    name: str
+    seed: int
+    counts: tuple[tuple[str, int], ...] = (("gt", 600), ("xp", 500))
+    time_step: float = 0.02
+
+    def count(self, domain: str) -> int:
+        """States drawn from ``domain`` (600 for a domain without its own count)."""
+        return dict(self.counts).get(domain, 600)
+
+
+TEST_SET = HeldOutSet("test_set", seed=1000)
+VALIDATION_SET = HeldOutSet("validation_set", seed=2000)
+DEFAULT_COUNT, DEFAULT_SEED, DEFAULT_TIME_STEP = 1000, 0, 0.1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--game", default="intersection", help="intersection, narrow_road, lane_change, two_drones")
     parser.add_argument("--types", default=None, help="intersection player types, e.g. a,na")
-    parser.add_argument("--n", type=int, default=None, help="number of initial states (default 1000)")
+    parser.add_argument("--n", type=positive_int, default=None, help="number of initial states (default 1000)")
     parser.add_argument("--domain", default="gt", help="sampling domain: gt, hj, or xp (intersection)")
     parser.add_argument("--method", default="uniform", choices=("uniform", "lhs"), help="state sampling")
-    parser.add_argument("--seed", type=int, default=None, help="sampling seed (default 0; test sets 1000)")
+    parser.add_argument("--seed", type=non_negative_int, default=None,
+                        help="sampling seed (default 0; test sets 1000, validation sets 2000)")
     parser.add_argument("--states", default=None, help="explicit initial states, a .npy file of shape (N, n)")
-    parser.add_argument("--test-set", action="store_true", help="the paper's test set (600 GT / 500 XP, 0.02 s)")
-    parser.add_argument("--time-step", type=float, default=None, help="output time grid (default 0.1 s)")
+    held_out = parser.add_mutually_exclusive_group()
+    held_out.add_argument("--test-set", action="store_true",
+                          help="the paper's test set: 600 X_GT (500 X_XP with --domain xp) states, seed 1000, 0.02 s")
+    held_out.add_argument("--validation-set", action="store_true",
+                          help="a validation set: as --test-set with seed 2000 (disjoint from training and test seeds)")
+    parser.add_argument("--time-step", type=positive_float, default=None, help="output time grid (default 0.1 s)")
     parser.add_argument("--out", required=True, help="output directory (resumable)")
-    parser.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    parser.add_argument("--workers", type=positive_int, default=None, help="processes (default: all cores)")
     parser.add_argument("--backend", default="process", choices=("process", "ray"), help="parallel backend")
-    parser.add_argument("--shard-size", type=int, default=25, help="states per shard file")
+    parser.add_argument("--shard-size", type=positive_int, default=25, help="states per shard file")
     parser.add_argument("--search", default="classes", choices=("classes", "all"), help="multi-start strategy")
-    parser.add_argument("--class-tries", type=int, default=None,
+    parser.add_argument("--class-tries", type=positive_int, default=None,
                         help="most guesses tried per interaction class (default: per game, "
                              "training.bvp.DEFAULT_CLASS_TRIES: intersection 8, else 5)")
-    parser.add_argument("--class-solutions", type=int, default=None,
+    parser.add_argument("--class-solutions", type=positive_int, default=None,
                         help="stop a class once this many of its guesses converged (default 1)")
-    parser.add_argument("--colliding-class-solutions", type=int, default=None,
-                        help="... or this many while all of the class's equilibria collide (default 2; 1: the old "
-                             "search, which kept a 2x costlier (na,na) equilibrium)")
+    parser.add_argument("--colliding-class-solutions", type=positive_int, default=None,
+                        help="... or this many while all of the class's equilibria collide (default 2; 1: stop at the "
+                             "first converged guess even if it collides)")
     parser.add_argument("--skip-colliding", default="auto", choices=("auto", "yes", "no"),
                         help="skip colliding-rollout guesses once a collision-free equilibrium converged (auto: "
                              "per game, searched on the intersection, where grazing equilibria can be cheapest)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def held_out_set(args: argparse.Namespace) -> HeldOutSet | None:
+    """The held-out set the flags ask for (``--test-set`` or ``--validation-set``), else None."""
+    return TEST_SET if args.test_set else VALIDATION_SET if args.validation_set else None
+
+
+def load_states(path: str) -> np.ndarray:
+    """Initial states from a ``.npy`` file; a clear error if it is missing or not an array file."""
+    try:
+        return np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"--states {path}: no such file") from None
+    except (OSError, ValueError) as error:
+        raise ValueError(f"--states {path} is not a .npy array file ({error})") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -60,20 +101,21 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("--types applies to the intersection only")
         parameters["types"] = tuple(part.strip() for part in args.types.split(","))
     game = make_game(args.game, **parameters)
-    time_step = args.time_step or (TEST_SET_TIME_STEP if args.test_set else 0.1)
-    seed = args.seed if args.seed is not None else (TEST_SET_SEED if args.test_set else 0)
+    held_out = held_out_set(args)
+    time_step = args.time_step if args.time_step is not None else held_out.time_step if held_out else DEFAULT_TIME_STEP
+    seed = args.seed if args.seed is not None else held_out.seed if held_out else DEFAULT_SEED
     if args.states is not None:
-        states = np.load(args.states)
+        states = load_states(args.states)
         origin = {"states_file": str(args.states)}
     else:
-        count = args.n or (TEST_SET_COUNTS.get(args.domain, 600) if args.test_set else 1000)
+        count = args.n if args.n is not None else held_out.count(args.domain) if held_out else DEFAULT_COUNT
         states = initial_states(game, count, args.domain, seed, args.method)
         origin = {"domain": args.domain, "method": args.method, "seed": seed}
     skip_colliding = {"auto": None, "yes": True, "no": False}[args.skip_colliding]
     searched = {name: getattr(args, name) for name in ("class_tries", "class_solutions", "colliding_class_solutions")
                 if getattr(args, name) is not None}
     settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=skip_colliding, **searched)
-    metadata = {**origin, "test_set": bool(args.test_set)}
+    metadata = {**origin, "test_set": bool(args.test_set), "validation_set": bool(args.validation_set)}
     directory = generate(game, states, args.out, settings, shard_size=args.shard_size, workers=args.workers,
                          backend=args.backend, metadata=metadata, progress=not args.quiet)
     dataset = load(directory)

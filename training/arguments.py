@@ -1,0 +1,34 @@
+"""Argparse types for counts, sizes and steps: a value outside its range is an error naming the range."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Callable
+
+
+def _number(kind: type, low: float, inclusive: bool) -> Callable[[str], float]:
+    bound = f">= {low:g}" if inclusive else f"> {low:g}"
+    noun = "an integer" if kind is int else "a number"
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {noun} {bound}, got {text!r}") from None
+        if not math.isfinite(value) or value < low or (value == low and not inclusive):
+            raise argparse.ArgumentTypeError(f"expected {noun} {bound}, got {text}")
+        return value
+
+    parse.__name__ = f"{kind.__name__} {bound}"  # argparse names the type in its messages
+    return parse
+
+
+#: integers >= 1 (counts, sizes, workers, steps)
+positive_int = _number(int, 1, True)
+#: integers >= 0 (seeds, offsets)
+non_negative_int = _number(int, 0, True)
+#: finite numbers > 0 (time steps, spacings, budgets)
+positive_float = _number(float, 0.0, False)
+#: finite numbers >= 0 (weights, smoothing)
+non_negative_float = _number(float, 0.0, True)

@@ -1,0 +1,85 @@
+"""One writer per output folder (an advisory ``flock``) and atomic file writes (temporary file, fsync, rename).
+
+A reader never sees a half-written file: every file is written under a temporary name in the same folder, flushed
+to disk and moved into place with ``os.replace``. The lock is released by the kernel when its holder exits, so a
+killed run never leaves a stale lock behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import io
+import json
+import os
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+LOCK_NAME = ".lock"
+
+
+class FolderBusy(RuntimeError):
+    """Another process holds the folder's writer lock."""
+
+
+def temporary_path(path: Path) -> Path:
+    """A hidden temporary name next to ``path``, unique to this process."""
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+def write_bytes(path: str | os.PathLike, content: bytes) -> None:
+    """Write ``content`` to ``path`` atomically (temporary file, fsync, rename)."""
+    path = Path(path)
+    temporary = temporary_path(path)
+    try:
+        with open(temporary, "wb") as handle:
+            handle.write(content)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
+def write_json(path: str | os.PathLike, value) -> None:
+    """Write ``value`` as indented JSON to ``path`` atomically."""
+    write_bytes(path, json.dumps(value, indent=1).encode())
+
+
+def write_npy(path: str | os.PathLike, array: np.ndarray) -> None:
+    """Write one array as ``.npy`` to ``path`` atomically."""
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    write_bytes(path, buffer.getvalue())
+
+
+def write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
+    """Write named arrays as ``.npz`` to ``path`` atomically."""
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    write_bytes(path, buffer.getvalue())
+
+
+@contextlib.contextmanager
+def exclusive_folder(directory: str | os.PathLike, purpose: str = "written") -> Iterator[Path]:
+    """Hold ``directory``'s writer lock (created if needed) for the block; :class:`FolderBusy` if another holds it."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    handle = open(directory / LOCK_NAME, "a+")
+    try:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "unknown"
+            raise FolderBusy(f"{directory} is being {purpose} by another process (pid {holder}); wait for it to "
+                             "finish or use another output folder") from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(str(os.getpid()))
+        handle.flush()
+        yield directory
+    finally:
+        handle.close()
