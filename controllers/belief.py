@@ -1,4 +1,4 @@
-"""Bayesian belief-update agents for the intersection with unknown types (paper §IV-A, Table 4; DESIGN §6).
+"""Bayesian belief-update agents for the intersection with unknown types (paper §IV-A, Table 4; docs/games.md).
 
 Each car is aggressive ``a`` or non-aggressive ``na``. The agents compose four value functions, one per type
 pair (theta_1, theta_2), and keep ``beliefs (B, 2)``: ``beliefs[:, i] = Pr(theta_i = a)`` as held by the

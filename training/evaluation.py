@@ -1,4 +1,4 @@
-"""Closed-loop evaluation of a value policy on a BVP test set (paper §V; DESIGN §6).
+"""Closed-loop evaluation of a value policy on a BVP test set (paper §V; protocol in docs/games.md).
 
 Both players act from the policy at every step of dt (zero-order hold, :func:`hjgames_env.simulator.rollout`,
 collisions checked at ``samples`` points per step). Metrics over the test states whose BVP converged:
@@ -27,7 +27,7 @@ class EvaluationSettings:
     """How closed-loop rollouts are run."""
 
     dt: float = 0.02  # control period (s), zero-order hold (authors: 0.02)
-    samples: int = 20  # collision/cost sample points per step: dt / 20 = 1 ms (DESIGN §6)
+    samples: int = 20  # collision/cost sample points per step: dt / 20 = 1 ms
     chunk: int = 65536  # BVP trajectory points per value-function call
 
 

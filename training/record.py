@@ -52,6 +52,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--swap-players", action="store_true", help="evaluate on the players-swapped test set")
     parser.add_argument("--figures", action="store_true", help="also save the distance-against-time plot per test")
     parser.add_argument("--tables-only", action="store_true", help="only regenerate tables.md from the rows")
+    parser.add_argument("--summary", action="store_true",
+                        help="only regenerate the shipped checkpoints' summary in <results>/README.md (and in --readme) "
+                             "from their metadata")
+    parser.add_argument("--readme", default=None, help="with --summary: also rewrite this file's generated block")
     parser.add_argument("--ship", action="store_true",
                         help="also copy the checkpoint into controllers/pretrained with the row's metrics and command "
                              "in its metadata (ValuePolicy.pretrained loads it)")
@@ -256,6 +260,12 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
 
 def run(args) -> int:
     results = pathlib.Path(args.results)
+    if args.summary:
+        from training.summary import write_summary
+
+        for path in write_summary(results, args.readme):
+            print(f"wrote {path}")
+        return 0
     if not args.tables_only:
         if not (args.checkpoint and args.label):
             raise SystemExit("give --checkpoint and --label (or --tables-only)")
