@@ -25,6 +25,7 @@ from hjgames_env.games import namespace, state_dim
 from hjgames_env.games.core import Array
 
 from . import native as native_kernel
+from .native import calibration
 from .network import ValueNetwork
 from .network import activation_and_derivative as _activation
 
@@ -45,12 +46,14 @@ class _Weights:
 class FastValueFunction:
     """Value and costate of a :class:`ValueNetwork` without autograd (value-function interface of ValuePolicy).
 
-    Batch-1 calls (:meth:`costate_single`, :meth:`controls_single`) run in numpy float64, or through the compiled
-    kernel where batched calls use it. Batched calls (:meth:`value_and_costate`) run the same formulas in
-    ``dtype`` (the network's dtype by default; float32 is about 3x faster than float64 on a CPU): for tanh
-    networks in float32 on a CPU by the compiled kernel of :mod:`controllers.native` (fused, cache-blocked;
-    ``native=None`` uses it where it builds, True requires it, False never), else in torch (vectorised
-    activations, BLAS, any device). On a CPU a batch is cut into chunks of 4,096 rows (8,192 for the kernel) that
+    Batched calls (:meth:`value_and_costate`) run in ``dtype`` (the network's dtype by default) either in torch
+    (vectorised activations, BLAS, any device) or, for tanh networks in float32 on a CPU, by the compiled kernel
+    of :mod:`controllers.native` (fused, cache-blocked). Batch-1 calls (:meth:`costate_single`,
+    :meth:`controls_single`) run the torch path's formulas in numpy float64, or the kernel. ``native=True``
+    requires the kernel for both, False never uses it; None (default) takes, for each of the two, whichever is
+    faster on this machine (:func:`controllers.native.calibration.choose`: timed once per CPU, installation and
+    layout, cached; ``HJGAMES_BACKEND=native`` or ``torch`` overrides). ``backend`` and ``single_backend`` say
+    which. On a CPU a batch is cut into chunks of 4,096 rows (8,192 for the kernel) that
     ``threads`` Python threads share, torch running single-threaded in each (default: all cores; torch's own
     OpenMP threads gain little on chunks this small and, spinning, slow down many-fold on a shared CPU).
     Results do not depend on ``threads``.
@@ -99,12 +102,47 @@ class FastValueFunction:
         self._pool_lock = threading.Lock()
         self._prepare_single()
         self.native = native
-        self.kernel = self._native_kernel(native, parts)
-        # states per chunk: the torch path keeps the (chunk R, H) activations in cache; the kernel blocks by 32
-        # states itself, and larger chunks spread the per-chunk Python work thinner
-        self.chunk = 4096 if self.kernel is None else 8192
         low, high = np.asarray(game.domains["hj"].low), np.asarray(game.domains["hj"].high)
         self.difference_steps = 1e-3 * np.where(high > low, high - low, 1.0)
+        layout = self._native_kernel(native, parts)
+        self.kernel = self.single_kernel = layout  # the kernel of the batched and of the batch-1 path, or None
+        self.chunk = 8192
+        if layout is not None and native is None:
+            self._calibrate(layout)
+        self._use_backends()
+
+    def _use_backends(self) -> None:
+        """Names and chunk size for the chosen paths (states per chunk: the torch path keeps the (chunk R, H)
+        activations in cache; the kernel blocks by 32 states itself, and larger chunks spread the per-chunk
+        Python work thinner)."""
+        self.backend = "torch" if self.kernel is None else "native"
+        self.single_backend = "torch" if self.single_kernel is None else "native"
+        self.chunk = 4096 if self.kernel is None else 8192
+
+    def _calibrate(self, layout: native_kernel.TanhKernel) -> None:
+        """Keep the kernel for the batched and for the batch-1 path only where it is the faster (timed on a
+        4,096-state chunk and on 100 single states of the hj box, once per machine and layout)."""
+        rng = np.random.default_rng(0)
+        box = self.game.domains["hj"]
+        count = 4096
+        state = rng.uniform(np.asarray(box.low), np.asarray(box.high), (count, self.state_dim))
+        time_to_go = rng.uniform(0.0, self.horizon, count)
+        tensors = torch.from_numpy(time_to_go), torch.from_numpy(state)
+        layout_key = (native_kernel.library_name(), layout.widths.tolist(), layout.units.tolist(), layout.passes,
+                      layout.outputs, layout.inputs)
+        self.kernel = None
+        torch_chunk = lambda: self._single_threaded(self._chunk_value_and_costate, *tensors)  # noqa: E731
+        native_chunk = lambda: self._native_chunk(time_to_go, state, layout)  # noqa: E731
+        batched = calibration.choose(calibration.machine_key("batched", *layout_key, count),
+                                     {"native": native_chunk, "torch": torch_chunk})
+        self.single_kernel = None
+        singles = list(zip(time_to_go[:100], state[:100]))
+        numpy_single = lambda: [self.costate_single(t, x) for t, x in singles]  # noqa: E731
+        native_single = lambda: [self._kernel_costate_single(layout, t, x) for t, x in singles]  # noqa: E731
+        single = calibration.choose(calibration.machine_key("single", *layout_key),
+                                    {"native": native_single, "torch": numpy_single})
+        self.kernel = layout if batched == "native" else None
+        self.single_kernel = layout if single == "native" else None
 
     def _native_kernel(self, native: bool | None, parts: tuple) -> native_kernel.TanhKernel | None:
         """The compiled kernel over the folded weights (each layer's tanh scale s and the output's value_scale
@@ -136,10 +174,13 @@ class FastValueFunction:
         """A process without the compiled kernel takes the torch path (unless native=True asked for the kernel)."""
         self.__dict__.update(state)
         self._pool_lock = threading.Lock()
-        if self.kernel is not None and self.kernel.library is None:
-            if self.native:
-                raise RuntimeError("native=True but the compiled value kernel is unavailable in this process")
-            self.kernel, self.chunk = None, 4096
+        for name in ("kernel", "single_kernel"):
+            layout = getattr(self, name)
+            if layout is not None and layout.library is None:
+                if self.native:
+                    raise RuntimeError("native=True but the compiled value kernel is unavailable in this process")
+                setattr(self, name, None)
+        self._use_backends()
 
     def _map_chunks(self, function, *arrays: torch.Tensor) -> list:
         """``function`` over row chunks of ``arrays`` (shared by the thread pool on a CPU), in order."""
@@ -246,19 +287,22 @@ class FastValueFunction:
             costate = self.terminal_gradient(exact).to(self.dtype) + weight[..., None] * costate
         return values, costate
 
-    def _kernel_outputs(self, time_to_go, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The kernel on [tau, x]: (C,) or a float, (C, n) -> float32 (N (C, 2), dN/d[tau, x] (C, 2, n + 1))."""
+    def _kernel_outputs(self, time_to_go: np.ndarray, state: np.ndarray,
+                        layout: native_kernel.TanhKernel) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel on [tau, x]: (C,), (C, n) -> float32 (N (C, 2), dN/d[tau, x] (C, 2, n + 1))."""
         count = state.shape[0]
         inputs = np.empty((count, 1 + self.state_dim), np.float32)
         inputs[:, 0], inputs[:, 1:] = time_to_go, state
         values, gradient = np.empty((count, 2), np.float32), np.empty((count, 2, 1 + self.state_dim), np.float32)
-        self.kernel.into(inputs, values, gradient)
+        layout.into(inputs, values, gradient)
         return values, gradient
 
-    def _native_chunk(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One chunk through the compiled kernel: float64 (C,), (C, n) -> float64 (V (C, 2), p (C, 2, n)); the
-        network in float32 (value_scale folded in), the terminal form's g and grad g in float64."""
-        values, gradient = self._kernel_outputs(time_to_go, state)
+    def _native_chunk(self, time_to_go: np.ndarray, state: np.ndarray,
+                      layout: native_kernel.TanhKernel | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """One chunk through the compiled kernel (``layout``, default :attr:`kernel`): float64 (C,), (C, n) ->
+        float64 (V (C, 2), p (C, 2, n)); the network in float32 (value_scale folded in), the terminal form's g and
+        grad g in float64."""
+        values, gradient = self._kernel_outputs(time_to_go, state, self.kernel if layout is None else layout)
         values, costate = values.astype(np.float64), gradient[..., 1:].astype(np.float64)
         if self.terminal_form:
             weight = time_to_go / self.horizon
@@ -342,13 +386,9 @@ class FastValueFunction:
 
     def costate_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
         """p (2, n) for one state ``(n,)`` as float64 (batch-1 fast path; no checks, no value output): the compiled
-        kernel in float32 where it is used, else numpy in float64."""
-        if self.kernel is not None:  # _native_chunk for one state, without its batch conversions (a hot path)
-            costate = self._kernel_outputs(time_to_go, np.asarray(state)[None])[1][0, :, 1:].astype(np.float64)
-            if self.terminal_form:
-                exact = np.asarray(state, dtype=np.float64)[None]
-                costate = self.terminal_gradient(exact)[0] + (time_to_go / self.horizon) * costate
-            return costate
+        kernel in float32 where :attr:`single_backend` is native, else numpy in float64."""
+        if self.single_kernel is not None:
+            return self._kernel_costate_single(self.single_kernel, time_to_go, state)
         weights = self.numpy_weights
         pre = self._first_state @ state
         pre += self._first_bias
@@ -380,6 +420,15 @@ class FastValueFunction:
         if self.terminal_form:
             state = np.asarray(state, dtype=np.float64)[None]
             costate = self.terminal_gradient(state)[0] + (time_to_go / self.horizon) * costate
+        return costate
+
+    def _kernel_costate_single(self, layout: native_kernel.TanhKernel, time_to_go: float,
+                               state: np.ndarray) -> np.ndarray:
+        """:meth:`_native_chunk`'s costate for one state, without its batch conversions (a hot path)."""
+        costate = layout.single(time_to_go, state)[:, 1:].astype(np.float64)
+        if self.terminal_form:
+            exact = np.asarray(state, dtype=np.float64)[None]
+            costate = self.terminal_gradient(exact)[0] + (time_to_go / self.horizon) * costate
         return costate
 
     def controls_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from controllers import FastValueFunction, ValueNetwork, native
+from controllers.native import calibration
 from hjgames_env.games import make_game, sample_states
 
 pytestmark = pytest.mark.skipif(native.kernel() is None, reason="no C compiler: the kernel cannot be built")
@@ -125,8 +126,10 @@ def test_tensors_that_require_grad_are_accepted():
     np.testing.assert_allclose(costate.numpy(), fast.value_and_costate(time_to_go, state)[1], rtol=1e-6, atol=1e-7)
 
 
-def test_default_uses_kernel_only_where_it_applies():
-    """native=None: kernel for float32 tanh on the CPU, torch otherwise; native=True on a relu network is an error."""
+def test_default_uses_kernel_only_where_it_applies(monkeypatch):
+    """native=None (the calibration told to prefer the kernel): kernel for float32 tanh on the CPU, torch otherwise;
+    native=True on a relu network is an error."""
+    monkeypatch.setenv(calibration.OVERRIDE, "native")
     game = make_game("intersection")
     assert FastValueFunction(ValueNetwork(game)).kernel is not None
     assert FastValueFunction(ValueNetwork(game), dtype=torch.float64).kernel is None
@@ -150,12 +153,14 @@ def test_unpickled_where_no_kernel_falls_back_to_torch(monkeypatch):
     """A pickled FastValueFunction opened in a process without the kernel takes the torch path (same numbers)
     unless native=True was asked for."""
     game = make_game("intersection")
+    monkeypatch.setenv(calibration.OVERRIDE, "native")
     fast, required = FastValueFunction(ValueNetwork(game)), FastValueFunction(ValueNetwork(game), native=True)
     time_to_go, state = inputs(game, 50)
     payload, required_payload = pickle.dumps(fast), pickle.dumps(required)
     monkeypatch.setattr(native, "kernel", lambda: None)
     copied = pickle.loads(payload)
-    assert copied.kernel is None and copied.chunk == 4096
+    assert copied.kernel is None and copied.single_kernel is None and copied.chunk == 4096
+    assert copied.backend == copied.single_backend == "torch"
     np.testing.assert_allclose(copied.value_and_costate(time_to_go, state)[1],
                                fast.value_and_costate(time_to_go, state)[1], rtol=1e-4, atol=1e-6)
     with pytest.raises(RuntimeError, match="unavailable in this process"):
@@ -221,3 +226,32 @@ def test_portable_build_without_native_vectors_agrees():
     result = np.empty_like(values)
     portable.hj_tanh(values.size, values.ctypes.data, result.ctypes.data)
     np.testing.assert_allclose(result, np.tanh(values.astype(np.float64)), rtol=0, atol=1e-6)
+
+
+def cpu_flags() -> set[str]:
+    """The CPU's feature flags as Linux lists them (empty elsewhere)."""
+    try:
+        lines = open("/proc/cpuinfo").read().splitlines()
+    except OSError:
+        return set()
+    return set(next((line.split(":", 1)[1].split() for line in lines if line.startswith("flags")), []))
+
+
+@pytest.mark.skipif(not {"avx2", "fma"} <= cpu_flags(), reason="the CPU has no AVX2 and FMA")
+def test_avx2_build_agrees_with_float64_autograd(monkeypatch, tmp_path):
+    """Built for x86-64-v3 (AVX2 and FMA, no AVX-512: 8-float vectors, true division in tanh), the kernel's values
+    and costates agree with float64 autograd as the native build does."""
+    monkeypatch.setenv(native.MARCH, "x86-64-v3")
+    assert "-march=x86-64-v3" in native.build_flags() and "-march=native" not in native.build_flags()
+    torch.manual_seed(6)
+    game = make_game("intersection")
+    network = ValueNetwork(game, hidden=(64, 40, 64), value_scale=3.0)
+    layout = FastValueFunction(network, native=True).kernel
+    layout.library = native._load(native._build())
+    time_to_go, state = inputs(game, 101)
+    values, gradient = layout(np.c_[time_to_go, state].astype(np.float32))
+    exact_values, exact_costate = network.double().value_and_costate(torch.as_tensor(time_to_go),
+                                                                   torch.as_tensor(state))
+    scale = np.abs(exact_costate.numpy()).max()
+    np.testing.assert_allclose(values, exact_values.numpy(), rtol=1e-5, atol=1e-4)  # value_scale is folded in
+    np.testing.assert_allclose(gradient[..., 1:], exact_costate.numpy(), rtol=0, atol=5e-5 * scale)

@@ -2,9 +2,11 @@
 
 The shared library is cached under ``$HJGAMES_CACHE_DIR`` (default ``$XDG_CACHE_HOME/hjgames`` or
 ``~/.cache/hjgames``), named by a hash of the source, the compiler, its flags and the CPU (it is built with
-``-march=native``), and written atomically. ``HJGAMES_NATIVE=0`` disables it; ``CC`` picks the compiler. Where no
-compiler works, :func:`kernel` returns None (with one warning saying why) and callers use the torch path.
-ctypes releases the GIL during the call, so Python threads run chunks in parallel.
+``-march=native``, or for the target ``HJGAMES_MARCH`` names, e.g. ``x86-64-v3`` for AVX2 without AVX-512), and
+written atomically. ``HJGAMES_NATIVE=0`` disables it; ``CC`` picks the compiler. Where no compiler works,
+:func:`kernel` returns None (with one warning saying why) and callers use the torch path. Whether a network uses it
+is decided by :mod:`controllers.native.calibration`. ctypes releases the GIL during the call, so Python threads
+run chunks in parallel.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ SOURCE = Path(__file__).with_name("value_kernel.c")
 PORTABLE_FLAGS = ("-O2", "-ffp-contract=fast", "-fPIC", "-shared", "-std=c11")  # no -march: the generic code
 FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffp-contract=fast", "-fno-math-errno", "-fPIC",
          "-shared", "-std=c11")
+MARCH = "HJGAMES_MARCH"  # environment variable: the -march target instead of native
 BUILD_PREFIX = ".value_kernel-build-"
 MAX_LAYERS = 64  # the kernel's limit on hidden layers
 LANES = 16  # widths are padded to a multiple of this (the kernel's vector length in floats)
@@ -42,7 +45,15 @@ def cache_directory() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "hjgames"
 
 
-def _cpu_signature() -> str:
+def build_flags() -> tuple[str, ...]:
+    """The build flags: :data:`FLAGS`, with ``-march=$HJGAMES_MARCH`` where that is set."""
+    target = os.environ.get(MARCH)
+    if not target:
+        return FLAGS
+    return tuple(f"-march={target}" if flag == "-march=native" else flag for flag in FLAGS)
+
+
+def cpu_signature() -> str:
     """The CPU the library is built for (-march=native): model and feature flags where Linux says them."""
     try:
         lines = Path("/proc/cpuinfo").read_text().splitlines()
@@ -70,13 +81,14 @@ def _writable(directory: Path) -> Path:
     return fallback
 
 
-def _build(flags: tuple[str, ...] = FLAGS) -> Path:
-    """Compile the kernel with ``flags`` (or find it in the cache) and return the library's path; raises with the
-    compiler's message on failure."""
+def _build(flags: tuple[str, ...] | None = None) -> Path:
+    """Compile the kernel with ``flags`` (default :func:`build_flags`), or find it in the cache, and return the
+    library's path; raises with the compiler's message on failure."""
+    flags = build_flags() if flags is None else flags
     compiler = _compiler()
     version = subprocess.run([*compiler, "--version"], capture_output=True, text=True, timeout=60, check=True).stdout
     key = hashlib.sha256("\0".join([SOURCE.read_text(), " ".join(compiler), version, " ".join(flags),
-                                    _cpu_signature(), platform.machine()]).encode()).hexdigest()[:16]
+                                    cpu_signature(), platform.machine()]).encode()).hexdigest()[:16]
     name = f"value_kernel-{key}.so"
     directory = _writable(cache_directory())  # the cache, or the private fallback where it cannot be written
     for place in dict.fromkeys([cache_directory(), directory]):
@@ -121,13 +133,19 @@ def kernel():
     with _lock:
         if "library" not in _state:
             try:
-                _state["library"] = _load(_build())
+                _state["path"] = _build()
+                _state["library"] = _load(_state["path"])
             except Exception as error:  # no compiler, failed build, unloadable library: use the torch path
                 _state["library"] = None
                 warnings.warn(f"hjgames: compiled value kernel unavailable ({error}); using the slower torch path. "
                               "It needs a working C compiler ($CC, default cc); set HJGAMES_NATIVE=0 to silence "
                               "this.", RuntimeWarning, stacklevel=3)
         return _state["library"]
+
+
+def library_name() -> str:
+    """The loaded library's file name (a hash of source, compiler, flags and CPU), or "" where there is none."""
+    return _state["path"].name if kernel() is not None else ""
 
 
 def padded(width: int) -> int:
@@ -178,6 +196,7 @@ class TanhKernel:
         self.output[:, :output.shape[1]] = output
         self.output_bias = np.ascontiguousarray(output_bias, dtype=np.float32)
         self._addresses: list[int] | None = None  # of the arrays above, taken on first use
+        self._scratch = threading.local()  # per thread: batch-1 input and output buffers and their addresses
 
     def __call__(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """inputs (B, K) float32 -> (N (B, 2), dN/dinputs (B, 2, K)) float32."""
@@ -193,26 +212,45 @@ class TanhKernel:
     def into(self, inputs: np.ndarray, values: np.ndarray, gradient: np.ndarray) -> None:
         """The kernel on C-contiguous float32 arrays inputs (B, K), writing values (B, 2) and gradient (B, 2, K)
         (no checks: the batch-1 fast path; :meth:`__call__` checks and allocates)."""
+        status = self.library.hj_value_gradient(inputs.shape[0], self.inputs, self.passes, self.outputs,
+                                                len(self.widths), *self._weight_addresses(), inputs.ctypes.data,
+                                                values.ctypes.data, gradient.ctypes.data)
+        if status != 0:
+            raise RuntimeError("hj_value_gradient failed (bad sizes or out of memory)")
+
+    def _weight_addresses(self) -> list[int]:
+        """The addresses of the layout's arrays, in ``hj_value_gradient``'s order (taken once)."""
         if self.library is None:
             raise RuntimeError("the compiled value kernel is unavailable in this process")
         if self._addresses is None:
             self._addresses = [array.ctypes.data for array in (
                 self.widths, self.units, self.first_t, self.first, self.first_bias, self.hidden_t, self.hidden,
                 self.hidden_bias, self.output, self.output_bias)]
-        status = self.library.hj_value_gradient(inputs.shape[0], self.inputs, self.passes, self.outputs,
-                                                len(self.widths), *self._addresses, inputs.ctypes.data,
-                                                values.ctypes.data, gradient.ctypes.data)
-        if status != 0:
-            raise RuntimeError("hj_value_gradient failed (bad sizes or out of memory)")
+        return self._addresses
+
+    def single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
+        """dN/d[tau, x] (2, K) float32 at one input [tau, x] (a view of this thread's buffer: copy to keep it)."""
+        scratch = self._scratch
+        if not hasattr(scratch, "inputs"):
+            scratch.inputs = np.empty((1, self.inputs), np.float32)
+            scratch.values = np.empty((1, 2), np.float32)
+            scratch.gradient = np.empty((1, 2, self.inputs), np.float32)
+            scratch.addresses = [array.ctypes.data for array in (scratch.inputs, scratch.values, scratch.gradient)]
+        scratch.inputs[0, 0], scratch.inputs[0, 1:] = time_to_go, state
+        if self.library.hj_value_gradient(1, self.inputs, self.passes, self.outputs, len(self.widths),
+                                          *self._weight_addresses(), *scratch.addresses) != 0:
+            raise RuntimeError("hj_value_gradient failed (out of memory)")
+        return scratch.gradient[0]
 
     def __getstate__(self) -> dict:
-        """Picklable: the library handle (and the weights' addresses) are renewed in the receiving process."""
-        return {**self.__dict__, "library": None, "_addresses": None}
+        """Picklable: the library handle, the weights' addresses and the buffers are renewed in the receiver."""
+        return {**self.__dict__, "library": None, "_addresses": None, "_scratch": None}
 
     def __setstate__(self, state: dict) -> None:
         """The library of the receiving process, or None where it has none (FastValueFunction then falls back)."""
         self.__dict__.update(state)
         self.library = kernel()
+        self._scratch = threading.local()
 
 
 def tanh(values: np.ndarray) -> np.ndarray:

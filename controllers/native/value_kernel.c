@@ -6,7 +6,7 @@
  *     dN_{i,o}/dx = A_i^T D_0 W_1^T D_1 ... W_L^T D_L w_o,  D_l = diag(1 - h_l^2),
  * giving two rows (i, o) per state: values (count, 2) and gradients (count, 2, K) with K = n + 1 inputs.
  * States are processed in blocks of BLOCK rows whose activations stay in L1/L2; each layer is a register-tiled
- * product (4 rows x up to 64 columns per tile) in GCC/Clang vector types (AVX-512, AVX2, NEON or SSE, whatever
+ * product (4 rows x TILE hardware vectors per tile) in GCC/Clang vector types (AVX-512, AVX2, NEON or SSE, whatever
  * the compiler targets), so GEMM, bias, tanh and the derivative never leave the cache. Widths must be multiples
  * of 16 (the loader pads with zero units, which change nothing). float32 throughout.
  */
@@ -19,33 +19,47 @@
 
 #define BLOCK 32 /* states per block (a multiple of 4) */
 #define MAX_LAYERS 64 /* hidden layers at most (controllers/native/__init__.py says the same) */
-#define LANES 16
+#define LANES 16 /* widths are padded to a multiple of this (controllers/native/__init__.py says the same) */
 
-typedef float vf __attribute__((vector_size(64)));
-typedef float vfu __attribute__((vector_size(64), aligned(4)));
+/* one hardware vector: VLEN floats; a tile holds 4 rows x TILE vectors of accumulators, sized so that the
+ * accumulators and the loaded weights fit the register file (32 zmm with AVX-512, 16 ymm/xmm/q otherwise) */
+#if defined(__AVX512F__)
+#define VLEN 16
+#define TILE 4
+#elif defined(__AVX__)
+#define VLEN 8
+#define TILE 2
+#else
+#define VLEN 4
+#define TILE 2
+#endif
+
+typedef float vf __attribute__((vector_size(4 * VLEN)));
+typedef float vfu __attribute__((vector_size(4 * VLEN), aligned(4)));
+typedef int vi __attribute__((vector_size(4 * VLEN)));
 
 #define LOAD(p) (*(const vfu *)(p))
 #define STORE(p, v) (*(vfu *)(p) = (v))
 
-/* Y[r, :N] = bias + X[r, :K] M[:K, :N] for 4 rows r, NV * 16 columns from column offset of M, Y and bias. */
+/* Y[r, :N] = bias + X[r, :K] M[:K, :N] for 4 rows r, NV vectors of columns from column offset of M, Y, bias. */
 static inline __attribute__((always_inline)) void tile(const int NV, int K, const float *X, int ldx,
                                                        const float *M, int ldm, const float *bias, float *Y,
                                                        int ldy) {
-    vf acc[4][4];
+    vf acc[4][TILE];
     for (int v = 0; v < NV; v++) {
-        vf start = bias ? (vf)LOAD(bias + LANES * v) : (vf){0};
+        vf start = bias ? (vf)LOAD(bias + VLEN * v) : (vf){0};
         for (int r = 0; r < 4; r++) acc[r][v] = start;
     }
     for (int k = 0; k < K; k++) {
-        vf m[4];
-        for (int v = 0; v < NV; v++) m[v] = LOAD(M + (size_t)k * ldm + LANES * v);
+        vf m[TILE];
+        for (int v = 0; v < NV; v++) m[v] = LOAD(M + (size_t)k * ldm + VLEN * v);
         for (int r = 0; r < 4; r++) {
             const float x = X[r * ldx + k];
             for (int v = 0; v < NV; v++) acc[r][v] += x * m[v];
         }
     }
     for (int r = 0; r < 4; r++)
-        for (int v = 0; v < NV; v++) STORE(Y + r * ldy + LANES * v, acc[r][v]);
+        for (int v = 0; v < NV; v++) STORE(Y + r * ldy + VLEN * v, acc[r][v]);
 }
 
 /* Y (rows, N) = bias + X (rows, K) M (K, N); rows a multiple of 4, N a multiple of 16; bias may be NULL. */
@@ -55,13 +69,8 @@ static void product(int rows, int K, int N, const float *X, int ldx, const float
         const float *x = X + (size_t)r * ldx;
         float *y = Y + (size_t)r * N;
         int n = 0;
-        for (; n + 64 <= N; n += 64) tile(4, K, x, ldx, M + n, N, bias ? bias + n : NULL, y + n, N);
-        switch ((N - n) / LANES) {
-            case 3: tile(3, K, x, ldx, M + n, N, bias ? bias + n : NULL, y + n, N); break;
-            case 2: tile(2, K, x, ldx, M + n, N, bias ? bias + n : NULL, y + n, N); break;
-            case 1: tile(1, K, x, ldx, M + n, N, bias ? bias + n : NULL, y + n, N); break;
-            default: break;
-        }
+        for (; n + TILE * VLEN <= N; n += TILE * VLEN) tile(TILE, K, x, ldx, M + n, N, bias ? bias + n : NULL, y + n, N);
+        for (; n < N; n += VLEN) tile(1, K, x, ldx, M + n, N, bias ? bias + n : NULL, y + n, N);
     }
 }
 
@@ -85,27 +94,31 @@ static inline float tanh_approx(float x) {
     return x * (TANH_P(x2)) / (TANH_Q(x2));
 }
 
-/* z = tanh(z) elementwise; count a multiple of 16 */
-static void activate(int count, float *z) {
+/* the lanes of a where mask is set, else of b */
+static inline vf select(vi mask, vf a, vf b) { return (vf)(((vi)a & mask) | ((vi)b & ~mask)); }
+
+/* tanh_approx on a vector, without branches: comparisons with NaN are false, so a NaN input stays NaN */
+static inline vf tanh_vector(vf input) {
+    const vf bound = (vf){0} + TANH_BOUND, one = (vf){0} + 1.0f;
+    vf x = select(input > bound, bound, input);
+    x = select(x < -bound, -bound, x);
+    const vf x2 = x * x, q = (TANH_Q(x2));
 #if defined(__AVX512F__)
-    const __m512 high = _mm512_set1_ps(TANH_BOUND), low = _mm512_set1_ps(-TANH_BOUND);
-    const __m512 one_bound = _mm512_set1_ps(TANH_ONE), one = _mm512_set1_ps(1.0f), sign = _mm512_set1_ps(-0.0f);
-    for (int j = 0; j < count; j += LANES) {
-        /* max/min return their second operand for NaN: a NaN input stays NaN */
-        const __m512 input = _mm512_loadu_ps(z + j);
-        vf x = (vf)_mm512_max_ps(low, _mm512_min_ps(high, input));
-        vf x2 = x * x, q = (TANH_Q(x2));
-        vf r = (vf)_mm512_rcp14_ps((__m512)q);
-        r = r * (2.0f - q * r);
-        __m512 result = (__m512)(x * (TANH_P(x2)) * r);
-        /* |input| >= TANH_ONE: +-1 exactly (the sign taken from the input; NaN compares false and stays) */
-        const __mmask16 saturated = _mm512_cmp_ps_mask(_mm512_abs_ps(input), one_bound, _CMP_GE_OQ);
-        result = _mm512_mask_blend_ps(saturated, result, _mm512_or_ps(_mm512_and_ps(input, sign), one));
-        _mm512_storeu_ps(z + j, result);
-    }
+    vf r = (vf)_mm512_rcp14_ps((__m512)q); /* 1 / q to 14 bits, then one Newton step */
+    r = r * (2.0f - q * r);
 #else
-    for (int j = 0; j < count; j++) z[j] = tanh_approx(z[j]);
+    const vf r = one / q;
 #endif
+    const vf result = x * (TANH_P(x2)) * r;
+    const vi sign = (vi)input & (int)0x80000000u;
+    const vf magnitude = (vf)((vi)input & 0x7fffffff);
+    /* |input| >= TANH_ONE: +-1 exactly, the sign taken from the input */
+    return select(magnitude >= TANH_ONE, (vf)(sign | (vi)one), result);
+}
+
+/* z = tanh(z) elementwise; count a multiple of VLEN */
+static void activate(int count, float *z) {
+    for (int j = 0; j < count; j += VLEN) STORE(z + j, tanh_vector(LOAD(z + j)));
 }
 
 /* h[r, units:width] = 0 for every row: padding units stay exactly zero even where an input is infinite
@@ -120,18 +133,18 @@ static void pull(int count, float *seed, const float *h) {
     for (int j = 0; j < count; j++) seed[j] *= 1.0f - h[j] * h[j];
 }
 
-/* a . b for count a multiple of 16, in 16 partial sums */
+/* a . b for count a multiple of VLEN, in VLEN partial sums */
 static float dot(int count, const float *a, const float *b) {
     vf total = {0};
-    for (int j = 0; j < count; j += LANES) total += (vf)LOAD(a + j) * (vf)LOAD(b + j);
+    for (int j = 0; j < count; j += VLEN) total += (vf)LOAD(a + j) * (vf)LOAD(b + j);
     float sum = 0.0f;
-    for (int v = 0; v < LANES; v++) sum += total[v];
+    for (int v = 0; v < VLEN; v++) sum += total[v];
     return sum;
 }
 
 /* y = tanh(x) elementwise over count floats, by the kernel's own code (vector path on whole vectors; for tests) */
 void hj_tanh(int count, const float *x, float *y) {
-    const int whole = count / LANES * LANES;
+    const int whole = count / VLEN * VLEN;
     memcpy(y, x, sizeof(float) * count);
     activate(whole, y);
     for (int j = whole; j < count; j++) y[j] = tanh_approx(y[j]);

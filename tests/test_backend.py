@@ -1,0 +1,121 @@
+"""Backend choice (controllers.native.calibration): the faster of two candidates, cached per machine and
+installation, overridable; every backend of FastValueFunction agrees with float64 autograd."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from controllers import FastValueFunction, ValueNetwork, native
+from controllers.native import calibration
+from hjgames_env.games import make_game, sample_states
+
+GAMES = ["intersection", "lane_change", "narrow_road", "two_drones"]
+
+
+@pytest.fixture
+def cache(monkeypatch, tmp_path):
+    """An empty kernel and calibration cache, and no override."""
+    monkeypatch.setenv("HJGAMES_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv(calibration.OVERRIDE, raising=False)
+    return tmp_path
+
+
+def sleeper(seconds: float):
+    return lambda: time.sleep(seconds)
+
+
+def test_fastest_of_two_fakes():
+    """Of a 0.2 ms and a 3 ms candidate, in either order, the 0.2 ms one is chosen."""
+    assert calibration.fastest({"slow": sleeper(3e-3), "fast": sleeper(2e-4)}) == "fast"
+    assert calibration.fastest({"fast": sleeper(2e-4), "slow": sleeper(3e-3)}) == "fast"
+
+
+def test_choice_is_cached_per_key(cache):
+    """A key's choice is timed once: later calls return it without timing, even where the speeds changed; another
+    key is timed afresh."""
+    calls = []
+    counted = lambda name, seconds: lambda: (calls.append(name), time.sleep(seconds))  # noqa: E731
+    assert calibration.choose("key", {"a": counted("a", 3e-3), "b": counted("b", 2e-4)}) == "b"
+    assert (cache / calibration.CACHE_NAME).exists()
+    calls.clear()
+    assert calibration.choose("key", {"a": counted("a", 2e-4), "b": counted("b", 3e-3)}) == "b"
+    assert calls == []
+    assert calibration.choose("other", {"a": counted("a", 2e-4), "b": counted("b", 3e-3)}) == "a"
+
+
+def test_override_names_the_backend(cache, monkeypatch):
+    """HJGAMES_BACKEND picks the named candidate without timing; a name that is no candidate is ignored."""
+    monkeypatch.setenv(calibration.OVERRIDE, "slow")
+    assert calibration.choose("key", {"slow": sleeper(3e-3), "fast": sleeper(2e-4)}) == "slow"
+    monkeypatch.setenv(calibration.OVERRIDE, "neither")
+    assert calibration.choose("key", {"slow": sleeper(3e-3), "fast": sleeper(2e-4)}) == "fast"
+
+
+def test_machine_key_holds_versions_and_parts(monkeypatch):
+    """The key changes with the torch version, the CPU and the caller's parts."""
+    key = calibration.machine_key("batched", [64, 64])
+    assert calibration.machine_key("batched", [64, 64]) == key
+    assert calibration.machine_key("batched", [64, 32]) != key
+    monkeypatch.setattr(torch, "__version__", "0.0.0")
+    assert calibration.machine_key("batched", [64, 64]) != key
+    monkeypatch.undo()
+    monkeypatch.setattr(calibration, "cpu_signature", lambda: "another CPU")
+    assert calibration.machine_key("batched", [64, 64]) != key
+
+
+@pytest.mark.skipif(native.kernel() is None, reason="no C compiler: the kernel cannot be built")
+@pytest.mark.parametrize("winner", ["native", "torch"])
+def test_value_function_keeps_the_calibrated_winner(cache, monkeypatch, winner):
+    """FastValueFunction(native=None) uses the kernel exactly where calibration chose it, for the batched and the
+    batch-1 path alike."""
+    monkeypatch.setattr(calibration, "fastest", lambda candidates, repeats=5: winner)
+    fast = FastValueFunction(ValueNetwork(make_game("intersection")))
+    assert fast.backend == fast.single_backend == winner
+    assert (fast.kernel is not None) == (fast.single_kernel is not None) == (winner == "native")
+
+
+@pytest.mark.skipif(native.kernel() is None, reason="no C compiler: the kernel cannot be built")
+def test_override_reaches_the_value_function(cache, monkeypatch):
+    """HJGAMES_BACKEND=torch keeps a float32 tanh network off the kernel; native puts it on."""
+    network = ValueNetwork(make_game("intersection"))
+    monkeypatch.setenv(calibration.OVERRIDE, "torch")
+    assert FastValueFunction(network).kernel is None
+    monkeypatch.setenv(calibration.OVERRIDE, "native")
+    assert FastValueFunction(network).kernel is not None
+
+
+def backends():
+    """(name, FastValueFunction keywords, float32?) of every backend."""
+    cases = [("torch float64", {"native": False, "dtype": torch.float64}, False),
+             ("torch float32", {"native": False}, True)]
+    if native.kernel() is not None:
+        cases.append(("native", {"native": True}, True))
+    return cases
+
+
+@pytest.mark.parametrize("name", GAMES)
+@pytest.mark.parametrize("backend,keywords,single_precision", backends(), ids=[case[0] for case in backends()])
+def test_every_backend_agrees_with_float64_autograd(name, backend, keywords, single_precision):
+    """Batched and batch-1 values and costates of each backend equal float64 autograd of the same network (to
+    float32 rounding where the backend runs in float32), with the terminal form."""
+    torch.manual_seed(7)
+    game = make_game(name)
+    network = ValueNetwork(game, hidden=(48, 48), terminal_form=True, value_scale=5.0)
+    rng = np.random.default_rng(1)
+    time_to_go = rng.uniform(0.0, game.horizon, 300)
+    state = sample_states(game, "hj", 300, rng, "uniform")
+    fast = FastValueFunction(network, **keywords)
+    values, costate = fast.value_and_costate(time_to_go, state)
+    exact_values, exact_costate = (part.numpy() for part in network.double().value_and_costate(
+        torch.as_tensor(time_to_go), torch.as_tensor(state)))
+    tolerance = 5e-5 if single_precision else 1e-9
+    scale = np.abs(exact_costate).max()
+    np.testing.assert_allclose(values, exact_values, rtol=0, atol=tolerance * np.abs(exact_values).max())
+    np.testing.assert_allclose(costate, exact_costate, rtol=0, atol=tolerance * scale)
+    single = np.stack([fast.costate_single(time_to_go[i], state[i]) for i in range(0, 300, 50)])
+    single_tolerance = tolerance if fast.single_backend == "native" else 1e-9
+    np.testing.assert_allclose(single, exact_costate[::50], rtol=0, atol=single_tolerance * scale)
