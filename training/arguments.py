@@ -32,3 +32,11 @@ non_negative_int = _number(int, 0, True)
 positive_float = _number(float, 0.0, False)
 #: finite numbers >= 0 (weights, smoothing)
 non_negative_float = _number(float, 0.0, True)
+
+
+def probability(text: str) -> float:
+    """A number in [0, 1]."""
+    value = non_negative_float(text)
+    if value > 1:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text}")
+    return value

@@ -8,7 +8,26 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import typing
+
+#: field -> (least value, whether the least value itself is allowed); every method's counts, sizes and rates
+LIMITS: dict[str, tuple[float, bool]] = {
+    "iterations": (1, True), "pretrain_iterations": (0, True), "batch_size": (1, True), "collocation_size": (1, True),
+    "stages": (1, True), "checkpoint_every": (1, True), "log_every": (1, True), "learning_rate": (0.0, False),
+    "final_learning_rate": (0.0, True), "value_scale": (0.0, False), "input_frequency": (0.0, False),
+    "costate_reference": (0.0, False), "initial_slope": (0.0, False), "growth_fraction": (0.0, True),
+    "value_weight": (0.0, True), "costate_weight": (0.0, True), "boundary_weight": (0.0, True),
+    "residual_weight": (0.0, True), "constraint_weight": (0.0, True),
+}
+
+
+def _check_limit(name: str, value) -> None:
+    least, inclusive = LIMITS[name]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or (
+            value < least or (value == least and not inclusive)):
+        bound = f">= {least:g}" if inclusive else f"> {least:g}"
+        raise ValueError(f"{name} (--{name.replace('_', '-')}) must be a number {bound}, got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,8 +44,16 @@ class Common:
     learning_rate: float = 1e-3  # Adam step size at the start
     final_learning_rate: float = 1e-5  # cosine decay target ("cosine" schedule)
     schedule: str = "cosine"  # "cosine" or "constant" (the paper's fixed rate)
-    checkpoint_every: int = 2000  # iterations between atomic checkpoints
+    checkpoint_every: int = 2000  # most iterations between atomic checkpoints (a run saves at least ten times)
     log_every: int = 100  # iterations between CSV log rows
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            if field.name in LIMITS:
+                _check_limit(field.name, getattr(self, field.name))
+        if not self.hidden or any(isinstance(width, bool) or not isinstance(width, int) or width < 1
+                                  for width in self.hidden):
+            raise ValueError(f"hidden (--hidden) must be one or more layer widths >= 1, got {self.hidden!r}")
 
     def learning_rate_at(self, iteration: int, total: int) -> float:
         """Learning rate of ``iteration`` out of ``total`` under the schedule."""
@@ -112,7 +139,7 @@ class HybridSettings(Common):
     costate_reference: float = 20.0  # "relative": costate norm beyond which errors count relative (cars: the
     # control u = -p_v / 2 is saturated once |p_v| > 20; set it per game)
     boundary_weight: float = 1.0
-    residual_weight: float = 0.01  # 0.1 measured worse on (a,a) (results/intersection)
+    residual_weight: float = 0.01  # weight of the L1 HJI residual next to the supervised terms
     boundary_norm: str = "l1"
 
     PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
@@ -126,8 +153,7 @@ class HardeningSettings(PinnSettings):
     initial_slope: float = 0.05  # gamma of the first stage; the last stage uses the game's own slope
 
     # constant learning rate (as the authors'): a cosine decay leaves the last, hardest stages too small a rate to
-    # remove the soft stages' bias (intersection (a,a), 102k: 3.26 % -> 1.20 % collisions, value MAE 29.8 -> 9.21;
-    # (a,na) 2.81 -> 1.20 %; (na,na) 7.93 -> 12.9 %, MAE lower on all three: results/intersection/README.md)
+    # remove the soft stages' bias (comparison: results/intersection/README.md)
     PRESETS: typing.ClassVar[dict] = {name: {"schedule": "constant"} for name in GAMES}
 
 

@@ -17,6 +17,7 @@ import functools
 import json
 from pathlib import Path
 
+from training.arguments import non_negative_int, positive_float, positive_int
 from training.baselines import ALGORITHMS, BaselineSettings
 
 OPPONENTS = ("idle", "random", "scripted", "value")
@@ -27,25 +28,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algo", choices=ALGORITHMS, default=defaults.algo, help="ppo (shared) or sac (single)")
     parser.add_argument("--game", default=defaults.game, help="intersection, narrow_road, lane_change, two_drones")
     parser.add_argument("--types", nargs=2, choices=("a", "na"), default=None, help="intersection player types")
-    parser.add_argument("--steps", type=int, default=defaults.steps, help="SB3 timesteps (agent transitions)")
-    parser.add_argument("--seed", type=int, default=defaults.seed, help="seed of training and of drawn states")
+    parser.add_argument("--steps", type=positive_int, default=defaults.steps, help="SB3 timesteps (agent transitions)")
+    parser.add_argument("--seed", type=non_negative_int, default=defaults.seed, help="seed of training and of drawn states")
     parser.add_argument("--out", type=Path, required=True, help="run folder")
     parser.add_argument("--test-set", default=None, help="BVP test set (training.data.load); default: X_GT draws")
     parser.add_argument("--allow-partial", action="store_true",
                         help="evaluate on the finished shards of a test set still being solved (recorded)")
-    parser.add_argument("--states", type=int, default=600, help="drawn initial states when no --test-set")
+    parser.add_argument("--states", type=positive_int, default=600, help="drawn initial states when no --test-set")
     parser.add_argument("--opponent", choices=OPPONENTS, default="idle",
                         help="SAC's fixed opponent: idle (zero-cost control), random, scripted (intersection "
                              "demo rule) or value (--value-policy)")
     parser.add_argument("--value-policy", default=None,
                         help="value policy for mixed matches: a checkpoint .pt, a DP grid .npz, or 'shipped'")
-    parser.add_argument("--reward-scale", type=float, default=defaults.reward_scale, help="reward = -scale * cost")
-    parser.add_argument("--copies", type=int, default=defaults.copies, help="PPO parallel env copies")
+    parser.add_argument("--reward-scale", type=positive_float, default=defaults.reward_scale, help="reward = -scale * cost")
+    parser.add_argument("--copies", type=positive_int, default=defaults.copies, help="PPO parallel env copies")
     parser.add_argument("--learner", choices=("player_0", "player_1"), default=defaults.learner, help="SAC learner")
     parser.add_argument("--evaluation-name", default="evaluation",
                         help="write DIR/<name>.json and .md (keep several evaluations of one model)")
     parser.add_argument("--retrain", action="store_true", help="train even if DIR holds a run with these settings")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--threads", type=positive_int, default=1, help="torch threads")
     parser.add_argument("--no-plots", action="store_true", help="skip curve.png")
 
 

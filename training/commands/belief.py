@@ -20,6 +20,8 @@ import shlex
 import sys
 import tempfile
 
+from training.arguments import non_negative_int, positive_float, positive_int, probability
+
 DEFAULT_TEST_SETS = ("data/intersection_{0}_{0}_test_gt", "data/test_{0}_{0}_gt")
 
 
@@ -34,17 +36,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="BVP test set of a true type pair, a,a=PATH or na,na=PATH (repeatable); default: "
                              + ", ".join(DEFAULT_TEST_SETS).replace("{0}", "<t>") + " when present")
     parser.add_argument("--out", default="results/intersection", help="folder for belief.md and the figures")
-    parser.add_argument("--dt", type=float, default=defaults.dt, help="control/belief-update period (s)")
-    parser.add_argument("--samples", type=int, default=defaults.samples, help="collision sample points per step")
-    parser.add_argument("--confident", type=float, default=defaults.confident,
+    parser.add_argument("--dt", type=positive_float, default=defaults.dt, help="control/belief-update period (s)")
+    parser.add_argument("--samples", type=positive_int, default=defaults.samples, help="collision sample points per step")
+    parser.add_argument("--confident", type=probability, default=defaults.confident,
                         help="prior Pr(a) of an initial belief 'a' (a belief 'na' is 1 - this)")
-    parser.add_argument("--temperature", type=float, default=defaults.temperature, help="Boltzmann temperature")
-    parser.add_argument("--smoothing", type=float, default=defaults.smoothing, help="eps of the belief smoothing")
-    parser.add_argument("--count", type=int, default=defaults.count, help="X_GT draws without a test set")
-    parser.add_argument("--seed", type=int, default=defaults.seed, help="seed of the X_GT draws")
+    parser.add_argument("--temperature", type=positive_float, default=defaults.temperature, help="Boltzmann temperature")
+    parser.add_argument("--smoothing", type=probability, default=defaults.smoothing, help="eps of the belief smoothing")
+    parser.add_argument("--count", type=positive_int, default=defaults.count, help="X_GT draws without a test set")
+    parser.add_argument("--seed", type=non_negative_int, default=defaults.seed, help="seed of the X_GT draws")
     parser.add_argument("--partial", action="store_true",
                         help="use the finished shards of a test set still being generated (the report says so)")
-    parser.add_argument("--plot-states", type=int, default=4, help="states per panel in the belief plots")
+    parser.add_argument("--plot-states", type=positive_int, default=4, help="states per panel in the belief plots")
 
 
 def _test_states(args, settings) -> dict:

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from training.arguments import non_negative_int, positive_int
+
 TARGET_SPEED = 18.0
 
 
@@ -30,10 +32,10 @@ def scripted_policy(game, observation: np.ndarray) -> np.ndarray:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("demo"), help="folder for intersection.gif / .png")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the initial state drawn from X_GT")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the initial state drawn from X_GT")
     parser.add_argument("--types", nargs=2, default=("a", "a"), choices=("a", "na"), help="player types")
     parser.add_argument("--policy", choices=("scripted", "random"), default="scripted", help="who drives")
-    parser.add_argument("--frame-every", type=int, default=3, help="keep every k-th step in the GIF")
+    parser.add_argument("--frame-every", type=positive_int, default=3, help="keep every k-th step in the GIF")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,22 +16,24 @@ import time
 
 import numpy as np
 
+from training.arguments import positive_float, positive_int
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--types", default="a,a", help="player types, e.g. a,a or a,na")
-    parser.add_argument("--dx", type=float, default=1.0, help="grid spacing of the positions (m)")
-    parser.add_argument("--dv", type=float, default=None, help="grid spacing of the speeds (m/s); default --dx")
-    parser.add_argument("--cfl", type=float, default=0.8, help="Courant number of the speed directions")
-    parser.add_argument("--snapshot-interval", type=float, default=0.1, help="time-to-go between stored grids (s)")
+    parser.add_argument("--dx", type=positive_float, default=1.0, help="grid spacing of the positions (m)")
+    parser.add_argument("--dv", type=positive_float, default=None, help="grid spacing of the speeds (m/s); default --dx")
+    parser.add_argument("--cfl", type=positive_float, default=0.8, help="Courant number of the speed directions")
+    parser.add_argument("--snapshot-interval", type=positive_float, default=0.1, help="time-to-go between stored grids (s)")
     parser.add_argument("--output", default=None, help="npz path (default data/dp/intersection_<types>_dx<dx>.npz)")
-    parser.add_argument("--checkpoint-every", type=float, default=300.0, help="seconds between checkpoints")
-    parser.add_argument("--threads", type=int, default=None, help="solver threads (default: all cores)")
+    parser.add_argument("--checkpoint-every", type=positive_float, default=300.0, help="seconds between checkpoints")
+    parser.add_argument("--threads", type=positive_int, default=None, help="solver threads (default: all cores)")
     parser.add_argument("--no-symmetry", action="store_true",
                         help="solve both values even for a symmetric pair (default: V_1 only, V_2 its transpose)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--compare", nargs="+", default=None, metavar="GRID",
                         help="solved grids (npz) to compare with BVP values on the slice; nothing is solved")
-    parser.add_argument("--bvp-spacing", type=float, default=1.25, help="BVP lattice spacing on the slice (m)")
+    parser.add_argument("--bvp-spacing", type=positive_float, default=1.25, help="BVP lattice spacing on the slice (m)")
     parser.add_argument("--bvp-cache", default=None, help="npz cache of BVP slice values (default data/dp/...)")
     parser.add_argument("--plots", default=None, help="folder for dp_slice_*.png heat maps")
     parser.add_argument("--evaluate", default=None, metavar="GRID", help="closed-loop test of a solved grid")

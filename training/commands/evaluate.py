@@ -11,6 +11,7 @@ import os
 import tempfile
 from pathlib import Path
 
+from training.arguments import positive_float, positive_int
 from training.evaluation import EvaluationSettings, evaluate, markdown_table
 
 
@@ -19,8 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", required=True, help="value-network checkpoint (controllers.checkpoint)")
     parser.add_argument("--test-set", required=True, help="BVP test set (training.data.load)")
     parser.add_argument("--out", required=True, help="output directory for metrics.json, metrics.md, figures")
-    parser.add_argument("--dt", type=float, default=defaults.dt, help="control period in seconds")
-    parser.add_argument("--samples", type=int, default=defaults.samples,
+    parser.add_argument("--dt", type=positive_float, default=defaults.dt, help="control period in seconds")
+    parser.add_argument("--samples", type=positive_int, default=defaults.samples,
                         help="collision/cost sample points per step (even)")
     parser.add_argument("--autograd", action="store_true", help="costates by torch autograd, not the fast path")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")

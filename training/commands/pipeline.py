@@ -2,7 +2,7 @@
 
     hjgames pipeline --game intersection --types a,a --out runs/pipeline   # about 6 minutes on 2 cores
 
-The default is the measured recipe of the shipped (a,a) checkpoint: 1000 BVP trajectories, sin activations, and
+The default is the recipe of the shipped (a,a) checkpoint: 1000 BVP trajectories, sin activations, and
 for HL two stages: supervised learning (``--pretrain-iterations`` at ``--pretrain-learning-rate``), then the
 hybrid loss from those weights (``--iterations`` at ``--learning-rate``, residual weight ``--residual-weight``).
 Every step is resumable: existing datasets are reused (``hjgames data`` resumes its shards), training resumes
@@ -17,26 +17,28 @@ import pathlib
 import shlex
 import time
 
+from training.arguments import non_negative_float, non_negative_int, positive_float, positive_int
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--game", default="intersection")
     parser.add_argument("--types", default=None, help="intersection types (default a,a)")
     parser.add_argument("--method", default="hl", choices=("sl", "hl", "pinn", "vh", "el"))
-    parser.add_argument("--train-states", type=int, default=1000, help="BVP training trajectories")
-    parser.add_argument("--test-states", type=int, default=100, help="BVP test states from X_GT")
-    parser.add_argument("--minutes", type=float, default=15.0, help="wall-clock cap per training stage, minutes")
-    parser.add_argument("--iterations", type=int, default=3000, help="training iterations (hl: the hybrid stage)")
-    parser.add_argument("--pretrain-iterations", type=int, default=None,
+    parser.add_argument("--train-states", type=positive_int, default=1000, help="BVP training trajectories")
+    parser.add_argument("--test-states", type=positive_int, default=100, help="BVP test states from X_GT")
+    parser.add_argument("--minutes", type=positive_float, default=15.0, help="wall-clock cap per training stage, minutes")
+    parser.add_argument("--iterations", type=positive_int, default=3000, help="training iterations (hl: the hybrid stage)")
+    parser.add_argument("--pretrain-iterations", type=non_negative_int, default=None,
                         help="hl: supervised stage (default 10000); pinn/vh/el: pretraining (default: preset)")
-    parser.add_argument("--learning-rate", type=float, default=None,
+    parser.add_argument("--learning-rate", type=positive_float, default=None,
                         help="learning rate (default: hl 5e-4 for the hybrid stage, else the method's preset)")
-    parser.add_argument("--pretrain-learning-rate", type=float, default=2e-3, help="hl: supervised-stage rate")
-    parser.add_argument("--residual-weight", type=float, default=None,
+    parser.add_argument("--pretrain-learning-rate", type=positive_float, default=2e-3, help="hl: supervised-stage rate")
+    parser.add_argument("--residual-weight", type=non_negative_float, default=None,
                         help="HJI residual weight (default: the method's preset; hl 0.01)")
     parser.add_argument("--activation", default="sin", help="tanh, relu, sin or gelu")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--out", default="runs/pipeline", help="folder for data, checkpoint and report")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads for training")
+    parser.add_argument("--threads", type=positive_int, default=1, help="torch threads for training")
     parser.add_argument("--quiet-training", action="store_true", help="no training progress bars")
 
 
@@ -110,10 +112,10 @@ def run(args: argparse.Namespace) -> int:
     common = ["--game", args.game, *type_flags, "--seed", str(args.seed), "--minutes", str(args.minutes),
               "--threads", str(args.threads), "--activation", args.activation]
     stages = []
-    if args.method == "hl":  # the measured recipe: SL first, then HL from its weights
+    if args.method == "hl":  # the shipped recipe: SL first, then HL from its weights
         supervised = out / f"{label}_sl_stage.pt"
         stages.append(["train", *common, "--method", "sl", "--data", str(train_dir), "--out", str(supervised),
-                       "--iterations", str(args.pretrain_iterations or 10000),
+                       "--iterations", str(args.pretrain_iterations if args.pretrain_iterations is not None else 10000),
                        "--learning-rate", str(args.pretrain_learning_rate)])
         stages.append(["train", *common, "--method", "hl", "--data", str(train_dir), "--out", str(checkpoint),
                        "--init", str(supervised), "--pretrain-iterations", "0",

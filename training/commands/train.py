@@ -2,6 +2,9 @@
 
     hjgames train --game intersection --types a,a --method hl --data data/intersection_a_a_train \\
         --out runs/hl_a_a.pt --seed 0 --minutes 15 [--resume] [--iterations 20000 --activation relu ...]
+
+The state is saved periodically and on SIGINT/SIGTERM; ``--resume`` continues it. A fresh run into an ``--out``
+that holds one needs ``--overwrite``.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import json
 
 import numpy as np
 
+from training.arguments import non_negative_int, positive_float, positive_int
 from training.settings import METHODS, add_settings_arguments, settings_from_arguments
 
 
@@ -22,19 +26,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", nargs="+", default=None,
                         help="BVP training dataset directories (training.data.load; several are concatenated in "
                              "order); sl/hl need it")
-    parser.add_argument("--trajectories", type=int, default=None,
+    parser.add_argument("--trajectories", type=positive_int, default=None,
                         help="use only the first K trajectories of --data (those shards must exist)")
     parser.add_argument("--swap-players", action="store_true",
                         help="learn from a dataset of the swapped game (e.g. (na,a) from (a,na) data; exact)")
     parser.add_argument("--collision-free-only", action="store_true",
                         help="drop the trajectories whose equilibrium grazes the collision set")
     parser.add_argument("--out", required=True, help="checkpoint path (state for --resume goes to OUT.train.pt)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--minutes", type=float, default=None, help="training wall-clock budget")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT.train.pt")
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--minutes", type=positive_float, default=None, help="training wall-clock budget")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue from OUT.train.pt with the same settings (--minutes, --threads, --quiet, "
+                             "--checkpoint-every and --log-every may change)")
+    parser.add_argument("--overwrite", action="store_true", help="start afresh where OUT already holds a run")
     parser.add_argument("--init", default=None,
                         help="start from this value-network checkpoint's weights (EL: its B network)")
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    parser.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_settings_arguments(parser)
 
@@ -97,7 +104,10 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from training.methods import fit
+    from training.trainer import check_fresh_output
 
+    if not args.resume:
+        check_fresh_output(args.out, args.overwrite)
     torch.set_num_threads(args.threads)
     game = make_game_for(args.game, args.types)
     settings = settings_from_arguments(args.method, args.game, args)
