@@ -68,18 +68,45 @@ def scaling_for(game) -> Scaling:
     return Scaling(game, indicator=not game.symmetric)
 
 
-def scaled_parallel_env(settings: BaselineSettings) -> GameEnv:
-    """The PettingZoo parallel env in learner units: ``normalize=True`` with the settings' reward scale."""
-    return GameEnv(settings.game, dt=settings.dt, normalize=True, indicator=not GameEnv(
-        settings.game, **settings.game_kwargs()).game.symmetric, reward_scale=settings.reward_scale,
-        **settings.game_kwargs())
+def scaled_parallel_env(settings: BaselineSettings):
+    """The PettingZoo parallel env in learner units (SuperSuit lambdas with :class:`Scaling`)."""
+    import supersuit
+
+    env = GameEnv(settings.game, dt=settings.dt, **settings.game_kwargs())
+    scaling = scaling_for(env.game)
+    size, m = scaling.observation_size, len(env.game.control_names)
+    from gymnasium.spaces import Box
+
+    env = supersuit.observation_lambda_v0(
+        env, lambda observation, space, agent: scaling.observation(observation, AGENTS.index(agent)),
+        lambda space, agent: Box(-np.inf, np.inf, (size,), dtype=np.float32))
+    env = supersuit.action_lambda_v1(env, lambda action, space: scaling.action(action),
+                                     lambda space: Box(-1.0, 1.0, (m,), dtype=np.float32))
+    return supersuit.reward_lambda_v0(env, lambda reward: settings.reward_scale * reward)
 
 
 def ppo_vec_env(settings: BaselineSettings):
-    """``2 * copies`` SB3 vector slots with parameter sharing (:func:`hjgames_env.sb3.sb3_vec_env`)."""
-    from hjgames_env.sb3 import sb3_vec_env
+    """``2 * copies`` SB3 vector slots with parameter sharing: pettingzoo_env_to_vec_env_v1 + concat_vec_envs_v1."""
+    import supersuit
 
-    return sb3_vec_env(scaled_parallel_env(settings), settings.copies)
+    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
+
+    class SeededVecEnv(SB3VecEnvWrapper):
+        """SuperSuit's SB3 wrapper, plus the ``seed`` SB3 calls before its first reset (copy i gets seed + i)."""
+
+        pending_seed: int | None = None
+
+        def seed(self, seed: int | None = None) -> list:
+            self.pending_seed = seed
+            return [seed]
+
+        def reset(self, seed: int | None = None, options: dict | None = None) -> np.ndarray:
+            seed, self.pending_seed = (self.pending_seed if seed is None else seed), None
+            observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
+            return observations
+
+    vec = supersuit.pettingzoo_env_to_vec_env_v1(scaled_parallel_env(settings))
+    return SeededVecEnv(supersuit.concat_vec_envs_v1(vec, settings.copies, num_cpus=0, base_class="gymnasium"))
 
 
 def sac_env(settings: BaselineSettings, opponent: Any = "idle") -> SingleAgentEnv:
