@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--game", default=defaults.game, help="intersection, narrow_road, lane_change, two_drones")
     parser.add_argument("--types", nargs=2, choices=("a", "na"), default=None, help="intersection player types")
     parser.add_argument("--steps", type=positive_int, default=defaults.steps, help="SB3 timesteps (agent transitions)")
-    parser.add_argument("--seed", type=non_negative_int, default=defaults.seed, help="seed of training and of drawn states")
+    parser.add_argument("--seed", type=non_negative_int, default=defaults.seed,
+                        help="seed of training and of drawn states")
     parser.add_argument("--out", type=Path, required=True, help="run folder")
     parser.add_argument("--test-set", default=None, help="BVP test set (training.data.load); default: X_GT draws")
     parser.add_argument("--allow-partial", action="store_true",
@@ -40,7 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "demo rule) or value (--value-policy)")
     parser.add_argument("--value-policy", default=None,
                         help="value policy for mixed matches: a checkpoint .pt, a DP grid .npz, or 'shipped'")
-    parser.add_argument("--reward-scale", type=positive_float, default=defaults.reward_scale, help="reward = -scale * cost")
+    parser.add_argument("--reward-scale", type=positive_float, default=defaults.reward_scale,
+                        help="reward = -scale * cost")
     parser.add_argument("--copies", type=positive_int, default=defaults.copies, help="PPO parallel env copies")
     parser.add_argument("--learner", choices=("player_0", "player_1"), default=defaults.learner, help="SAC learner")
     parser.add_argument("--evaluation-name", default="evaluation",

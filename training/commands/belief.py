@@ -37,10 +37,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              + ", ".join(DEFAULT_TEST_SETS).replace("{0}", "<t>") + " when present")
     parser.add_argument("--out", default="results/intersection", help="folder for belief.md and the figures")
     parser.add_argument("--dt", type=positive_float, default=defaults.dt, help="control/belief-update period (s)")
-    parser.add_argument("--samples", type=positive_int, default=defaults.samples, help="collision sample points per step")
+    parser.add_argument("--samples", type=positive_int, default=defaults.samples,
+                        help="collision sample points per step")
     parser.add_argument("--confident", type=probability, default=defaults.confident,
                         help="prior Pr(a) of an initial belief 'a' (a belief 'na' is 1 - this)")
-    parser.add_argument("--temperature", type=positive_float, default=defaults.temperature, help="Boltzmann temperature")
+    parser.add_argument("--temperature", type=positive_float, default=defaults.temperature,
+                        help="Boltzmann temperature")
     parser.add_argument("--smoothing", type=probability, default=defaults.smoothing, help="eps of the belief smoothing")
     parser.add_argument("--count", type=positive_int, default=defaults.count, help="X_GT draws without a test set")
     parser.add_argument("--seed", type=non_negative_int, default=defaults.seed, help="seed of the X_GT draws")

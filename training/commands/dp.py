@@ -22,9 +22,11 @@ from training.arguments import positive_float, positive_int
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--types", default="a,a", help="player types, e.g. a,a or a,na")
     parser.add_argument("--dx", type=positive_float, default=1.0, help="grid spacing of the positions (m)")
-    parser.add_argument("--dv", type=positive_float, default=None, help="grid spacing of the speeds (m/s); default --dx")
+    parser.add_argument("--dv", type=positive_float, default=None,
+                        help="grid spacing of the speeds (m/s); default --dx")
     parser.add_argument("--cfl", type=positive_float, default=0.8, help="Courant number of the speed directions")
-    parser.add_argument("--snapshot-interval", type=positive_float, default=0.1, help="time-to-go between stored grids (s)")
+    parser.add_argument("--snapshot-interval", type=positive_float, default=0.1,
+                        help="time-to-go between stored grids (s)")
     parser.add_argument("--output", default=None, help="npz path (default data/dp/intersection_<types>_dx<dx>.npz)")
     parser.add_argument("--checkpoint-every", type=positive_float, default=300.0, help="seconds between checkpoints")
     parser.add_argument("--threads", type=positive_int, default=None, help="solver threads (default: all cores)")

@@ -26,8 +26,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", default="hl", choices=("sl", "hl", "pinn", "vh", "el"))
     parser.add_argument("--train-states", type=positive_int, default=1000, help="BVP training trajectories")
     parser.add_argument("--test-states", type=positive_int, default=100, help="BVP test states from X_GT")
-    parser.add_argument("--minutes", type=positive_float, default=15.0, help="wall-clock cap per training stage, minutes")
-    parser.add_argument("--iterations", type=positive_int, default=3000, help="training iterations (hl: the hybrid stage)")
+    parser.add_argument("--minutes", type=positive_float, default=15.0,
+                        help="wall-clock cap per training stage, minutes")
+    parser.add_argument("--iterations", type=positive_int, default=3000,
+                        help="training iterations (hl: the hybrid stage)")
     parser.add_argument("--pretrain-iterations", type=non_negative_int, default=None,
                         help="hl: supervised stage (default 10000); pinn/vh/el: pretraining (default: preset)")
     parser.add_argument("--learning-rate", type=positive_float, default=None,
