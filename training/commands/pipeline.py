@@ -126,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
         if args.residual_weight is not None:
             stages[-1] += ["--residual-weight", str(args.residual_weight)]
     else:
-        argv = ["train", *common, "--method", args.method, "--out", str(checkpoint), "--iterations", str(args.iterations)]
+        argv = ["train", *common, "--method", args.method, "--out", str(checkpoint),
+                "--iterations", str(args.iterations)]
         if args.learning_rate is not None:
             argv += ["--learning-rate", str(args.learning_rate)]
         if args.method == "sl":
