@@ -263,7 +263,9 @@ def _read_shard(file: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(file, allow_pickle=False) as data:
             return {key: data[key] for key in data.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as error:
+    except ValueError:  # numpy's "pickled data" message: the file is not an archive of arrays
+        raise DatasetError(f"{file} is truncated or corrupt (not an .npz archive of arrays)") from None
+    except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as error:
         raise DatasetError(f"{file} is truncated or corrupt ({type(error).__name__}: {error})") from None
 
 
