@@ -18,7 +18,9 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from hjgames_env.env import GameEnv
 from hjgames_env.games import Game, state_dim, swap_players
+from hjgames_env.scaling import FLAGS
 
 from .checkpoint import load as load_checkpoint
 from .fast import FastValueFunction
@@ -113,13 +115,40 @@ class ValuePolicy:
             return self.value_function.controls_single(time_to_go, state)
         return self.controls(np.array([time_to_go]), np.asarray(state, dtype=np.float64)[None])[0]
 
+    def check_game(self, game: Game) -> "ValuePolicy":
+        """ValueError unless ``game`` (with its types and parameters) is this policy's game; returns self."""
+        if game != self.game:
+            raise ValueError(f"this policy plays {_describe(self.game)}, the env {_describe(game)}: load the policy "
+                             f"of the env's game and types (e.g. ValuePolicy.pretrained(game, types))")
+        return self
+
+    def check_env(self, env) -> "ValuePolicy":
+        """ValueError unless ``env`` (a GameEnv, a Gymnasium view or a wrapper of one) plays this policy's game and,
+        for a parallel env, shows physical observations (the units :meth:`act` reads); returns self."""
+        from hjgames_env.single_agent import SingleAgentEnv
+
+        base = getattr(env, "unwrapped", env)
+        if not isinstance(base, (GameEnv, SingleAgentEnv)):
+            raise ValueError(f"{type(env).__name__} is not a hjgames env (GameEnv or SingleAgentEnv)")
+        self.check_game(base.game)
+        if isinstance(base, GameEnv) and base.normalize:
+            raise ValueError("the env is normalize=True: ValuePolicy acts on physical observations; use "
+                             "controllers.value_predictor.ValuePredictor.for_env(policy, env) for normalised units")
+        return self
+
     def joint_state(self, agent: str, observation: np.ndarray) -> tuple[float, np.ndarray]:
-        """(time_to_go, joint state x) from one agent's ego-first observation [tau, own, other]."""
+        """(time_to_go, joint state x) from one agent's ego-first observation [tau, own, other (, player flag)]."""
         observation = np.asarray(observation, dtype=np.float64)
-        if observation.shape != (1 + self.state_dim,):
-            raise ValueError(f"observation must have shape ({1 + self.state_dim},), got {observation.shape}")
         if agent not in AGENTS:
             raise ValueError(f"unknown agent {agent!r}; agents are {list(AGENTS)}")
+        if observation.shape == (2 + self.state_dim,):  # a player flag, -1 player_0 / +1 player_1
+            if observation[-1] != FLAGS[AGENTS.index(agent)]:
+                raise ValueError(f"the observation's player flag {observation[-1]} is not {agent}'s "
+                                 f"{FLAGS[AGENTS.index(agent)]}")
+            observation = observation[:-1]
+        if observation.shape != (1 + self.state_dim,):
+            raise ValueError(f"observation must have shape ({1 + self.state_dim},) or, with a player flag, "
+                             f"({2 + self.state_dim},); got {observation.shape}")
         state = observation[1:] if agent == AGENTS[0] else swap_players(observation[1:])
         return float(observation[0]), state
 
@@ -136,3 +165,9 @@ class ValuePolicy:
         time_to_go, state = self.joint_state(agent, observations[agent])
         controls = self.joint_controls(time_to_go, state).astype(np.float32)
         return {name: controls[AGENTS.index(name)] for name in observations}
+
+
+def _describe(game: Game) -> str:
+    """A game's name and, where it has them, its player types."""
+    types = getattr(game, "types", None)
+    return game.name if types is None else f"{game.name} with types {tuple(types)}"

@@ -1,15 +1,22 @@
 """One generic PettingZoo ``ParallelEnv`` over any two-player game of :mod:`hjgames_env.games`.
 
-Observation of player i (float32, ego-first): ``[time_to_go, own state block, other player's state block]``.
-Action of player i (float32 Box, physical units, the game's control bounds); out-of-range actions are clipped.
-Reward of player i over one step of length dt: ``-int_t^{t+dt} l_i dt`` and, at the horizon, also ``-g_i(x(T))``.
+Observation of player i (float32, ego-first): ``[time_to_go, own state block, other player's state block]``,
+plus a player flag (-1 player_0, +1 player_1) when ``indicator`` (default: on in asymmetric games); with
+``normalize`` in learner units (:mod:`hjgames_env.scaling`). The observation Box is finite: [0, T] x the game's
+:func:`~hjgames_env.games.state_bounds`, mapped like the observations.
+Action of player i (float32 Box, physical units in the game's control bounds, or [-1, 1] with ``normalize``);
+out-of-range actions are clipped.
+Reward of player i over one step of length dt: ``-reward_scale (int_t^{t+dt} l_i dt)`` and, at the horizon, also
+``-reward_scale g_i(x(T))``; ``reward_scale`` defaults to 1 (physical) or 0.01 (``normalize``).
 """
 
 from __future__ import annotations
 
+import difflib
 import math
+import warnings
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -17,9 +24,13 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from .games import Game, make_game, sample_states, state_dim, step
+from .games import Game, make_game, outside_bounds_message, sample_states, state_bounds, state_dim, step
+from .scaling import Scaling, check_flag, default_reward_scale, ego_permutation, real_array
 
 AGENTS = ("player_0", "player_1")
+
+#: Keys ``reset(options=...)`` accepts.
+RESET_OPTIONS = ("state",)
 
 
 def steps_to_horizon(horizon: float, dt: float) -> int:
@@ -34,19 +45,38 @@ def steps_to_horizon(horizon: float, dt: float) -> int:
     return count
 
 
-def ego_permutation(game: Game) -> np.ndarray:
-    """Index ``(2, 1 + n)`` into ``[time_to_go, x]`` giving each player's ego-first observation."""
-    half = len(game.player_state_names)
-    own = np.arange(1, 1 + half)
-    first = np.concatenate([[0], own, own + half])
-    second = np.concatenate([[0], own + half, own])
-    return np.stack([first, second])
-
-
 def observation_names(game: Game) -> list[str]:
     """Names of the observation entries: time_to_go, own_<name>..., other_<name>..."""
     names = game.player_state_names
     return ["time_to_go", *(f"own_{name}" for name in names), *(f"other_{name}" for name in names)]
+
+
+def check_options(options: Any, allowed: tuple[str, ...]) -> Mapping:
+    """``options`` of a reset as a mapping (None -> {}); ValueError for a non-mapping or a misspelt key.
+
+    A key close to an allowed one (``"State"``, ``"stat"``) is an error; any other unknown key is ignored with a
+    warning, since PettingZoo's API tests reset with an option the env does not know (``{"options": 1}``).
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict with keys from {list(allowed)}, got {type(options).__name__}")
+    for key in options:
+        if key in allowed:
+            continue
+        close = difflib.get_close_matches(str(key).lower(), allowed, n=1, cutoff=0.6)
+        if close:
+            raise ValueError(f"unknown reset option {key!r}: did you mean {close[0]!r}? The options are {list(allowed)}")
+        warnings.warn(f"reset option {key!r} is not used by this env and is ignored; the options are {list(allowed)}",
+                      stacklevel=3)
+    return options
+
+
+def fresh_generator_on_copy(state: dict) -> dict:
+    """A pickled env's ``__dict__`` with its generator dropped unless it was seeded (so copies draw apart)."""
+    if not state.get("_seeded", False):
+        state["_rng"] = None
+    return state
 
 
 class GameEnv(ParallelEnv):
@@ -54,13 +84,22 @@ class GameEnv(ParallelEnv):
 
     Both players end together: ``terminated`` on a collision when ``terminate_on_collision``, otherwise
     ``truncated`` at the horizon or after ``max_cycles`` steps. See the versioned modules for the env cards.
+    A copy or unpickled env draws fresh randomness unless it was seeded with ``reset(seed=...)``.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "name": "hjgames_v0", "is_parallelizable": True}
+    metadata = {"render_modes": ["human", "rgb_array"], "name": "hjgames_v0", "render_fps": 50,
+                "is_parallelizable": True}
+    #: The game of a versioned env class (``intersection_v0.ParallelEnv``); None for the generic class.
+    default_game: ClassVar[str | None] = None
 
-    def __init__(self, game: Game | str, *, render_mode: str | None = None, max_cycles: int | None = None,
-                 dt: float = 0.02, horizon: float | None = None, init_domain: str = "gt",
-                 terminate_on_collision: bool = False, samples: int = 8, **game_parameters: Any) -> None:
+    def __init__(self, game: Game | str | None = None, *, render_mode: str | None = None,
+                 max_cycles: int | None = None, dt: float = 0.02, horizon: float | None = None,
+                 init_domain: str = "gt", terminate_on_collision: bool = False, samples: int = 8,
+                 normalize: bool = False, indicator: bool | None = None, reward_scale: float | None = None,
+                 **game_parameters: Any) -> None:
+        game = self.default_game if game is None else game
+        if game is None:
+            raise ValueError("GameEnv needs a game: a name of hjgames_env.games.GAMES or a game object")
         if isinstance(game, str):
             if horizon is not None:
                 game_parameters["horizon"] = horizon
@@ -75,37 +114,47 @@ class GameEnv(ParallelEnv):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if init_domain not in game.domains:
             raise ValueError(f"init_domain must be one of {sorted(game.domains)}, got {init_domain!r}")
-        if max_cycles is not None and (int(max_cycles) != max_cycles or max_cycles < 1):
+        if max_cycles is not None and (isinstance(max_cycles, bool) or int(max_cycles) != max_cycles
+                                       or max_cycles < 1):
             raise ValueError(f"max_cycles must be a positive integer or None, got {max_cycles!r}")
         if samples < 2 or samples % 2:
             raise ValueError(f"samples must be even and >= 2, got {samples}")
+        self.terminate_on_collision = check_flag("terminate_on_collision", terminate_on_collision)
+        self.normalize = check_flag("normalize", normalize)
+        indicator = check_flag("indicator", indicator, allow_none=True)
+        reward_scale = default_reward_scale(self.normalize) if reward_scale is None else reward_scale
+        if isinstance(reward_scale, bool) or not (np.isfinite(reward_scale) and reward_scale > 0):
+            raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
         self.game = game
         self.dt = float(dt)
         self.horizon = float(game.horizon)
         self.horizon_steps = steps_to_horizon(self.horizon, self.dt)
+        if max_cycles is not None and max_cycles > self.horizon_steps:
+            raise ValueError(f"max_cycles {max_cycles} exceeds the {self.horizon_steps} steps of the horizon "
+                             f"({self.horizon} s at dt {self.dt} s), where every episode ends; pass max_cycles <= "
+                             f"{self.horizon_steps} or a longer horizon")
         self.max_cycles = self.horizon_steps if max_cycles is None else int(max_cycles)
         self.init_domain = init_domain
-        self.terminate_on_collision = bool(terminate_on_collision)
         self.samples = int(samples)
+        self.reward_scale = float(reward_scale)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "name": f"{game.name}_v0", "render_fps": round(1.0 / self.dt)}
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
-        n, m = state_dim(game), len(game.control_names)
-        self._action_shape = (m,)
+        self.scaling = Scaling(game, (not game.symmetric) if indicator is None else indicator, self.normalize)
+        self.indicator = self.scaling.indicator
+        n = state_dim(game)
+        self._action_shape = (len(game.control_names),)
         self._control_low = np.asarray(game.control_low, dtype=np.float64)
         self._control_high = np.asarray(game.control_high, dtype=np.float64)
-        low = np.concatenate([[0.0], np.full(n, -np.inf)]).astype(np.float32)
-        high = np.concatenate([[self.horizon], np.full(n, np.inf)]).astype(np.float32)
-        self._observation_spaces = {a: gymnasium.spaces.Box(low, high, dtype=np.float32) for a in AGENTS}
-        self._action_spaces = {
-            a: gymnasium.spaces.Box(self._control_low.astype(np.float32), self._control_high.astype(np.float32),
-                                    dtype=np.float32)
-            for a in AGENTS
-        }
-        self.state_space = gymnasium.spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)
+        observation_space, action_space = self.scaling.observation_space(), self.scaling.action_space()
+        self._observation_spaces = {agent: observation_space for agent in AGENTS}
+        self._action_spaces = {agent: action_space for agent in AGENTS}
+        bounds = state_bounds(game)
+        self.state_space = gymnasium.spaces.Box(np.asarray(bounds.low), np.asarray(bounds.high), dtype=np.float64)
         self._permutation = ego_permutation(game)
-        self._rng = np.random.default_rng()
+        self._rng: np.random.Generator | None = np.random.default_rng()
+        self._seeded = False
         self._state = np.full(n, np.nan)
         self._cycle = 0
         self._last_collision = False
@@ -127,38 +176,59 @@ class GameEnv(ParallelEnv):
         return self._state.copy()
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
-        """Start from ``options["state"]`` (physical joint state) or a seeded draw from ``init_domain``."""
+        """Start from ``options["state"]`` (physical joint state in :attr:`state_space`) or a draw from ``init_domain``."""
+        options = check_options(options, RESET_OPTIONS)
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        initial = None if options is None else options.get("state")
+            self._rng, self._seeded = np.random.default_rng(seed), True
+        elif self._rng is None:
+            self._rng = np.random.default_rng()
+        initial = options.get("state")
         if initial is None:
             state = sample_states(self.game, self.init_domain, 1, self._rng)[0]
         else:
-            state = np.array(initial, dtype=np.float64)
+            state = real_array(initial, "options['state']").copy()
             if state.shape != self.state_space.shape:
                 raise ValueError(f"options['state'] must have shape {self.state_space.shape}, got {state.shape}")
             if not np.isfinite(state).all():
                 raise ValueError(f"options['state'] must be finite, got {state}")
+            outside = outside_bounds_message(self.game, state)
+            if outside is not None:
+                raise ValueError(f"options['state'] lies outside {self.game.name}'s state bounds (its sampling "
+                                 f"boxes widened by STATE_MARGIN widths on each side; env.state_space): {outside}")
         state.flags.writeable = False
         self._state = state
         self._cycle = 0
         self.agents = list(AGENTS)
         margin = float(self.game.collision_margin(state))
         self._last_collision = margin < 0
-        info = {"state": state, "time_to_go": self.horizon, "collision": margin < 0, "collision_margin": margin}
+        zeros = [0.0, 0.0]
+        infos = self._infos(margin, zeros, zeros, zeros, np.zeros((2,) + self._action_shape), self.horizon)
         if self.render_mode == "human":
             self.render()
-        return self._observations(self.horizon), {AGENTS[0]: dict(info), AGENTS[1]: dict(info)}
+        return self._observations(self.horizon), infos
+
+    def _infos(self, margin: float, running: list, control: list, terminal: list, applied: np.ndarray,
+               time_to_go: float) -> dict[str, dict]:
+        """Each player's info (the same keys at reset, zero-filled, and after a step; arrays are writable copies)."""
+        return {
+            agent: {"collision": margin < 0, "collision_margin": margin, "running_cost": running[index],
+                    "control_cost": control[index], "penalty_cost": running[index] - control[index],
+                    "terminal_cost": terminal[index], "action": applied[index].copy(), "state": self._state.copy(),
+                    "time_to_go": time_to_go}
+            for index, agent in enumerate(AGENTS)
+        }
 
     def _observations(self, time_to_go: float) -> dict[str, np.ndarray]:
         extended = np.empty(len(self._state) + 1, dtype=np.float32)
         extended[0] = time_to_go
         extended[1:] = self._state
         both = extended[self._permutation]
-        return {AGENTS[0]: both[0], AGENTS[1]: both[1]}
+        if not (self.normalize or self.indicator):
+            return {AGENTS[0]: both[0], AGENTS[1]: both[1]}
+        return {agent: self.scaling.observation(both[index], index) for index, agent in enumerate(AGENTS)}
 
     def _controls(self, actions: Mapping) -> np.ndarray:
-        """Validated joint control (2, m), float64, before clipping."""
+        """Validated joint control (2, m) in physical units, float64, before clipping."""
         if type(actions) is not dict and not isinstance(actions, Mapping):
             raise ValueError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
         if len(actions) != 2 or AGENTS[0] not in actions or AGENTS[1] not in actions:
@@ -169,23 +239,15 @@ class GameEnv(ParallelEnv):
             raise ValueError(f"missing action for agent {missing[0]!r}")
         controls = np.empty((2,) + self._action_shape)
         for index, agent in enumerate(AGENTS):
-            action = actions[agent]
-            if type(action) is not np.ndarray:
-                try:
-                    action = np.asarray(action, dtype=np.float64)
-                except (TypeError, ValueError):
-                    raise ValueError(f"action of {agent!r} is not numeric: {action!r}") from None
+            action = real_array(actions[agent], f"action of {agent!r}")
             if action.shape != self._action_shape:
                 raise ValueError(f"action of {agent!r} must have shape {self._action_shape}, got {action.shape}")
-            try:
-                controls[index] = action
-            except (TypeError, ValueError):
-                raise ValueError(f"action of {agent!r} is not numeric: {action!r}") from None
+            controls[index] = action
         values = controls.ravel().tolist()
         if not all(map(math.isfinite, values)):
             bad = next(agent for agent, row in zip(AGENTS, controls) if not np.isfinite(row).all())
             raise ValueError(f"action of {bad!r} is not finite (NaN or inf): {actions[bad]!r}")
-        return controls
+        return self.scaling.action(controls) if self.normalize else controls
 
     def step(self, actions: dict) -> tuple[dict, dict, dict, dict, dict]:
         """Hold both players' actions for dt; returns (observations, rewards, terminations, truncations, infos)."""
@@ -210,15 +272,9 @@ class GameEnv(ParallelEnv):
         time_to_go = max(0.0, (self.horizon_steps - self._cycle) * self.dt)
         observations = self._observations(time_to_go)
         first, second = AGENTS
-        rewards = {first: -(running[0] + terminal[0]), second: -(running[1] + terminal[1])}
-        infos = {
-            first: {"collision": collision, "collision_margin": margin, "running_cost": running[0],
-                    "control_cost": control[0], "penalty_cost": running[0] - control[0],
-                    "terminal_cost": terminal[0], "action": applied[0], "state": state, "time_to_go": time_to_go},
-            second: {"collision": collision, "collision_margin": margin, "running_cost": running[1],
-                     "control_cost": control[1], "penalty_cost": running[1] - control[1],
-                     "terminal_cost": terminal[1], "action": applied[1], "state": state, "time_to_go": time_to_go},
-        }
+        scale = self.reward_scale
+        rewards = {first: -scale * (running[0] + terminal[0]), second: -scale * (running[1] + terminal[1])}
+        infos = self._infos(margin, running, control, terminal, applied, time_to_go)
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":
@@ -247,7 +303,7 @@ class GameEnv(ParallelEnv):
             self._viewer = None
 
     def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
+        state = fresh_generator_on_copy(self.__dict__.copy())
         state["_viewer"] = None  # a window does not pickle
         return state
 
@@ -255,14 +311,19 @@ class GameEnv(ParallelEnv):
         return self.metadata["name"]
 
 
-def versioned_constructors(game_name: str):
-    """(parallel_env, env, raw_env) for a game: the parallel env, the order-enforced AEC env, the bare AEC env."""
+def versioned_constructors(game_name: str, module: str):
+    """(ParallelEnv class, parallel_env, env, raw_env) of a game: a GameEnv subclass whose class-level metadata names
+    the game (bound in ``module`` as ``ParallelEnv``), the order-enforced AEC env and the bare AEC env."""
+    metadata = {**GameEnv.metadata, "name": f"{game_name}_v0"}
+    env_class = type("ParallelEnv", (GameEnv,), {
+        "metadata": metadata, "default_game": game_name, "__module__": module,
+        "__doc__": f"GameEnv over the {game_name} game (see {module}'s docstring)."})
 
     def parallel_env(**kwargs: Any) -> GameEnv:
-        return GameEnv(game_name, **kwargs)
+        return env_class(**kwargs)
 
     def raw_env(**kwargs: Any) -> AECEnv:
-        return parallel_to_aec_wrapper(GameEnv(game_name, **kwargs))
+        return parallel_to_aec_wrapper(env_class(**kwargs))
 
     def env(**kwargs: Any) -> AECEnv:
         return OrderEnforcingWrapper(raw_env(**kwargs))
@@ -270,4 +331,5 @@ def versioned_constructors(game_name: str):
     parallel_env.__doc__ = f"The {game_name} game as a PettingZoo ParallelEnv (see this module's docstring)."
     raw_env.__doc__ = f"The {game_name} game as an AEC env (parallel_to_aec), without wrappers."
     env.__doc__ = f"The {game_name} game as an AEC env with PettingZoo's OrderEnforcingWrapper."
-    return parallel_env, env, raw_env
+    parallel_env.metadata = raw_env.metadata = env.metadata = metadata
+    return env_class, parallel_env, env, raw_env

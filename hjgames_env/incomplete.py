@@ -35,11 +35,14 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from .env import AGENTS, GameEnv
+from .env import AGENTS, GameEnv, check_options, fresh_generator_on_copy
 from .games import sample_states
 
 TYPES = ("a", "na")
 TYPE_PAIRS = (("a", "a"), ("a", "na"), ("na", "a"), ("na", "na"))
+
+#: Keys ``reset(options=...)`` accepts.
+RESET_OPTIONS = ("types", "prior", "state")
 
 
 class BeliefModel(Protocol):
@@ -55,7 +58,7 @@ class BeliefModel(Protocol):
 class IncompleteInformationEnv(ParallelEnv):
     """The intersection where each player observes its own type but not the other's (see the module card)."""
 
-    metadata = {"render_modes": ["human", "rgb_array"], "name": "intersection_incomplete_v0",
+    metadata = {"render_modes": ["human", "rgb_array"], "name": "intersection_incomplete_v0", "render_fps": 50,
                 "is_parallelizable": True}
 
     def __init__(self, belief: BeliefModel | None = None, *, aggressive_probability: float = 0.5,
@@ -67,8 +70,12 @@ class IncompleteInformationEnv(ParallelEnv):
         self.prior = _check_prior(prior)
         self.belief = belief
         self.aggressive_probability = float(aggressive_probability)
-        self.envs = {pair: GameEnv("intersection", types=pair, render_mode=render_mode, **env_arguments)
-                     for pair in TYPE_PAIRS}
+        for name in ("normalize", "indicator"):
+            if name in env_arguments:
+                raise ValueError(f"{name} is not available on the incomplete-information env (its observations "
+                                 "carry the own-type entry instead of a player flag)")
+        self.envs = {pair: GameEnv("intersection", types=pair, render_mode=render_mode, indicator=False,
+                                   **env_arguments) for pair in TYPE_PAIRS}
         self.env = self.envs[TYPE_PAIRS[0]]
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": self.env.metadata["render_fps"]}
@@ -80,7 +87,8 @@ class IncompleteInformationEnv(ParallelEnv):
         low = np.append(inner.low, 0.0).astype(np.float32)
         high = np.append(inner.high, 1.0).astype(np.float32)
         self._observation_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
-        self._rng = np.random.default_rng()
+        self._rng: np.random.Generator | None = np.random.default_rng()
+        self._seeded = False
         self._beliefs: np.ndarray | None = None
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -95,9 +103,11 @@ class IncompleteInformationEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         """Draw or take the true types, start the true pair's env, reset the belief model."""
+        options = check_options(options, RESET_OPTIONS)
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        options = dict(options or {})
+            self._rng, self._seeded = np.random.default_rng(seed), True
+        elif self._rng is None:
+            self._rng = np.random.default_rng()
         types = options.get("types")
         if types is None:
             types = tuple(TYPES[int(self._rng.random() >= self.aggressive_probability)] for _ in AGENTS)
@@ -149,6 +159,9 @@ class IncompleteInformationEnv(ParallelEnv):
     def close(self) -> None:
         for env in self.envs.values():
             env.close()
+
+    def __getstate__(self) -> dict:
+        return fresh_generator_on_copy(self.__dict__.copy())
 
     def __str__(self) -> str:
         return self.metadata["name"]

@@ -37,4 +37,4 @@ on 9 points per step) when ``terminate_on_collision``.
 
 from .env import versioned_constructors
 
-parallel_env, env, raw_env = versioned_constructors("intersection")
+ParallelEnv, parallel_env, env, raw_env = versioned_constructors("intersection", __name__)

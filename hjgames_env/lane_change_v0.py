@@ -27,4 +27,4 @@ s = ||(px2 - px1, py2 - py1)||; at the horizon also
 
 from .env import versioned_constructors
 
-parallel_env, env, raw_env = versioned_constructors("lane_change")
+ParallelEnv, parallel_env, env, raw_env = versioned_constructors("lane_change", __name__)

@@ -28,4 +28,4 @@ s < 1.5 m on a step's sample points and ``terminate_on_collision``.
 
 from .env import versioned_constructors
 
-parallel_env, env, raw_env = versioned_constructors("narrow_road")
+ParallelEnv, parallel_env, env, raw_env = versioned_constructors("narrow_road", __name__)

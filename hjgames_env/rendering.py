@@ -10,6 +10,7 @@ World frames drawn (each player's own coordinates as the games define them):
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from PIL import Image, ImageDraw
@@ -17,7 +18,7 @@ from PIL import Image, ImageDraw
 from .games import Game
 
 SIZE = 400
-COLOURS = ((40, 110, 220), (230, 140, 20))  # player 1 blue, player 2 orange
+COLOURS = ((40, 110, 220), (230, 140, 20))  # player_0 blue, player_1 orange (labelled in every frame)
 ROAD, GRASS, LINE, ALERT = (90, 90, 90), (200, 220, 190), (245, 245, 245), (220, 30, 30)
 
 
@@ -129,6 +130,10 @@ def render_frame(game: Game, state: np.ndarray, time: float | None = None, colli
         canvas.draw.text((8, height - 18), "COLLISION", fill=ALERT)
     if time is not None:
         canvas.draw.text((8, 6), f"{game.name}  t = {time:.2f} s", fill=(0, 0, 0))
+    for index, colour in enumerate(COLOURS):  # legend: which colour is which player
+        top = 6 + 14 * index
+        canvas.draw.rectangle([width - 78, top + 1, width - 68, top + 11], fill=colour, outline=(0, 0, 0))
+        canvas.draw.text((width - 62, top), f"player_{index}", fill=(0, 0, 0))
     return np.asarray(canvas.image, dtype=np.uint8)
 
 
@@ -138,8 +143,21 @@ def save_gif(frames: list[np.ndarray], path, fps: float = 25.0) -> None:
     images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
 
 
+#: SDL video drivers that draw nowhere a person can see.
+HEADLESS_DRIVERS = ("offscreen", "dummy")
+
+
+def _interactive_matplotlib() -> bool:
+    """Whether matplotlib's current backend can show a window."""
+    import matplotlib
+    from matplotlib.backends import BackendFilter, backend_registry
+
+    return matplotlib.get_backend().lower() not in backend_registry.list_builtin(BackendFilter.NON_INTERACTIVE)
+
+
 class HumanViewer:
-    """Shows frames in a window: pygame if it is installed and a display opens, else matplotlib."""
+    """Shows frames in a window: pygame if it is installed and a display opens, else matplotlib; with neither able
+    to show a window (no display), it warns once and shows nothing."""
 
     def __init__(self, title: str = "hjgames", fps: float = 50.0) -> None:
         self.title, self.fps = title, fps
@@ -148,12 +166,23 @@ class HumanViewer:
             import pygame
 
             pygame.display.init()
-            self._pygame = pygame
+            if pygame.display.get_driver() in HEADLESS_DRIVERS:
+                pygame.display.quit()
+            else:
+                self._pygame = pygame
         except Exception:  # no pygame or no display: fall back to matplotlib
             self._pygame = None
+        self.headless = self._pygame is None and not _interactive_matplotlib()
+        if self.headless:
+            warnings.warn("render_mode='human' has no display to show frames in (pygame opened no window and "
+                          "matplotlib's backend is non-interactive), so nothing is shown: use render_mode='rgb_array' "
+                          "and save the frames (hjgames_env.rendering.save_gif), or run where a display is set",
+                          UserWarning, stacklevel=3)
 
     def show(self, frame: np.ndarray) -> None:
-        """Display one H x W x 3 uint8 frame, paced at ``fps``."""
+        """Display one H x W x 3 uint8 frame, paced at ``fps`` (nothing when :attr:`headless`)."""
+        if self.headless:
+            return
         if self._pygame is not None:
             pygame = self._pygame
             if self._screen is None:

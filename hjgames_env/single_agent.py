@@ -4,7 +4,8 @@
 Agent                  ``learner`` (``"player_0"`` default or ``"player_1"``) of :class:`~hjgames_env.env.GameEnv`
 Observation (float32)  the learner's ego-first ``[time_to_go, own state, other state]``; with ``normalize``
                        (default) mapped by the game's ``hj`` box onto about [-1, 1] (tau -> 2 tau / T - 1),
-                       plus a player flag (-1 player_0, +1 player_1) when ``indicator`` (default: asymmetric games)
+                       plus a player flag (-1 player_0, +1 player_1) when ``indicator`` (default: asymmetric games),
+                       in either unit; a finite Box (:mod:`hjgames_env.scaling`), as the parallel env's
 Action (float32)       the learner's control; with ``normalize`` in [-1, 1] (affine onto the control bounds),
                        else physical units in the game's bounds
 Opponent               ``"idle"`` (zero-cost control argmin_u l_j: constant speed / hover), ``"random"``, an
@@ -13,72 +14,38 @@ Opponent               ``"idle"`` (zero-cost control argmin_u l_j: constant spee
                        observation in physical units
 =====================  ==========================================================================
 
-**Reward** ``-reward_scale * cost_learner`` of the step (running cost, plus terminal cost at the horizon),
-the parallel env's reward times ``reward_scale`` (default 1: reward = -cost; penalties reach b = 1e4 per second).
+**Reward** ``-reward_scale * cost_learner`` of the step (running cost, plus terminal cost at the horizon);
+``reward_scale`` defaults to 0.01 with ``normalize`` (:data:`hjgames_env.scaling.REWARD_SCALE`, as the parallel
+env's ``normalize=True`` and the RL baselines) and to 1 (reward = -cost) without.
 
 **Episode end** as the parallel env: truncated at the horizon, terminated on a collision when
 ``terminate_on_collision``. ``info`` holds the parallel env's info of the learner plus ``opponent_action``,
-``opponent_reward`` (unscaled -cost of the opponent) and ``costs`` (both players' accumulated costs).
+``opponent_reward`` (unscaled -cost of the opponent) and ``costs`` (both players' accumulated costs); the reset
+info has the same keys, zero-filled.
 
 **Arguments.** ``game`` (name or game object), ``opponent``, ``learner``, ``normalize=True``, ``indicator=None``,
-``reward_scale=1.0``, ``render_mode``; everything else goes to :class:`~hjgames_env.env.GameEnv` (``types``,
+``reward_scale=None`` (the default above), ``render_mode``; everything else goes to :class:`~hjgames_env.env.GameEnv` (``types``,
 ``dt``, ``horizon``, ``init_domain``, ``terminate_on_collision``, ``samples``, game parameters).
 
 **Version history.** v0: first release. Registered as ``hjgames/Intersection-v0``, ``hjgames/NarrowRoad-v0``,
-``hjgames/LaneChange-v0``, ``hjgames/TwoDrones-v0`` (:mod:`hjgames_env.registration`).
+``hjgames/LaneChange-v0``, ``hjgames/TwoDrones-v0`` (:mod:`hjgames_env.registration`), with
+``max_episode_steps`` the horizon's steps at the default dt (pass ``max_episode_steps`` to ``gymnasium.make``
+with another ``dt`` or ``horizon``, or -1 for none: the env truncates itself at the horizon).
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from typing import Any
 
 import gymnasium
 import numpy as np
 
-from .env import AGENTS, GameEnv, ego_permutation
-from .games import Game, state_dim
+from .env import AGENTS, GameEnv
+from .games import Game
+from .scaling import Scaling, check_flag, default_reward_scale, real_array
 
 OPPONENT_NAMES = ("idle", "random")
-
-
-@dataclasses.dataclass(frozen=True)
-class Scaling:
-    """Affine maps between physical and learner units: observations by the hj box, actions onto [-1, 1]."""
-
-    game: Game
-    indicator: bool = False  # append a player flag (-1 player_0, +1 player_1) to the observation
-
-    @property
-    def observation_size(self) -> int:
-        return 1 + state_dim(self.game) + int(self.indicator)
-
-    def _observation_affine(self, agent_index: int) -> tuple[np.ndarray, np.ndarray]:
-        box = self.game.domains["hj"]
-        center = np.concatenate([[0.5 * self.game.horizon], box.center])[ego_permutation(self.game)[agent_index]]
-        half = np.concatenate([[0.5 * self.game.horizon], box.half_width])[ego_permutation(self.game)[agent_index]]
-        return center, half
-
-    def observation(self, observation: np.ndarray, agent_index: int) -> np.ndarray:
-        """Ego-first physical observation ``(..., 1 + n)`` -> learner units ``(..., 1 + n [+ 1])`` float32."""
-        center, half = self._observation_affine(agent_index)
-        scaled = (np.asarray(observation, dtype=np.float64) - center) / half
-        if self.indicator:
-            flag = np.full(scaled.shape[:-1] + (1,), -1.0 if agent_index == 0 else 1.0)
-            scaled = np.concatenate([scaled, flag], axis=-1)
-        return scaled.astype(np.float32)
-
-    def action(self, unit_action: np.ndarray) -> np.ndarray:
-        """Learner action in [-1, 1] ``(..., m)`` -> physical control, low + (a + 1) (high - low) / 2 (clipped)."""
-        low, high = np.asarray(self.game.control_low), np.asarray(self.game.control_high)
-        unit = np.clip(np.asarray(unit_action, dtype=np.float64), -1.0, 1.0)
-        return low + 0.5 * (unit + 1.0) * (high - low)
-
-    def unit_action(self, control: np.ndarray) -> np.ndarray:
-        """Inverse of :meth:`action` on the control box ``(..., m)``."""
-        low, high = np.asarray(self.game.control_low), np.asarray(self.game.control_high)
-        return 2.0 * (np.asarray(control, dtype=np.float64) - low) / (high - low) - 1.0
 
 
 class SingleAgentEnv(gymnasium.Env):
@@ -87,50 +54,45 @@ class SingleAgentEnv(gymnasium.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     def __init__(self, game: Game | str = "intersection", *, opponent: Any = "idle", learner: str = "player_0",
-                 normalize: bool = True, indicator: bool | None = None, reward_scale: float = 1.0,
+                 normalize: bool = True, indicator: bool | None = None, reward_scale: float | None = None,
                  render_mode: str | None = None, **env_kwargs: Any) -> None:
         if learner not in AGENTS:
             raise ValueError(f"learner must be one of {list(AGENTS)}, got {learner!r}")
-        if not (np.isfinite(reward_scale) and reward_scale > 0):
+        normalize = check_flag("normalize", normalize)
+        indicator = check_flag("indicator", indicator, allow_none=True)
+        for name in ("normalize", "indicator", "reward_scale"):
+            if name in env_kwargs:
+                raise ValueError(f"{name} is an argument of the view itself, given twice")
+        reward_scale = default_reward_scale(normalize) if reward_scale is None else reward_scale
+        if isinstance(reward_scale, bool) or not (np.isfinite(reward_scale) and reward_scale > 0):
             raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
         if isinstance(opponent, str) and opponent not in OPPONENT_NAMES:
             raise ValueError(f"opponent must be one of {OPPONENT_NAMES}, an object with act(agent, observation) "
                              f"or a callable observation -> action; got {opponent!r}")
         if not isinstance(opponent, str) and not callable(opponent) and not callable(getattr(opponent, "act", None)):
             raise ValueError(f"opponent {type(opponent).__name__} is neither callable nor has act(agent, observation)")
-        self.parallel_env = GameEnv(game, render_mode=render_mode, **env_kwargs)
+        # The inner env stays in physical units: the opponent acts on its own physical observation.
+        self.parallel_env = GameEnv(game, render_mode=render_mode, indicator=False, **env_kwargs)
         self.game = self.parallel_env.game
         self.learner, self.opponent_agent = learner, AGENTS[1 - AGENTS.index(learner)]
         self.opponent = opponent
-        self.normalize = bool(normalize)
-        self.scaling = Scaling(self.game, (not self.game.symmetric) if indicator is None else bool(indicator))
+        self.normalize = normalize
+        self.scaling = Scaling(self.game, (not self.game.symmetric) if indicator is None else indicator, normalize)
         self.reward_scale = float(reward_scale)
         self.render_mode = render_mode
-        self.metadata = {**self.parallel_env.metadata, "name": f"{self.game.name}_single_agent_v0"}
-        raw_space = self.parallel_env.action_space(learner)
-        if self.normalize:
-            m = raw_space.shape[0]
-            self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (m,), dtype=np.float32)
-            low = np.full(self.scaling.observation_size, -np.inf, dtype=np.float32)
-            high = np.full(self.scaling.observation_size, np.inf, dtype=np.float32)
-            low[0], high[0] = -1.0, 1.0  # time to go, 2 tau / T - 1
-            if self.scaling.indicator:
-                low[-1], high[-1] = -1.0, 1.0
-            self.observation_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
-        else:
-            if self.scaling.indicator:
-                raise ValueError("indicator needs normalize=True (the flag lives in learner units)")
-            self.action_space = raw_space
-            self.observation_space = self.parallel_env.observation_space(learner)
+        self.metadata = {key: value for key, value in self.parallel_env.metadata.items() if key != "is_parallelizable"}
+        self.metadata["name"] = f"{self.game.name}_single_agent_v0"
+        self.action_space = self.scaling.action_space()
+        self.observation_space = self.scaling.observation_space()
         self._opponent_space = self.parallel_env.action_space(self.opponent_agent)
+        check = getattr(opponent, "check_env", None)
+        if callable(check):  # a value policy refuses an env of another game or other types
+            check(self.parallel_env)
         self._observations: dict[str, np.ndarray] = {}
         self._costs = np.zeros(2)
 
     def _learner_observation(self) -> np.ndarray:
-        observation = self._observations[self.learner]
-        if not self.normalize:
-            return observation
-        return self.scaling.observation(observation, AGENTS.index(self.learner))
+        return self.scaling.observation(self._observations[self.learner], AGENTS.index(self.learner))
 
     def _opponent_action(self) -> np.ndarray:
         observation = self._observations[self.opponent_agent]
@@ -152,14 +114,16 @@ class SingleAgentEnv(gymnasium.Env):
             self._opponent_space.seed(seed + 1)
         self._observations, infos = self.parallel_env.reset(seed=seed, options=options)
         self._costs = np.zeros(2)
-        return self._learner_observation(), dict(infos[self.learner])
+        info = {**infos[self.learner], "opponent_action": infos[self.opponent_agent]["action"],
+                "opponent_reward": 0.0, "costs": self._costs.copy()}
+        return self._learner_observation(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Learner acts ``action``, the opponent its controller's action; both held for dt."""
-        action = np.asarray(action, dtype=np.float64)
+        action = real_array(action, "action")
         if action.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
-        control = self.scaling.action(action) if self.normalize else action
+        control = self.scaling.control(action)
         opponent_action = self._opponent_action()
         actions = {self.learner: control, self.opponent_agent: opponent_action}
         self._observations, rewards, terminations, truncations, infos = self.parallel_env.step(actions)
@@ -181,4 +145,4 @@ class SingleAgentEnv(gymnasium.Env):
         self.parallel_env.close()
 
 
-__all__ = ["OPPONENT_NAMES", "Scaling", "SingleAgentEnv"]
+__all__ = ["OPPONENT_NAMES", "Scaling", "SingleAgentEnv"]  # Scaling lives in hjgames_env.scaling

@@ -29,4 +29,4 @@ s < 0.9 m and ``terminate_on_collision``.
 
 from .env import versioned_constructors
 
-parallel_env, env, raw_env = versioned_constructors("two_drones")
+ParallelEnv, parallel_env, env, raw_env = versioned_constructors("two_drones", __name__)

@@ -1,7 +1,8 @@
 """A Gymnasium ``VectorEnv`` over the batched simulator: B games, each player of each game one sub-env slot.
 
 Slot ``2 b + i`` is player i of game b (the layout SuperSuit's ``pettingzoo_env_to_vec_env_v1`` uses), so
-one policy with parameter sharing acts for every player; observations are ego-first as in the parallel env.
+one policy with parameter sharing acts for every player; observations are ego-first as in the parallel env, in
+physical units without a player flag; the spaces are the parallel env's finite ones.
 All B games run in lock-step and end together at the horizon (truncation); the next ``step`` resets them
 (Gymnasium's next-step autoreset: that step's actions are ignored, rewards are 0).
 """
@@ -14,8 +15,9 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .env import GameEnv
-from .games import Game, sample_states
+from .env import RESET_OPTIONS, GameEnv, check_options, fresh_generator_on_copy
+from .games import Game, outside_bounds_message, sample_states, state_dim
+from .scaling import real_array
 from .simulator import BatchedSimulator
 
 
@@ -28,7 +30,8 @@ class GameVectorEnv(VectorEnv):
                  init_domain: str = "gt", samples: int = 8, **game_parameters: Any) -> None:
         if games < 1:
             raise ValueError(f"games must be a positive integer, got {games}")
-        template = GameEnv(game, dt=dt, horizon=horizon, init_domain=init_domain, samples=samples, **game_parameters)
+        template = GameEnv(game, dt=dt, horizon=horizon, init_domain=init_domain, samples=samples, indicator=False,
+                           **game_parameters)
         self.game = template.game
         self.init_domain = init_domain
         self.games = games
@@ -39,17 +42,30 @@ class GameVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.simulator = BatchedSimulator(self.game, dt, template.horizon, samples)
         self._needs_reset = True
-        self._rng = np.random.default_rng()
+        self._rng: np.random.Generator | None = np.random.default_rng()
+        self._seeded = False
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Draw B initial states (or take ``options["state"]`` of shape (B, n)); returns (obs (2B, 1+n), {})."""
+        options = check_options(options, RESET_OPTIONS)
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        states = None if options is None else options.get("state")
+            self._rng, self._seeded = np.random.default_rng(seed), True
+        elif self._rng is None:
+            self._rng = np.random.default_rng()
+        states = options.get("state")
         if states is None:
             states = sample_states(self.game, self.init_domain, self.games, self._rng)
-        elif np.shape(states)[0] != self.games:
-            raise ValueError(f"options['state'] must have {self.games} rows, got shape {np.shape(states)}")
+        else:
+            states = real_array(states, "options['state']")
+            if states.shape != (self.games, state_dim(self.game)):
+                raise ValueError(f"options['state'] must have shape {(self.games, state_dim(self.game))}, "
+                                 f"got {states.shape}")
+            if not np.isfinite(states).all():
+                raise ValueError("options['state'] must be finite")
+            for row in states:
+                outside = outside_bounds_message(self.game, row)
+                if outside is not None:
+                    raise ValueError(f"options['state'] has a row outside {self.game.name}'s state bounds: {outside}")
         observations = self.simulator.reset(states)
         self._needs_reset = False
         return observations.reshape(self.num_envs, -1), {}
@@ -60,7 +76,7 @@ class GameVectorEnv(VectorEnv):
             observations, _ = self.reset()
             false = np.zeros(self.num_envs, dtype=bool)
             return observations, np.zeros(self.num_envs), false, false.copy(), {}
-        actions = np.asarray(actions, dtype=np.float64)
+        actions = real_array(actions, "actions")
         if actions.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {actions.shape}")
         result = self.simulator.step(actions.reshape(self.games, 2, -1))
@@ -76,6 +92,9 @@ class GameVectorEnv(VectorEnv):
     def state(self) -> np.ndarray:
         """The B joint physical states ``(B, n)``."""
         return self.simulator.state.copy()
+
+    def __getstate__(self) -> dict:
+        return fresh_generator_on_copy(self.__dict__.copy())
 
 
 def vector_env(game: str, games: int = 512, **kwargs: Any) -> GameVectorEnv:

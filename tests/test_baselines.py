@@ -9,9 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3", reason="the rl extra (stable-baselines3, supersuit) is not installed")
-pytest.importorskip("supersuit", reason="the rl extra (stable-baselines3, supersuit) is not installed")
-
 from controllers import ValuePolicy, ValueNetwork  # noqa: E402
 from hjgames_env.games import make_game  # noqa: E402
 from hjgames_env.single_agent import SingleAgentEnv  # noqa: E402
@@ -38,9 +35,11 @@ def test_ppo_through_the_harness_saves_model_curve_and_record(ppo_run):
     saved = json.loads((out / "run.json").read_text())
     assert saved["settings"]["seed"] == 3 and saved["settings"]["steps"] == 512 and saved["timesteps"] >= 512
     assert saved["game"]["name"] == "intersection" and saved["train_wall_s"] > 0
+    header = (out / "curve.csv").read_text().splitlines()[0]
+    assert header == "timesteps,wall_s,episode_cost,collided"
     curve = np.loadtxt(out / "curve.csv", delimiter=",", skiprows=1, ndmin=2)
-    # 512 steps over 4 slots = 128 joint steps: no 150-step episode has ended yet, so the curve may be empty
-    assert curve.shape[1:] == (4,) or curve.size == 0
+    # 512 steps over 4 slots = 128 joint steps: no 150-step episode has ended, so no row yet
+    assert curve.size == 0 and record["episodes"] == 0
     loaded, _ = baselines.load(out)
     observation = np.zeros((3, 5), dtype=np.float32)
     np.testing.assert_array_equal(loaded.predict(observation, deterministic=True)[0],
@@ -125,11 +124,11 @@ def test_baseline_command_trains_evaluates_and_then_reuses_the_model(tmp_path, c
     assert "reusing the trained model" in capsys.readouterr().out
 
 
-def test_baseline_command_rejects_a_value_opponent_without_a_policy(tmp_path):
+def test_baseline_command_rejects_a_value_opponent_without_a_policy(tmp_path, capsys):
     from training.cli import main
 
-    with pytest.raises(ValueError, match="--value-policy"):
-        main(["baseline", "--algo", "sac", "--opponent", "value", "--steps", "8", "--out", str(tmp_path)])
+    assert main(["baseline", "--algo", "sac", "--opponent", "value", "--steps", "8", "--out", str(tmp_path)]) == 2
+    assert "--value-policy" in capsys.readouterr().err and not (tmp_path / "model.zip").exists()
 
 
 def test_rllib_example_trains_one_iteration():

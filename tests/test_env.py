@@ -139,7 +139,7 @@ def test_pickle_round_trip_continues_identically(module):
 def test_env_step_equals_batched_simulator_step(module):
     from hjgames_env.simulator import BatchedSimulator
 
-    env, rng = module.parallel_env(), np.random.default_rng(1)
+    env, rng = module.parallel_env(indicator=False), np.random.default_rng(1)
     env.reset(seed=2)
     simulator = BatchedSimulator(env.game, env.dt)
     simulator.reset(env.state()[None])
@@ -193,9 +193,11 @@ def test_observations_are_ego_first(module):
     observations, _ = env.reset(seed=0)
     x, half = env.state(), env.state().size // 2
     assert observations["player_0"].dtype == np.float32
-    np.testing.assert_array_equal(observations["player_0"], np.concatenate([[env.horizon], x]).astype(np.float32))
+    flags = ([-1.0], [1.0]) if not env.game.symmetric else ([], [])  # the player flag of asymmetric games
+    np.testing.assert_array_equal(observations["player_0"],
+                                  np.concatenate([[env.horizon], x, flags[0]]).astype(np.float32))
     np.testing.assert_array_equal(observations["player_1"],
-                                  np.concatenate([[env.horizon], x[half:], x[:half]]).astype(np.float32))
+                                  np.concatenate([[env.horizon], x[half:], x[:half], flags[1]]).astype(np.float32))
     observations, *_ = env.step(steady(module))
     assert observations["player_0"][0] == np.float32(env.horizon - env.dt)
 

@@ -58,7 +58,7 @@ def test_step_equals_the_parallel_env_with_the_opponents_action(game):
     rng = np.random.default_rng(3)
     opponent = lambda observation: np.asarray(make_game(game).control_high, dtype=np.float32)  # noqa: E731
     view = SingleAgentEnv(game, opponent=opponent, learner="player_1", reward_scale=0.01)
-    parallel = GameEnv(game)
+    parallel = GameEnv(game, indicator=False)
     observation, _ = view.reset(seed=5)
     reference, _ = parallel.reset(seed=5)
     np.testing.assert_allclose(observation, view.scaling.observation(reference["player_1"], 1), rtol=1e-6)

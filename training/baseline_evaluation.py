@@ -19,7 +19,7 @@ import numpy as np
 
 from hjgames_env.env import AGENTS, ego_permutation
 from hjgames_env.games import Game, sample_states, state_dim
-from hjgames_env.single_agent import Scaling
+from hjgames_env.scaling import Scaling
 from training.evaluation import Evaluation, EvaluationSettings, dataset_field, evaluate
 
 

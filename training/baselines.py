@@ -1,8 +1,8 @@
 """RL baselines on the same games: SB3 PPO with parameter sharing (SuperSuit) and SAC on the single-agent view.
 
-PPO: the PettingZoo parallel env, observations/actions/rewards rescaled by SuperSuit lambda wrappers with
-:class:`hjgames_env.single_agent.Scaling`, turned into ``2 * copies`` vector slots by ``pettingzoo_env_to_vec_env_v1``
-+ ``concat_vec_envs_v1``; one policy acts for both players (ego-first observations, a player flag in
+PPO: the PettingZoo parallel env with ``normalize=True`` (learner units of :class:`hjgames_env.scaling.Scaling`),
+turned into ``2 * copies`` vector slots by ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``
+(:func:`hjgames_env.sb3.sb3_vec_env`); one policy acts for both players (ego-first observations, a player flag in
 asymmetric games). SAC: :class:`hjgames_env.single_agent.SingleAgentEnv` (one learner, a fixed opponent).
 Rewards are ``-reward_scale * cost`` (default 0.01: collision penalties reach 1e4 per second).
 ``steps`` counts SB3 timesteps = agent transitions (a PPO joint env step gives two, one per player).
@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from hjgames_env.env import AGENTS, GameEnv
-from hjgames_env.single_agent import Scaling, SingleAgentEnv
+from hjgames_env.scaling import REWARD_SCALE, Scaling
+from hjgames_env.single_agent import SingleAgentEnv
 
 ALGORITHMS = ("ppo", "sac")
 
@@ -37,7 +38,7 @@ class BaselineSettings:
     types: tuple[str, str] | None = None  # intersection player types, e.g. ("a", "na"); None = game default
     steps: int = 100_000  # SB3 timesteps = agent transitions
     seed: int = 0  # seeds torch, the envs and the opponent's random draws
-    reward_scale: float = 0.01  # reward = -reward_scale * cost
+    reward_scale: float = REWARD_SCALE  # reward = -reward_scale * cost (0.01, the normalised views' default)
     dt: float = 0.02  # control period (s), as the value policies' closed loop
     copies: int = 8  # PPO: parallel env copies (2 agent slots each)
     learner: str = "player_0"  # SAC: who learns; the other is the opponent
@@ -68,45 +69,17 @@ def scaling_for(game) -> Scaling:
     return Scaling(game, indicator=not game.symmetric)
 
 
-def scaled_parallel_env(settings: BaselineSettings):
-    """The PettingZoo parallel env in learner units (SuperSuit lambdas with :class:`Scaling`)."""
-    import supersuit
-
-    env = GameEnv(settings.game, dt=settings.dt, **settings.game_kwargs())
-    scaling = scaling_for(env.game)
-    size, m = scaling.observation_size, len(env.game.control_names)
-    from gymnasium.spaces import Box
-
-    env = supersuit.observation_lambda_v0(
-        env, lambda observation, space, agent: scaling.observation(observation, AGENTS.index(agent)),
-        lambda space, agent: Box(-np.inf, np.inf, (size,), dtype=np.float32))
-    env = supersuit.action_lambda_v1(env, lambda action, space: scaling.action(action),
-                                     lambda space: Box(-1.0, 1.0, (m,), dtype=np.float32))
-    return supersuit.reward_lambda_v0(env, lambda reward: settings.reward_scale * reward)
+def scaled_parallel_env(settings: BaselineSettings) -> GameEnv:
+    """The PettingZoo parallel env in learner units: ``normalize=True`` with the settings' reward scale."""
+    return GameEnv(settings.game, dt=settings.dt, normalize=True, reward_scale=settings.reward_scale,
+                   **settings.game_kwargs())
 
 
 def ppo_vec_env(settings: BaselineSettings):
-    """``2 * copies`` SB3 vector slots with parameter sharing: pettingzoo_env_to_vec_env_v1 + concat_vec_envs_v1."""
-    import supersuit
+    """``2 * copies`` SB3 vector slots with parameter sharing (:func:`hjgames_env.sb3.sb3_vec_env`)."""
+    from hjgames_env.sb3 import sb3_vec_env
 
-    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
-
-    class SeededVecEnv(SB3VecEnvWrapper):
-        """SuperSuit's SB3 wrapper, plus the ``seed`` SB3 calls before its first reset (copy i gets seed + i)."""
-
-        pending_seed: int | None = None
-
-        def seed(self, seed: int | None = None) -> list:
-            self.pending_seed = seed
-            return [seed]
-
-        def reset(self, seed: int | None = None, options: dict | None = None) -> np.ndarray:
-            seed, self.pending_seed = (self.pending_seed if seed is None else seed), None
-            observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
-            return observations
-
-    vec = supersuit.pettingzoo_env_to_vec_env_v1(scaled_parallel_env(settings))
-    return SeededVecEnv(supersuit.concat_vec_envs_v1(vec, settings.copies, num_cpus=0, base_class="gymnasium"))
+    return sb3_vec_env(scaled_parallel_env(settings), settings.copies)
 
 
 def sac_env(settings: BaselineSettings, opponent: Any = "idle") -> SingleAgentEnv:

@@ -9,6 +9,7 @@ from typing import ClassVar
 import numpy as np
 
 from .core import Array, Box, as_array_like, namespace, per_player, tanh
+from .validation import check_parameters
 from .vehicles import acceleration_control, acceleration_effort, both_players, double_integrator_dynamics
 
 #: Player types and their collision-box factor theta (paper: aggressive 1, non-aggressive 5).
@@ -53,6 +54,8 @@ class Intersection:
         object.__setattr__(self, "types", _check_types(self.types))
         if self.penalty_boxes not in ("paper", "shared"):
             raise ValueError(f"penalty_boxes must be 'paper' or 'shared', got {self.penalty_boxes!r}")
+        check_parameters(self, positive=("road_length", "car_length", "car_width", "penalty_slope"),
+                         nonnegative=("penalty_weight", "progress_weight"))
 
     @property
     def penalty_factors(self) -> tuple[tuple[float, float], tuple[float, float]]:

@@ -11,6 +11,7 @@ import math
 from typing import ClassVar
 
 from .core import Array, Box, as_array_like, both, namespace, norm, per_player, separation_penalty
+from .validation import check_parameters
 from .vehicles import both_players, unicycle_control, unicycle_dynamics, unicycle_effort
 
 
@@ -40,6 +41,9 @@ class LaneChange:
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "psi", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration", "turn_rate")
     symmetric: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        check_parameters(self, positive=("threshold", "turn_weight", "penalty_slope"), nonnegative=("penalty_weight", "progress_weight", "heading_weight"))
 
     @property
     def domains(self) -> dict[str, Box]:

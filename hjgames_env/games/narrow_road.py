@@ -10,6 +10,7 @@ import math
 from typing import ClassVar
 
 from .core import Array, Box, both, norm, per_player, separation_penalty, stack_last
+from .validation import check_parameters
 from .vehicles import both_players, unicycle_control, unicycle_dynamics, unicycle_effort
 
 
@@ -37,6 +38,9 @@ class NarrowRoad:
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "psi", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration", "turn_rate")
     symmetric: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        check_parameters(self, positive=("road_length", "threshold", "turn_weight", "penalty_slope"), nonnegative=("penalty_weight", "progress_weight"))
 
     @property
     def domains(self) -> dict[str, Box]:

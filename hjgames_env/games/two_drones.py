@@ -9,6 +9,7 @@ import dataclasses
 from typing import ClassVar
 
 from .core import Array, Box, both, norm, per_player, separation_penalty, stack_last
+from .validation import check_parameters
 from .vehicles import GRAVITY, both_players, drone_control, drone_dynamics, drone_effort
 
 
@@ -35,6 +36,9 @@ class TwoDrones:
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "pz", "vx", "vy", "vz")
     control_names: ClassVar[tuple[str, ...]] = ("pitch", "roll", "thrust")
     symmetric: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        check_parameters(self, positive=("threshold", "tilt_weight", "penalty_slope"), nonnegative=("penalty_weight", "progress_weight"))
 
     @property
     def domains(self) -> dict[str, Box]:
