@@ -43,7 +43,7 @@ from hjgames_env.games import (canonical_parameters, control_dim, game_from_para
                                state_dim)
 from training.atomic import exclusive_folder, write_json, write_npy, write_npz
 from training.bvp import BVPSettings, resolved, solve_equilibrium
-from training.interrupts import signals_raise
+from training.interrupts import Interrupted, signals_raise
 from training.worker_environment import SINGLE_THREAD, single_threaded_children
 
 ARRAYS = ("t", "x", "value", "costate", "control", "collision", "converged", "x0")
@@ -175,6 +175,9 @@ def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: B
                         bar.update(_run_shard(*job))
                 else:
                     _run_pool(jobs, workers, bar)
+        except Interrupted as interrupt:
+            raise Interrupted(interrupt.signal_number, f"the finished shards are kept in {directory}; rerun the "
+                                                       "same command to resume") from None
         finally:
             bar.close()
     return directory
