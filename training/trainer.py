@@ -114,8 +114,9 @@ class Trainer:
         if resume:
             self._load()
             self._truncate_log()
-        else:
+        else:  # a fresh run replaces what an earlier one left (the train command asks for --overwrite first)
             self.log_path.unlink(missing_ok=True)
+            state_path(self.out).unlink(missing_ok=True)
 
     @property
     def log_path(self) -> pathlib.Path:

@@ -1,6 +1,6 @@
 """``hjgames pipeline``: BVP data -> training (HL by default) -> closed-loop evaluation -> markdown report + plots.
 
-    hjgames pipeline --game intersection --types a,a --out runs/pipeline   # about 6 minutes on 2 cores
+    hjgames pipeline --game intersection --types a,a --out runs/pipeline
 
 The default is the recipe of the shipped (a,a) checkpoint: 1000 BVP trajectories, sin activations, and
 for HL two stages: supervised learning (``--pretrain-iterations`` at ``--pretrain-learning-rate``), then the
