@@ -138,7 +138,7 @@ def test_rllib_example_trains_one_iteration():
     assert result["training_iteration"] == 1
 
 
-@pytest.mark.filterwarnings("ignore:.*infinity")
+@pytest.mark.filterwarnings("error:.*infinity", "ignore:reset option 'options' is not used")
 def test_the_learner_unit_parallel_env_that_rllib_and_ppo_train_on_passes_pettingzoo_parallel_api_test():
     from pettingzoo.test import parallel_api_test
 

@@ -21,9 +21,9 @@ MODULES = ["intersection_v0", "narrow_road_v0", "lane_change_v0", "two_drones_v0
 STEADY = {"intersection_v0": [0.0], "narrow_road_v0": [0.0, 0.0], "lane_change_v0": [0.0, 0.0],
           "two_drones_v0": [0.0, 0.0, 9.81]}
 
-# The state and observation spaces are unbounded on purpose (physical states); PettingZoo warns about that.
-pytestmark = [pytest.mark.filterwarnings("ignore:.*observation space value is.*infinity"),
-              pytest.mark.filterwarnings("ignore:.*state space value is.*infinity")]
+# The spaces are finite: PettingZoo's warning about infinite bounds fails a test.
+pytestmark = [pytest.mark.filterwarnings("error:.*space value is.*infinity"),
+              pytest.mark.filterwarnings("ignore:reset option 'options' is not used")]  # PettingZoo's API tests
 
 
 @pytest.fixture(params=MODULES)

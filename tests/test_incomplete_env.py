@@ -10,8 +10,8 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 from controllers.belief import BeliefAgents
 from hjgames_env.incomplete import IncompleteInformationEnv, parallel_env
 
-pytestmark = [pytest.mark.filterwarnings("ignore:.*observation space value is.*infinity"),
-              pytest.mark.filterwarnings("ignore:.*state space value is.*infinity")]
+pytestmark = [pytest.mark.filterwarnings("error:.*space value is.*infinity"),
+              pytest.mark.filterwarnings("ignore:reset option 'options' is not used")]  # PettingZoo's API tests
 
 
 def make_env(**kwargs) -> IncompleteInformationEnv:

@@ -15,8 +15,8 @@ from hjgames_env.games import make_game
 from hjgames_env.single_agent import Scaling, SingleAgentEnv
 
 GAMES = ["intersection", "narrow_road", "lane_change", "two_drones"]
-# Physical states are unbounded on purpose; Gymnasium warns about infinite observation bounds.
-pytestmark = pytest.mark.filterwarnings("ignore:.*observation space m.*infinity")
+# The spaces are finite: Gymnasium's warning about infinite observation bounds fails a test.
+pytestmark = pytest.mark.filterwarnings("error:.*observation space m.*infinity")
 
 
 class ConstantAgent:
@@ -37,7 +37,8 @@ def test_every_registered_view_passes_gymnasium_check_env(env_id, opponent):
     env = gymnasium.make(env_id, opponent=opponent)
     assert env.unwrapped.game.name == registration.ENV_IDS[env_id]
     with warnings.catch_warnings():
-        warnings.filterwarnings("error", message="(?!.*infinity)")  # any other checker warning fails the test
+        warnings.filterwarnings("error")  # any checker warning fails the test
+        warnings.filterwarnings("ignore", message="render_mode='human' has no display")  # headless test machine
         check_env(env.unwrapped)
 
 

@@ -8,7 +8,7 @@ from numbers import Real
 
 
 def _numbers(value) -> list:
-    """Every number inside a parameter (tuples flattened)."""
+    """Every entry of a parameter (tuples flattened)."""
     if isinstance(value, (tuple, list)):
         return [number for item in value for number in _numbers(item)]
     return [value]
@@ -19,7 +19,7 @@ def check_parameters(game, positive: tuple[str, ...] = (), nonnegative: tuple[st
     the horizon > 0 and ``control_low < control_high`` per control, one bound per control name."""
     for field in dataclasses.fields(game):
         value = getattr(game, field.name)
-        if isinstance(value, str) or (isinstance(value, tuple) and all(isinstance(v, str) for v in value)):
+        if all(isinstance(item, str) for item in _numbers(field.default)):  # a named option such as types
             continue
         for number in _numbers(value):
             if isinstance(number, bool) or not isinstance(number, Real) or not math.isfinite(number):
