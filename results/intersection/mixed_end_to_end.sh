@@ -1,8 +1,8 @@
 #!/bin/bash
-# The mixed pairs (a,na) and (na,a), end to end and timed on this 2-core CPU: BVP data (1,000 X_GT (a,na) states,
-# 2 workers; (na,a) trains on the same trajectories with the players swapped, which is exact) -> SL 100k -> HL 10k
-# (2 torch threads) for each pair; `hjgames record` evaluates them afterwards (not timed in the budget). Each step prints the
-# seconds since the start.
+# The mixed pairs (a,na) and (na,a), end to end and timed (the wall times are in results/intersection/README.md):
+# BVP data (1,000 X_GT (a,na) states, 2 workers; (na,a) trains on the same trajectories with the players swapped,
+# which is exact) -> SL 100k -> HL 10k (2 torch threads) for each pair; `hjgames record` evaluates them afterwards
+# (not timed in the budget). Each step prints the seconds since the start.
 #   bash results/intersection/mixed_end_to_end.sh      (DATA=..., RUNS=..., HJGAMES=... to relocate)
 set -e
 cd "$(dirname "$0")/../.."

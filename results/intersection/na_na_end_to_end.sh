@@ -1,7 +1,8 @@
 #!/bin/bash
-# The shipped (na,na) SL and HL checkpoints, end to end and timed (session 7: 21.2 min wall on this 2-core CPU):
-# BVP data (1,000 X_GT + 2 x 1,000 near-tie states, 2 workers) -> SL 100k -> HL 10k (2 torch threads) -> evaluation
-# on the v4 test sets (not timed in the budget). Each step prints the seconds since the start.
+# The (na,na) recipe end to end, timed (the wall times are in results/intersection/README.md): BVP data (1,000 X_GT
+# + 2 x 1,000 near-tie states, 2 workers) -> SL 100k (the shipped SL) -> HL 10k (2 torch threads; the shipped HL is
+# the same on an SL of 70k iterations) -> evaluation on the v4 test sets (not timed in the budget). Each step prints
+# the seconds since the start.
 #   bash results/intersection/na_na_end_to_end.sh      (DATA=..., RUNS=..., HJGAMES=..., PYTHON=... to relocate)
 set -e
 cd "$(dirname "$0")/../.."
