@@ -49,7 +49,7 @@ class ValuePredictor:
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
-        """SB3's signature: observations ``(size,)`` or ``(B, size)`` -> (actions ``(m,)`` or ``(B, m)`` float32, None)."""
+        """SB3's signature: observations ``(size,)`` or ``(B, size)`` -> (actions (m,) or (B, m) float32, None)."""
         observation = np.asarray(observation, dtype=np.float64)
         single = observation.ndim == 1
         batch = observation[None] if single else observation

@@ -66,7 +66,8 @@ def check_options(options: Any, allowed: tuple[str, ...]) -> Mapping:
             continue
         close = difflib.get_close_matches(str(key).lower(), allowed, n=1, cutoff=0.6)
         if close:
-            raise ValueError(f"unknown reset option {key!r}: did you mean {close[0]!r}? The options are {list(allowed)}")
+            raise ValueError(f"unknown reset option {key!r}: did you mean {close[0]!r}? "
+                             f"The options are {list(allowed)}")
         warnings.warn(f"reset option {key!r} is not used by this env and is ignored; the options are {list(allowed)}",
                       stacklevel=3)
     return options
@@ -176,7 +177,7 @@ class GameEnv(ParallelEnv):
         return self._state.copy()
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
-        """Start from ``options["state"]`` (physical joint state in :attr:`state_space`) or a draw from ``init_domain``."""
+        """Start from ``options["state"]`` (a physical joint state in :attr:`state_space`) or a draw."""
         options = check_options(options, RESET_OPTIONS)
         if seed is not None:
             self._rng, self._seeded = np.random.default_rng(seed), True

@@ -3,9 +3,9 @@
 =====================  ==========================================================================
 Agents                 ``player_0`` (drives east), ``player_1`` (drives north)
 Joint state            ``(d1, v1, d2, v2)``: front-bumper distance to the start [m], speed [m/s]
-Observation (float32)  ``[time_to_go, d_own, v_own, d_other, v_other]``, Box(low=[0, -inf..], high=[T, inf..])
+Observation (float32)  ``[time_to_go, d_own, v_own, d_other, v_other]``, finite Box
 Action (float32)       ``[acceleration]`` in ``[-5, 10]`` m/s^2 (out-of-range values are clipped)
-State space            Box(-inf, inf, (4,), float64), the joint physical state
+State space            Box(4,) float64: the joint physical state within ``state_bounds(game)``
 =====================  ==========================================================================
 
 **Dynamics.** d_i' = v_i, v_i' = u_i, held for ``dt`` (exact RK4, :func:`hjgames_env.games.step`).
@@ -20,15 +20,20 @@ on 9 points per step) when ``terminate_on_collision``.
 
 **Infos** (each player): ``collision``, ``collision_margin`` (least over the step; < 0 inside),
 ``running_cost``, ``control_cost``, ``penalty_cost``, ``terminal_cost``, ``action`` (applied, clipped),
-``state`` (joint, after the step), ``time_to_go``.
+``state`` (joint, after the step), ``time_to_go``;
+the reset infos have the same keys, zero-filled; arrays are writable copies.
 
 **Arguments.** ``types=("a", "a")`` player types; ``dt=0.02`` control period [s]; ``horizon`` (default 3 s);
 ``init_domain`` ``"gt"`` (d in [15, 20], v in [18, 25]), ``"xp"`` (d in [15, 30]) or ``"hj"``;
-``terminate_on_collision=False``; ``max_cycles`` (default the horizon's steps); ``render_mode``
+``terminate_on_collision=False``; ``max_cycles`` (default and at most the horizon's steps);
+``normalize=False`` (True: observations and actions in learner units, reward scale 0.01;
+:mod:`hjgames_env.scaling`); ``indicator`` (player flag; default on in asymmetric games); ``reward_scale``;
+``render_mode``
 ``"rgb_array"`` or ``"human"``; other game parameters (``road_length``, ``penalty_weight``, ...).
 ``reset(seed=..., options={"state": x0})`` starts from the physical joint state ``x0``.
 
-**Version history.** v0: first release.
+**Version history.** v0: first release; finite observation bounds, reset infos with the step keys,
+``normalize`` and ``indicator``.
 
 >>> from hjgames_env import intersection_v0
 >>> env = intersection_v0.parallel_env(types=("a", "na"))

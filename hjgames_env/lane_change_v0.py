@@ -5,7 +5,7 @@ Agents                 ``player_0`` (starts in the lower lane, targets py = 6 m)
 Joint state            ``(px1, py1, psi1, v1, px2, py2, psi2, v2)`` [m, m, rad, m/s], one common frame
 Observation (float32)  ``[time_to_go, own (px, py, psi, v), other (px, py, psi, v)]``
 Action (float32)       ``[acceleration, turn_rate]`` in ``[-5, 10] x [-1, 1]`` (clipped)
-State space            Box(-inf, inf, (8,), float64)
+State space            Box(8,) float64: the joint physical state within ``state_bounds(game)``
 =====================  ==========================================================================
 
 **Dynamics.** px' = v cos psi, py' = v sin psi, psi' = omega, v' = a, RK4 over ``dt``.
@@ -20,9 +20,13 @@ s = ||(px2 - px1, py2 - py1)||; at the horizon also
 **Infos**: as in :mod:`hjgames_env.intersection_v0`.
 
 **Arguments.** ``dt=0.02``, ``horizon`` (4 s), ``init_domain`` ``"gt"`` or ``"hj"``,
-``terminate_on_collision=False``, ``max_cycles``, ``render_mode``, game parameters (``target_lanes``, ...).
+``terminate_on_collision=False``, ``max_cycles`` (at most the horizon's steps),
+``normalize=False`` (True: observations and actions in learner units, reward scale 0.01;
+:mod:`hjgames_env.scaling`); ``indicator`` (player flag; default on in asymmetric games); ``reward_scale``;
+``render_mode``, game parameters (``target_lanes``, ...).
 
-**Version history.** v0: first release.
+**Version history.** v0: first release; finite observation bounds, reset infos with the step keys,
+``normalize`` and ``indicator``.
 """
 
 from .env import versioned_constructors

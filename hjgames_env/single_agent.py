@@ -24,7 +24,8 @@ env's ``normalize=True`` and the RL baselines) and to 1 (reward = -cost) without
 info has the same keys, zero-filled.
 
 **Arguments.** ``game`` (name or game object), ``opponent``, ``learner``, ``normalize=True``, ``indicator=None``,
-``reward_scale=None`` (the default above), ``render_mode``; everything else goes to :class:`~hjgames_env.env.GameEnv` (``types``,
+``reward_scale=None`` (the default above), ``render_mode``; everything else goes to
+:class:`~hjgames_env.env.GameEnv` (``types``,
 ``dt``, ``horizon``, ``init_domain``, ``terminate_on_collision``, ``samples``, game parameters).
 
 **Version history.** v0: first release. Registered as ``hjgames/Intersection-v0``, ``hjgames/NarrowRoad-v0``,

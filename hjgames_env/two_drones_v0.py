@@ -5,7 +5,7 @@ Agents                 ``player_0``, ``player_1`` (flies in a frame mirrored in 
 Joint state            ``(px, py, pz, vx, vy, vz)`` per drone [m, m/s], each in its own frame
 Observation (float32)  ``[time_to_go, own (p, v), other (p, v)]`` (13 entries)
 Action (float32)       ``[pitch, roll, thrust]`` in ``[-0.05, 0.05]^2 x [7.81, 11.81]`` (clipped)
-State space            Box(-inf, inf, (12,), float64)
+State space            Box(12,) float64: the joint physical state within ``state_bounds(game)``
 =====================  ==========================================================================
 
 **Dynamics.** p' = v, vx' = g tan(pitch), vy' = -g tan(roll), vz' = thrust - g, g = 9.81; player 2's
@@ -22,9 +22,13 @@ s < 0.9 m and ``terminate_on_collision``.
 **Infos**: as in :mod:`hjgames_env.intersection_v0`.
 
 **Arguments.** ``dt=0.02``, ``horizon`` (4 s), ``init_domain`` ``"gt"`` or ``"hj"``,
-``terminate_on_collision=False``, ``max_cycles``, ``render_mode``, game parameters (``threshold``, ...).
+``terminate_on_collision=False``, ``max_cycles`` (at most the horizon's steps),
+``normalize=False`` (True: observations and actions in learner units, reward scale 0.01;
+:mod:`hjgames_env.scaling`); ``indicator`` (player flag; default on in asymmetric games); ``reward_scale``;
+``render_mode``, game parameters (``threshold``, ...).
 
-**Version history.** v0: first release.
+**Version history.** v0: first release; finite observation bounds, reset infos with the step keys,
+``normalize`` and ``indicator``.
 """
 
 from .env import versioned_constructors

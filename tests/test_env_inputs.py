@@ -46,7 +46,8 @@ def test_reset_refuses_states_outside_the_state_bounds(name):
     state = env.reset(seed=0)[1]["player_0"]["state"]
     far = state.copy()
     far[1] = 1e200
-    with pytest.raises(ValueError, match=f"outside {name}'s state bounds.*{env.game.player_state_names[1]}1 = 1e\\+200"):
+    coordinate = f"{env.game.player_state_names[1]}1 = 1e\\+200"
+    with pytest.raises(ValueError, match=f"outside {name}'s state bounds.*{coordinate}"):
         env.reset(options={"state": far})
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no overflow anywhere for the edge of the bounds

@@ -76,8 +76,8 @@ def _tuples(value):
 
 
 __all__ = [
-    "GAMES", "STATE_MARGIN", "TYPE_FACTORS", "Box", "Game", "Intersection", "LaneChange", "NarrowRoad", "Step", "TwoDrones",
-    "both", "canonical_parameters", "clip_control", "collided", "control_dim", "domain_hull", "game_from_parameters",
-    "game_parameters", "hamiltonian", "make_game", "namespace", "outside_bounds_message", "running_cost", "sample_states", "sigmoid",
-    "split_players", "state_bounds", "state_dim", "step", "swap_players",
+    "GAMES", "STATE_MARGIN", "TYPE_FACTORS", "Box", "Game", "Intersection", "LaneChange", "NarrowRoad", "Step",
+    "TwoDrones", "both", "canonical_parameters", "clip_control", "collided", "control_dim", "domain_hull",
+    "game_from_parameters", "game_parameters", "hamiltonian", "make_game", "namespace", "outside_bounds_message",
+    "running_cost", "sample_states", "sigmoid", "split_players", "state_bounds", "state_dim", "step", "swap_players",
 ]

@@ -26,7 +26,7 @@ def domain_hull(game: Game) -> Box:
 
 
 def state_bounds(game: Game, margin: float = STATE_MARGIN) -> Box:
-    """Hull of the sampling boxes widened by ``margin`` times its width on each side: ``low - margin w, high + margin w``."""
+    """The sampling boxes' hull widened by ``margin`` of its width w per side: [low - margin w, high + margin w]."""
     hull = domain_hull(game)
     low, high = np.asarray(hull.low), np.asarray(hull.high)
     width = high - low

@@ -43,7 +43,8 @@ class LaneChange:
     symmetric: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
-        check_parameters(self, positive=("threshold", "turn_weight", "penalty_slope"), nonnegative=("penalty_weight", "progress_weight", "heading_weight"))
+        check_parameters(self, positive=("threshold", "turn_weight", "penalty_slope"),
+                         nonnegative=("penalty_weight", "progress_weight", "heading_weight"))
 
     @property
     def domains(self) -> dict[str, Box]:

@@ -40,7 +40,8 @@ class NarrowRoad:
     symmetric: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
-        check_parameters(self, positive=("road_length", "threshold", "turn_weight", "penalty_slope"), nonnegative=("penalty_weight", "progress_weight"))
+        check_parameters(self, positive=("road_length", "threshold", "turn_weight", "penalty_slope"),
+                         nonnegative=("penalty_weight", "progress_weight"))
 
     @property
     def domains(self) -> dict[str, Box]:

@@ -15,8 +15,8 @@ def _numbers(value) -> list:
 
 
 def check_parameters(game, positive: tuple[str, ...] = (), nonnegative: tuple[str, ...] = ()) -> None:
-    """ValueError unless every numeric field of ``game`` is a finite real, ``positive`` fields > 0, ``nonnegative`` >= 0,
-    the horizon > 0 and ``control_low < control_high`` per control, one bound per control name."""
+    """ValueError unless every numeric field of ``game`` is finite and real, ``positive`` fields and the horizon > 0,
+    ``nonnegative`` fields >= 0, and ``control_low < control_high`` with one bound per control name."""
     for field in dataclasses.fields(game):
         value = getattr(game, field.name)
         if all(isinstance(item, str) for item in _numbers(field.default)):  # a named option such as types
