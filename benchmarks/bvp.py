@@ -10,27 +10,40 @@ more than 0.1 %), with the time ratio. ``--against-four`` counts the states wher
 constant controls at the bounds, every guess solved: a stand-in for the authors' four) miss the default's
 lowest cost. ``--types`` sets the intersection's player types (default a,a).
 
+The anchor, run on the same intersection states in the same process: SciPy's stock ``solve_bvp`` (this
+project's patches to its module undone, default tolerance and mesh limit, its own finite-difference Jacobians)
+of the same Pontryagin system from the four constant-control guesses at the control bounds (each player braking
+or accelerating fully), the cheapest converged one kept, as the authors solve it.
+
 Single process, one torch thread and one BLAS thread (as in ``hjgames data``'s workers). Both wall-clock and
 process CPU seconds are printed; the last line reports CPU seconds per state (= seconds per state per core,
 robust to other jobs sharing the cores; on a loaded machine even CPU time is inflated by cache contention, so it
-is an upper bound): ``intersection_s_per_state=... narrow_road_s_per_state=... lane_change_s_per_state=...
-two_drones_s_per_state=...`` (``nan`` for a game not run).
+is an upper bound) and the anchor's CPU time over the intersection's: ``intersection_s_per_state=...
+narrow_road_s_per_state=... lane_change_s_per_state=... two_drones_s_per_state=... intersection_vs_four_guess=...``
+(``nan`` for a game not run).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
+import warnings
 
 from training import worker_environment
 
 worker_environment.apply()  # one BLAS thread, before numpy loads
 
 import numpy as np  # noqa: E402
+import scipy.integrate._bvp as scipy_bvp  # noqa: E402
 import torch  # noqa: E402
+from scipy.integrate import solve_bvp  # noqa: E402
+
+STOCK_HELPERS = {name: getattr(scipy_bvp, name) for name in ("stacked_matmul", "splu")}  # before training.bvp
 
 from hjgames_env.games import GAMES, control_dim, make_game, sample_states  # noqa: E402
-from training.bvp import solve_equilibrium  # noqa: E402
+from training.bvp import _initial_guess, guess_controls, rollouts, solve_equilibrium  # noqa: E402
+from training.bvp_system import PontryaginSystem  # noqa: E402
 
 
 def benchmark(game, count: int, seed: int, **settings) -> dict:
@@ -53,6 +66,44 @@ def benchmark(game, count: int, seed: int, **settings) -> dict:
             "totals": np.array(totals)}
 
 
+@contextlib.contextmanager
+def stock_scipy():
+    """SciPy's own solve_bvp helpers in place of the ones training.bvp routes to faster code."""
+    patched = {name: getattr(scipy_bvp, name) for name in STOCK_HELPERS}
+    for name, helper in STOCK_HELPERS.items():
+        setattr(scipy_bvp, name, helper)
+    try:
+        yield
+    finally:
+        for name, helper in patched.items():
+            setattr(scipy_bvp, name, helper)
+
+
+def four_guess(game, count: int, seed: int) -> dict:
+    """The anchor on the same ``count`` seeded X_GT states: stock ``solve_bvp`` (default settings) from the four
+    bound-control guesses, the cheapest converged kept; CPU and wall seconds per state, success, total costs."""
+    states = sample_states(game, "gt", count, np.random.default_rng(seed))
+    controls = guess_controls(game, (2,) * control_dim(game))  # both players at each control bound
+    totals = []
+    start, cpu = time.perf_counter(), time.process_time()
+    with stock_scipy(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for x0 in states:
+            system = PontryaginSystem(game, x0)
+            rolled = rollouts(game, system.x0, controls, 16)
+            best = np.inf
+            for index in range(len(controls)):
+                result = solve_bvp(system.fun, system.bc, rolled["times"],
+                                   _initial_guess(system, rolled, controls, index))
+                if result.status == 0:
+                    n = system.n
+                    best = min(best, float(result.y[3 * n:, -1].sum() + game.terminal_cost(result.y[:n, -1]).sum()))
+            totals.append(best)
+    totals = np.array(totals)
+    return {"seconds": (time.perf_counter() - start) / count, "cpu": (time.process_time() - cpu) / count,
+            "success": float(np.isfinite(totals).mean()), "totals": totals}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--count", type=int, default=20, help="initial states per game")
@@ -66,7 +117,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     solve_equilibrium(make_game("intersection"), [18.0, 20.0, 17.0, 22.0])  # imports and caches out of the timing
-    seconds = {}
+    seconds, ratio = {}, float("nan")
     for name in args.games.split(","):
         options = {"types": tuple(args.types.split(","))} if name == "intersection" else {}
         game = make_game(name, **options)
@@ -77,6 +128,14 @@ def main() -> None:
               f"{result['collisions']}", flush=True)
         for reason in result["failures"]:
             print(f"  failed: {reason}")
+        if name == "intersection":
+            anchor = four_guess(game, args.count, args.seed)
+            ratio = anchor["cpu"] / result["cpu"]
+            costlier = int(np.sum(anchor["totals"] > result["totals"] * (1 + 1e-3) + 1e-9))
+            print(f"  anchor, stock solve_bvp from four bound guesses: {anchor['cpu']:.3f} CPU s/state "
+                  f"({anchor['seconds']:.3f} wall), {100 * anchor['success']:.0f}% converged, costlier than (or "
+                  f"missing) the default's equilibrium on {costlier} of {args.count} states; "
+                  f"intersection_vs_four_guess={ratio:.2f}", flush=True)
         if args.against_all:
             full = benchmark(game, args.count, args.seed, search="all")
             missed = np.flatnonzero(result["totals"] > full["totals"] * (1 + 1e-3) + 1e-9)
@@ -88,7 +147,8 @@ def main() -> None:
             costlier = np.flatnonzero(four["totals"] > result["totals"] * (1 + 1e-3) + 1e-9)
             print(f"  four guesses: costlier than the default on {costlier.size} of {args.count} states "
                   f"{costlier.tolist()}, {100 * four['success']:.0f}% converged", flush=True)
-    print(" ".join(f"{name}_s_per_state={seconds.get(name, float('nan')):.4f}" for name in GAMES))
+    print(" ".join(f"{name}_s_per_state={seconds.get(name, float('nan')):.4f}" for name in GAMES)
+          + f" intersection_vs_four_guess={ratio:.3f}")
 
 
 if __name__ == "__main__":

@@ -1,15 +1,16 @@
 """Wall time and peak memory of the intersection DP solver (training.dp) per grid size, full 3 s horizon.
 
 Each grid runs in its own subprocess so that its peak resident memory (ru_maxrss) is its own. The last line is
-``grid_91x18x91x18_s=<float> peak_gib=<float>`` (the authors' grid, dx = 1 m). Timings on a shared machine
-are upper bounds of the solver's own cost.
+``grid_91x18x91x18_s=<float> peak_gib=<float> speedup_vs_plain=<float>`` (the authors' grid, dx = 1 m). Timings
+on a shared machine are upper bounds of the solver's own cost.
 
     python benchmarks/dp.py                # dx = 3, 2, 1
     python benchmarks/dp.py --dx 1 0.5     # any list; the dx = 1 line is always printed last
-    python benchmarks/dp.py --dx 1 --baseline   # also the plain solve (one thread, both values) at dx = 1
+    python benchmarks/dp.py --no-baseline  # without the anchor (speedup_vs_plain=nan)
 
-The solver runs on all cores and, for symmetric pairs, solves V_1 only (``training.dp.solve``); ``--baseline``
-measures the plain single-thread two-value solve in the same run and prints the ratio.
+The solver runs on all cores and, for symmetric pairs, solves V_1 only (``training.dp.solve``); the anchor is the
+plain single-thread two-value solve at dx = 1, measured in the same run; ``speedup_vs_plain`` is its wall time
+over the solver's.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dx", type=float, nargs="+", default=[3.0, 2.0, 1.0])
     parser.add_argument("--types", default="a,a")
-    parser.add_argument("--baseline", action="store_true", help="also time the plain solve at dx = 1")
+    parser.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=True,
+                        help="also time the plain solve (one thread, both values) at dx = 1, the anchor")
     parser.add_argument("--single", type=float, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--plain", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -73,10 +75,11 @@ def main() -> int:
         print(f"dx={dx:g} grid={shape} nodes={nodes}"
               f" steps={result['steps']} wall_s={result['seconds']:.1f} cpu_s={result['cpu_seconds']:.1f}"
               f" peak_gib={result['peak_gib']:.2f}", flush=True)
-    if args.baseline:
-        print(f"speedup_vs_plain={plain['seconds'] / result['seconds']:.2f}")
+    speedup = plain["seconds"] / result["seconds"] if args.baseline else float("nan")
+    if not args.baseline:
+        print("--no-baseline: the plain solve was not run, speedup_vs_plain is nan")
     shape = "x".join(str(count) for count in result["shape"])
-    print(f"grid_{shape}_s={result['seconds']:.2f} peak_gib={result['peak_gib']:.3f}")
+    print(f"grid_{shape}_s={result['seconds']:.2f} peak_gib={result['peak_gib']:.3f} speedup_vs_plain={speedup:.2f}")
     return 0
 
 

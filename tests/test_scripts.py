@@ -48,11 +48,15 @@ def test_example_runs(capsys):
 
 def test_benchmark_prints_its_machine_readable_last_line():
     done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "env_step.py"), "--seconds", "0.05",
-                           "--batch", "64"], capture_output=True, text=True, check=True, cwd=ROOT, timeout=120)
+                           "--batch", "64", "--repeats", "1"], capture_output=True, text=True, check=True, cwd=ROOT,
+                          timeout=120)
     last = done.stdout.strip().splitlines()[-1]
-    match = re.fullmatch(r"intersection_parallel_steps_per_s=([\d.]+) intersection_batched_agent_steps_per_s=([\d.]+)",
-                         last)
+    match = re.fullmatch(r"intersection_parallel_steps_per_s=([\d.]+) intersection_batched_agent_steps_per_s=([\d.]+) "
+                         r"mpe2_parallel_steps_per_s=([\d.]+|nan) intersection_parallel_vs_mpe2=([\d.]+|nan) "
+                         r"batched_vs_mpe2=([\d.]+|nan)", last)
     assert match and float(match[1]) > 0 and float(match[2]) > 0
+    ratio = float(match[4])  # nan only where mpe2 is missing, and then the output says so
+    assert ratio > 0 or ("mpe2 is not installed" in done.stdout and match[3] == "nan")
 
 
 def test_pipeline_runs_the_two_stage_hl_recipe_and_resumes(tmp_path, capsys):
