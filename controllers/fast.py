@@ -368,6 +368,13 @@ class FastValueFunction:
         parts = self._single_threaded(self._map_chunks, self._chunk_controls, *self._checked(time_to_go, state))
         return torch.cat(parts).cpu().double().numpy()
 
+    def controls_torch(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Both players' optimal controls ``(B,), (B, n) -> (B, 2, m)`` as float64 tensors on ``device`` (the torch
+        path, chunk by chunk: a rollout that stays on the GPU)."""
+        time_to_go = torch.as_tensor(time_to_go, device=self.device).double()
+        state = torch.as_tensor(state, device=self.device).double()
+        return torch.cat(self._single_threaded(self._map_chunks, self._chunk_controls, time_to_go, state))
+
     def _prepare_single(self) -> None:
         """Batch-1 layout: first layer split into tau column and state block; gradient map (R H, 2 n) or (H, n)."""
         weights, n, rows = self.numpy_weights, self.state_dim, self.rows

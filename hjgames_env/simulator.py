@@ -1,7 +1,9 @@
 """Batched simulator: B joint states stepped in lock-step with :func:`hjgames_env.games.step`.
 
 The env (:mod:`hjgames_env.env`) is this with B = 1 plus PettingZoo dictionaries; closed-loop evaluations
-run hundreds of rollouts at once through :func:`rollout`.
+run hundreds of rollouts at once through :func:`rollout`. States, controls and results are numpy float64
+arrays, or with ``device`` (e.g. ``"cuda"``) float64 torch tensors on that device, stepped by the same
+:func:`~hjgames_env.games.step` (the games' methods are written once for both).
 """
 
 from __future__ import annotations
@@ -14,35 +16,59 @@ import numpy as np
 
 from .env import ego_permutation, steps_to_horizon
 from .games import Game, state_dim, step
+from .games.core import Array
 
-#: policy(time_to_go (B,), states (B, n)) -> controls (B, 2, m), physical units.
-Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
+#: policy(time_to_go (B,), states (B, n)) -> controls (B, 2, m), physical units (tensors on the device, if any).
+Policy = Callable[[Array, Array], Array]
 
 
 class BatchStep(NamedTuple):
     """One lock-step: next states, each player's running cost over the step, least margin, collision, controls."""
 
-    state: np.ndarray  # (B, n)
-    cost: np.ndarray  # (B, 2)
-    margin: np.ndarray  # (B,)
-    collision: np.ndarray  # (B,) bool: margin < 0 somewhere in the step
-    control: np.ndarray  # (B, 2, m) applied (clipped)
+    state: Array  # (B, n)
+    cost: Array  # (B, 2)
+    margin: Array  # (B,)
+    collision: Array  # (B,) bool: margin < 0 somewhere in the step
+    control: Array  # (B, 2, m) applied (clipped)
 
 
 class BatchedSimulator:
-    """B joint states of ``game`` advanced together by zero-order-hold steps of ``dt`` up to ``horizon``."""
+    """B joint states of ``game`` advanced together by zero-order-hold steps of ``dt`` up to ``horizon`` (numpy,
+    or torch tensors on ``device``)."""
 
-    def __init__(self, game: Game, dt: float = 0.02, horizon: float | None = None, samples: int = 8) -> None:
+    def __init__(self, game: Game, dt: float = 0.02, horizon: float | None = None, samples: int = 8,
+                 device: str | None = None) -> None:
         self.game = game
+        self.device = device
         self.dt = float(dt)
         self.horizon = float(game.horizon if horizon is None else horizon)
         self.horizon_steps = steps_to_horizon(self.horizon, self.dt)
         self.samples = samples
-        self.control_low = np.asarray(game.control_low, dtype=np.float64)
-        self.control_high = np.asarray(game.control_high, dtype=np.float64)
+        self.control_low = self._array(game.control_low)
+        self.control_high = self._array(game.control_high)
         self._permutation = ego_permutation(game)
-        self.state = np.zeros((0, state_dim(game)))
+        self.state = self._array(np.zeros((0, state_dim(game))))
         self.cycle = 0
+
+    def _array(self, values, dtype=np.float64, copy: bool = True) -> Array:
+        """``values`` in ``dtype`` (a copy, or where ``copy`` is False only where needed): a numpy array, or a
+        torch tensor on :attr:`device`."""
+        if self.device is None:
+            return np.array(values, dtype=dtype) if copy else np.asarray(values, dtype=dtype)
+        import torch
+
+        dtype = {np.float64: torch.float64, np.float32: torch.float32}[dtype]
+        tensor = torch.as_tensor(values, dtype=dtype, device=self.device)
+        return tensor.clone() if copy else tensor
+
+    def _empty(self, shape: tuple, dtype=np.float64) -> Array:
+        """An uninitialised ``shape`` array in ``dtype``, on :attr:`device` where set."""
+        if self.device is None:
+            return np.empty(shape, dtype=dtype)
+        import torch
+
+        dtype = {np.float64: torch.float64, np.float32: torch.float32, np.int64: torch.int64}[dtype]
+        return torch.empty(shape, dtype=dtype, device=self.device)
 
     @property
     def batch_size(self) -> int:
@@ -59,11 +85,11 @@ class BatchedSimulator:
 
     def reset(self, states: np.ndarray) -> np.ndarray:
         """Start from physical joint states ``(B, n)``; returns the observations ``(B, 2, 1 + n)``."""
-        states = np.array(states, dtype=np.float64)
+        states = self._array(states)
         n = state_dim(self.game)
         if states.ndim != 2 or states.shape[1] != n:
-            raise ValueError(f"states must have shape (B, {n}), got {states.shape}")
-        if not np.isfinite(states).all():
+            raise ValueError(f"states must have shape (B, {n}), got {tuple(states.shape)}")
+        if not bool(_xp(states).isfinite(states).all()):
             raise ValueError("states must be finite")
         self.state = states
         self.cycle = 0
@@ -71,21 +97,23 @@ class BatchedSimulator:
 
     def observations(self) -> np.ndarray:
         """Each player's ego-first observation ``(B, 2, 1 + n)`` float32: [time_to_go, own, other]."""
-        extended = np.empty((self.batch_size, self.state.shape[1] + 1), dtype=np.float32)
+        extended = self._empty((self.batch_size, self.state.shape[1] + 1), np.float32)
         extended[:, 0] = self.time_to_go
         extended[:, 1:] = self.state
         return extended[:, self._permutation]
 
     def clip(self, controls: np.ndarray) -> np.ndarray:
         """Validate controls ``(B, 2, m)`` (shape, finite) and clip them to the game's bounds."""
-        controls = np.asarray(controls, dtype=np.float64)
+        controls = self._array(controls, copy=False)
+        xp = _xp(controls)
         shape = (self.batch_size, 2, len(self.control_low))
-        if controls.shape != shape:
-            raise ValueError(f"controls must have shape {shape}, got {controls.shape}")
-        if not np.isfinite(controls).all():
-            bad = np.argwhere(~np.isfinite(controls))[0]
-            raise ValueError(f"controls must be finite: state {bad[0]}, player_{bad[1]} has {controls[tuple(bad)]}")
-        return np.minimum(np.maximum(controls, self.control_low), self.control_high)
+        if tuple(controls.shape) != shape:
+            raise ValueError(f"controls must have shape {shape}, got {tuple(controls.shape)}")
+        finite = xp.isfinite(controls)
+        if not bool(finite.all()):
+            bad = tuple(int(index) for index in xp.argwhere(~finite)[0])
+            raise ValueError(f"controls must be finite: state {bad[0]}, player_{bad[1]} has {float(controls[bad])}")
+        return xp.minimum(xp.maximum(controls, self.control_low), self.control_high)
 
     def step(self, controls: np.ndarray) -> BatchStep:
         """Hold ``controls (B, 2, m)`` for dt on every state; returns the step's results."""
@@ -97,9 +125,18 @@ class BatchedSimulator:
         self.cycle += 1
         return BatchStep(result.state, result.cost, result.margin, result.margin < 0, applied)
 
-    def terminal_cost(self) -> np.ndarray:
+    def terminal_cost(self) -> Array:
         """Each player's terminal cost g_i at the current states ``(B, 2)``."""
         return self.game.terminal_cost(self.state)
+
+
+def _xp(array: Array):
+    """numpy for an ndarray, else torch."""
+    if isinstance(array, np.ndarray):
+        return np
+    import torch
+
+    return torch
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,42 +144,48 @@ class Rollout:
     """Closed-loop rollouts of B initial states over K steps."""
 
     times: np.ndarray  # (K + 1,) physical times 0 .. T
-    states: np.ndarray  # (B, K + 1, n)
-    controls: np.ndarray  # (B, K, 2, m) applied
-    running_cost: np.ndarray  # (B, 2) integral of l_i
-    terminal_cost: np.ndarray  # (B, 2) g_i(x(T))
-    margin: np.ndarray  # (B,) least collision margin over the whole rollout
-    collision_step: np.ndarray  # (B,) first step index whose samples collide, -1 if none
+    states: Array  # (B, K + 1, n)
+    controls: Array  # (B, K, 2, m) applied
+    running_cost: Array  # (B, 2) integral of l_i
+    terminal_cost: Array  # (B, 2) g_i(x(T))
+    margin: Array  # (B,) least collision margin over the whole rollout
+    collision_step: Array  # (B,) first step index whose samples collide, -1 if none
 
     @property
-    def cost(self) -> np.ndarray:
+    def cost(self) -> Array:
         """Total cost J_i = running + terminal ``(B, 2)``."""
         return self.running_cost + self.terminal_cost
 
     @property
-    def collision(self) -> np.ndarray:
+    def collision(self) -> Array:
         """Boolean ``(B,)``: the rollout entered the collision set."""
         return self.collision_step >= 0
 
 
-def rollout(game: Game, policy: Policy, initial_states: np.ndarray, dt: float = 0.02,
-            horizon: float | None = None, samples: int = 8) -> Rollout:
-    """Run ``policy`` in closed loop from every initial state ``(B, n)`` to the horizon, in lock-step."""
-    simulator = BatchedSimulator(game, dt, horizon, samples)
+def rollout(game: Game, policy: Policy, initial_states: Array, dt: float = 0.02,
+            horizon: float | None = None, samples: int = 8, device: str | None = None) -> Rollout:
+    """Run ``policy`` in closed loop from every initial state ``(B, n)`` to the horizon, in lock-step (on
+    ``device`` as :class:`BatchedSimulator`, the policy then given and giving tensors there)."""
+    simulator = BatchedSimulator(game, dt, horizon, samples, device)
     simulator.reset(initial_states)
     batch, steps = simulator.batch_size, simulator.horizon_steps
-    states = np.empty((batch, steps + 1, simulator.state.shape[1]))
-    controls = np.empty((batch, steps, 2, len(game.control_names)))
+    empty = simulator._empty
+    states = empty((batch, steps + 1, simulator.state.shape[1]))
+    controls = empty((batch, steps, 2, len(game.control_names)))
     states[:, 0] = simulator.state
-    running = np.zeros((batch, 2))
-    margin = np.full(batch, np.inf)
-    collision_step = np.full(batch, -1)
+    running = empty((batch, 2))
+    running[:] = 0.0
+    margin = empty((batch,))
+    margin[:] = np.inf
+    collision_step = empty((batch,), np.int64)
+    collision_step[:] = -1
     for index in range(steps):
-        time_to_go = np.full(batch, simulator.time_to_go)
+        time_to_go = empty((batch,))
+        time_to_go[:] = simulator.time_to_go
         result = simulator.step(policy(time_to_go, simulator.state))
         states[:, index + 1], controls[:, index] = result.state, result.control
         running += result.cost
-        margin = np.minimum(margin, result.margin)
+        margin = _xp(margin).minimum(margin, result.margin)
         collision_step[(collision_step < 0) & result.collision] = index
     times = np.arange(steps + 1) * simulator.dt
     return Rollout(times, states, controls, running, simulator.terminal_cost(), margin, collision_step)

@@ -119,3 +119,20 @@ def test_every_backend_agrees_with_float64_autograd(name, backend, keywords, sin
     single = np.stack([fast.costate_single(time_to_go[i], state[i]) for i in range(0, 300, 50)])
     single_tolerance = tolerance if fast.single_backend == "native" else 1e-9
     np.testing.assert_allclose(single, exact_costate[::50], rtol=0, atol=single_tolerance * scale)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_batched_values_on_cuda_equal_the_cpu():
+    """FastValueFunction(device="cuda") takes numpy or CUDA tensors and gives the CPU torch path's numbers."""
+    torch.manual_seed(8)
+    game = make_game("two_drones")
+    network = ValueNetwork(game, hidden=(32, 32))
+    rng = np.random.default_rng(2)
+    time_to_go, state = rng.uniform(0.0, game.horizon, 500), sample_states(game, "hj", 500, rng)
+    on_gpu = FastValueFunction(network.to("cuda"), device="cuda")
+    reference = FastValueFunction(network.cpu(), native=False).value_and_costate(time_to_go, state)
+    for result, expected in zip(on_gpu.value_and_costate(time_to_go, state), reference):
+        np.testing.assert_allclose(result, expected, rtol=1e-4, atol=1e-4 * np.abs(expected).max())
+    values, costate = on_gpu.value_and_costate_torch(torch.as_tensor(time_to_go, device="cuda"),
+                                                     torch.as_tensor(state, device="cuda"))
+    assert values.device.type == costate.device.type == "cuda"

@@ -110,3 +110,53 @@ def test_vector_env_runs_whole_episodes_and_autoresets():
     assert not truncations.any() and (rewards == 0).all() and (observations[:, 0] == np.float32(3.0)).all()
     with pytest.raises(ValueError, match="shape"):
         env.step(actions[:3])
+
+
+def devices():
+    """torch devices to run the simulator on: the CPU always, CUDA where it exists (skipped with a reason else)."""
+    import torch
+
+    return ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(),
+                                                                 reason="no CUDA device"))]
+
+
+@pytest.mark.parametrize("device", devices())
+def test_simulator_on_a_torch_device_equals_numpy(game, device):
+    """With device, states, costs, margins and collisions are tensors there, equal to the numpy simulator's."""
+    import torch
+
+    rng = np.random.default_rng(2)
+    states = sample_states(game, "gt", 6, rng)
+    controls = [random_controls(game, 6, rng) for _ in range(3)]
+    plain, on_device = BatchedSimulator(game), BatchedSimulator(game, device=device)
+    plain.reset(states)
+    observations = on_device.reset(states)
+    assert observations.device.type == device and observations.dtype == torch.float32
+    for control in controls:
+        expected = plain.step(control)
+        result = on_device.step(torch.as_tensor(control, device=device))
+        assert result.state.device.type == device
+        for value, reference in zip(result, expected):
+            np.testing.assert_allclose(value.cpu().numpy(), reference, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("device", devices())
+def test_rollout_on_a_torch_device_equals_numpy(device):
+    """A closed-loop rollout of the batched value policy on the device equals the numpy rollout of the same
+    network (the policy's controls computed on the device)."""
+    import torch
+
+    from controllers import FastValueFunction, ValueNetwork
+
+    torch.manual_seed(0)
+    game = make_game("intersection")
+    network = ValueNetwork(game, hidden=(16, 16))
+    states = sample_states(game, "gt", 8, 0)
+    on_device = FastValueFunction(network.to(device), dtype=torch.float64, device=device)
+    plain = FastValueFunction(network.cpu(), dtype=torch.float64, native=False)
+    result = rollout(game, on_device.controls_torch, states, dt=0.1, device=device)
+    expected = rollout(game, plain.controls, states, dt=0.1)
+    assert result.states.device.type == device and result.collision.device.type == device
+    np.testing.assert_allclose(result.states.cpu().numpy(), expected.states, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(result.cost.cpu().numpy(), expected.cost, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(result.collision_step.cpu().numpy(), expected.collision_step)
