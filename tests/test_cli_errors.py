@@ -3,11 +3,20 @@ the validation set, training runs that refuse a used output or changed settings.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
+from training import cli
 from training import data as data_module
-from training.cli import build_parser, main
+from training.cli import build_parser
+
+
+def main(argv: list[str], monkeypatch) -> int:
+    """``hjgames ARGV`` as run from a shell (errors reported, not raised)."""
+    monkeypatch.setattr(sys, "argv", ["hjgames", *argv])
+    return cli.main()
 
 
 def error_lines(capsys) -> list[str]:
@@ -23,13 +32,15 @@ def error_lines(capsys) -> list[str]:
     (["train", "--game", "intersection", "--method", "sl", "--data", "{tmp}/nothing", "--out", "{tmp}/m.pt"],
      "manifest.json not found"),
 ])
-def test_a_user_mistake_prints_one_line_and_exits_2(tmp_path, capsys, argv, message):
+def test_a_user_mistake_prints_one_line_and_exits_2(tmp_path, capsys, monkeypatch, argv, message):
     argv = [part.replace("{tmp}", str(tmp_path)) for part in argv]
-    assert main(argv) == 2
+    assert main(argv, monkeypatch) == 2
     lines = error_lines(capsys)
     assert len(lines) == 1 and message in lines[0] and "--debug" in lines[0]
     with pytest.raises((ValueError, OSError)):
-        main(argv + ["--debug"])
+        main(argv + ["--debug"], monkeypatch)
+    with pytest.raises((ValueError, OSError)):  # called from Python: the exception itself
+        cli.main(argv)
 
 
 @pytest.mark.parametrize("argv", [
@@ -49,10 +60,10 @@ def test_zero_and_negative_counts_sizes_and_steps_are_refused_with_the_range(cap
     assert f"argument {flag}: expected" in capsys.readouterr().err
 
 
-def test_settings_flags_refuse_zero_iterations_in_one_line(tmp_path, capsys):
+def test_settings_flags_refuse_zero_iterations_in_one_line(tmp_path, capsys, monkeypatch):
     argv = ["train", "--game", "intersection", "--method", "pinn", "--out", str(tmp_path / "m.pt"),
             "--iterations", "0"]
-    assert main(argv) == 2
+    assert main(argv, monkeypatch) == 2
     lines = error_lines(capsys)
     assert len(lines) == 1 and "iterations (--iterations) must be a number >= 1, got 0" in lines[0]
     assert not (tmp_path / "m.pt").exists()
@@ -73,12 +84,12 @@ def test_validation_set_draws_600_held_out_states_from_its_own_seed(tmp_path, mo
 
     monkeypatch.setattr(data_module, "generate", record)
     with pytest.raises(Stop):
-        main(["data", "--validation-set", "--out", str(tmp_path / "v"), "--debug"])
+        cli.main(["data", "--validation-set", "--out", str(tmp_path / "v")])
     game = make_game("intersection")
     assert np.array_equal(seen["states"], data_module.initial_states(game, 600, "gt", 2000))
     assert seen["settings"].time_step == 0.02 and seen["metadata"]["validation_set"] is True
     with pytest.raises(Stop):
-        main(["data", "--test-set", "--out", str(tmp_path / "t"), "--debug"])
+        cli.main(["data", "--test-set", "--out", str(tmp_path / "t")])
     test_states = seen["states"]
     training_states = data_module.initial_states(game, 1000, "gt", 0)
     validation = {tuple(state) for state in data_module.initial_states(game, 600, "gt", 2000)}
@@ -95,15 +106,15 @@ TINY = ["--game", "intersection", "--method", "pinn", "--iterations", "2", "--pr
         "--collocation-size", "8", "--hidden", "8", "--quiet"]
 
 
-def test_train_refuses_a_used_output_and_a_resume_with_another_seed(tmp_path, capsys):
+def test_train_refuses_a_used_output_and_a_resume_with_another_seed(tmp_path, capsys, monkeypatch):
     out = ["--out", str(tmp_path / "m.pt")]
-    assert main(["train", *TINY, *out]) == 0
+    assert main(["train", *TINY, *out], monkeypatch) == 0
     capsys.readouterr()
-    assert main(["train", *TINY, *out]) == 2
+    assert main(["train", *TINY, *out], monkeypatch) == 2
     lines = error_lines(capsys)
     assert len(lines) == 1 and "--overwrite" in lines[0] and "--resume" in lines[0]
-    assert main(["train", *TINY, *out, "--resume", "--seed", "5"]) == 2
+    assert main(["train", *TINY, *out, "--resume", "--seed", "5"], monkeypatch) == 2
     lines = error_lines(capsys)
     assert len(lines) == 1 and "seed: 0 -> 5" in lines[0]
-    assert main(["train", *TINY, *out, "--resume", "--minutes", "5"]) == 0
-    assert main(["train", *TINY, *out, "--overwrite"]) == 0
+    assert main(["train", *TINY, *out, "--resume", "--minutes", "5"], monkeypatch) == 0
+    assert main(["train", *TINY, *out, "--overwrite"], monkeypatch) == 0

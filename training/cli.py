@@ -3,9 +3,10 @@
 A subcommand module defines ``add_arguments(parser: argparse.ArgumentParser) -> None`` and
 ``run(args: argparse.Namespace) -> int``; it is imported only when its subcommand is used.
 
-A user mistake (a bad value, a missing file, a busy or foreign folder) prints one line saying what was wrong and
-exits with status 2; ``--debug`` shows the traceback instead. SIGINT/SIGTERM exit with 128 + the signal number after
-saying what was kept.
+Run as a program, a user mistake (a bad value, a missing file, a busy or foreign folder) prints one line saying
+what was wrong and exits with status 2; ``--debug`` shows the traceback instead. SIGINT/SIGTERM exit with 128 + the
+signal number after saying what was kept. Called from Python with an explicit ``argv``, errors propagate as
+exceptions.
 """
 
 from __future__ import annotations
@@ -61,9 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``hjgames`` and ``python -m training``."""
+    """Entry point of ``hjgames`` and ``python -m training`` (``argv`` None: the command line, errors reported)."""
     args = build_parser().parse_args(argv)
-    if getattr(args, "debug", False):
+    if argv is not None or getattr(args, "debug", False):
         return int(args.run(args) or 0)
     try:
         return int(args.run(args) or 0)
