@@ -61,9 +61,6 @@ class SingleAgentEnv(gymnasium.Env):
             raise ValueError(f"learner must be one of {list(AGENTS)}, got {learner!r}")
         normalize = check_flag("normalize", normalize)
         indicator = check_flag("indicator", indicator, allow_none=True)
-        for name in ("normalize", "indicator", "reward_scale"):
-            if name in env_kwargs:
-                raise ValueError(f"{name} is an argument of the view itself, given twice")
         reward_scale = default_reward_scale(normalize) if reward_scale is None else reward_scale
         if isinstance(reward_scale, bool) or not (np.isfinite(reward_scale) and reward_scale > 0):
             raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
