@@ -124,11 +124,12 @@ def test_baseline_command_trains_evaluates_and_then_reuses_the_model(tmp_path, c
     assert "reusing the trained model" in capsys.readouterr().out
 
 
-def test_baseline_command_rejects_a_value_opponent_without_a_policy(tmp_path, capsys):
+def test_baseline_command_rejects_a_value_opponent_without_a_policy(tmp_path):
     from training.cli import main
 
-    assert main(["baseline", "--algo", "sac", "--opponent", "value", "--steps", "8", "--out", str(tmp_path)]) == 2
-    assert "--value-policy" in capsys.readouterr().err and not (tmp_path / "model.zip").exists()
+    with pytest.raises(ValueError, match="--value-policy"):
+        main(["baseline", "--algo", "sac", "--opponent", "value", "--steps", "8", "--out", str(tmp_path)])
+    assert not (tmp_path / "model.zip").exists()
 
 
 def test_rllib_example_trains_one_iteration():
