@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from training.atomic import FolderBusy
 from training.interrupts import Interrupted
@@ -66,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if argv is not None or getattr(args, "debug", False):
         return int(args.run(args) or 0)
+    formatting = warnings.formatwarning
+    warnings.formatwarning = lambda message, category, *_: f"hjgames {args.command}: warning: {message}\n"
     try:
         return int(args.run(args) or 0)
     except Interrupted as interrupt:
@@ -74,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     except USER_ERRORS as error:
         print(f"hjgames {args.command}: error: {one_line(error)} (--debug shows the traceback)", file=sys.stderr)
         return 2
+    finally:
+        warnings.formatwarning = formatting
 
 
 def one_line(error: BaseException) -> str:
