@@ -74,6 +74,9 @@ def main(argv: list[str] | None = None) -> int:
     except Interrupted as interrupt:
         print(f"hjgames {args.command}: {interrupt}", file=sys.stderr)
         return 128 + interrupt.signal_number
+    except KeyboardInterrupt:  # before any handler was installed: nothing was written yet
+        print(f"hjgames {args.command}: interrupted", file=sys.stderr)
+        return 130
     except USER_ERRORS as error:
         print(f"hjgames {args.command}: error: {one_line(error)} (--debug shows the traceback)", file=sys.stderr)
         return 2
