@@ -120,26 +120,29 @@ class FastValueFunction:
         self.chunk = 4096 if self.kernel is None else 8192
 
     def _calibrate(self, layout: native_kernel.TanhKernel) -> None:
-        """Keep the kernel for the batched and for the batch-1 path only where it is the faster (timed on a
-        4,096-state chunk and on 100 single states of the hj box, once per machine and layout)."""
+        """Keep the kernel for the batched and for the batch-1 path only where it is the faster: :meth:`controls`
+        on ``threads`` x 8,192 states (the thread pool, and the work around the kernel, included) and 100
+        :meth:`costate_single` calls, on states of the hj box, once per machine and layout."""
         rng = np.random.default_rng(0)
         box = self.game.domains["hj"]
-        count = 4096
+        count = 8192 * self.threads
         state = rng.uniform(np.asarray(box.low), np.asarray(box.high), (count, self.state_dim))
         time_to_go = rng.uniform(0.0, self.horizon, count)
-        tensors = torch.from_numpy(time_to_go), torch.from_numpy(state)
         layout_key = (native_kernel.library_name(), layout.widths.tolist(), layout.units.tolist(), layout.passes,
-                      layout.outputs, layout.inputs)
-        self.kernel = None
-        torch_chunk = lambda: self._single_threaded(self._chunk_value_and_costate, *tensors)  # noqa: E731
-        native_chunk = lambda: self._native_chunk(time_to_go, state, layout)  # noqa: E731
-        batched = calibration.choose(calibration.machine_key("batched", *layout_key, count),
-                                     {"native": native_chunk, "torch": torch_chunk})
+                      layout.outputs, layout.inputs, self.threads)
+
+        def batched_with(kernel: native_kernel.TanhKernel | None) -> None:
+            self.kernel = kernel
+            self._use_backends()
+            self.controls(time_to_go, state)
+
+        batched = calibration.choose(calibration.machine_key("batched", *layout_key),
+                                     {"native": lambda: batched_with(layout), "torch": lambda: batched_with(None)})
         self.single_kernel = None
         singles = list(zip(time_to_go[:100], state[:100]))
         numpy_single = lambda: [self.costate_single(t, x) for t, x in singles]  # noqa: E731
         native_single = lambda: [self._kernel_costate_single(layout, t, x) for t, x in singles]  # noqa: E731
-        single = calibration.choose(calibration.machine_key("single", *layout_key),
+        single = calibration.choose(calibration.machine_key("single", *layout_key[:-1]),
                                     {"native": native_single, "torch": numpy_single})
         self.kernel = layout if batched == "native" else None
         self.single_kernel = layout if single == "native" else None
