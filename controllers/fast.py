@@ -30,6 +30,9 @@ from .network import ValueNetwork
 from .network import activation_and_derivative as _activation
 
 
+MARGIN = 0.05  # the kernel is kept where it beats the torch path by this fraction (a near tie keeps torch)
+
+
 class _Weights:
     """The folded weights in one array type: first layer (R, H, n + 1), hidden (W, W^T, b), output (o, H), b."""
 
@@ -120,9 +123,9 @@ class FastValueFunction:
         self.chunk = 4096 if self.kernel is None else 8192
 
     def _calibrate(self, layout: native_kernel.TanhKernel) -> None:
-        """Keep the kernel for the batched and for the batch-1 path only where it is the faster: :meth:`controls`
-        on ``threads`` x 8,192 states (the thread pool, and the work around the kernel, included) and 100
-        :meth:`costate_single` calls, on states of the hj box, once per machine and layout."""
+        """Keep the kernel for the batched and for the batch-1 path only where it is faster by :data:`MARGIN`:
+        :meth:`controls` on ``threads`` x 8,192 states (the thread pool, and the work around the kernel, included)
+        and 100 :meth:`costate_single` calls, on states of the hj box, once per machine and layout."""
         rng = np.random.default_rng(0)
         box = self.game.domains["hj"]
         count = 8192 * self.threads
@@ -137,13 +140,14 @@ class FastValueFunction:
             self.controls(time_to_go, state)
 
         batched = calibration.choose(calibration.machine_key("batched", *layout_key),
-                                     {"native": lambda: batched_with(layout), "torch": lambda: batched_with(None)})
+                                     {"torch": lambda: batched_with(None), "native": lambda: batched_with(layout)},
+                                     margin=MARGIN)
         self.single_kernel = None
         singles = list(zip(time_to_go[:100], state[:100]))
         numpy_single = lambda: [self.costate_single(t, x) for t, x in singles]  # noqa: E731
         native_single = lambda: [self._kernel_costate_single(layout, t, x) for t, x in singles]  # noqa: E731
         single = calibration.choose(calibration.machine_key("single", *layout_key[:-1]),
-                                    {"native": native_single, "torch": numpy_single})
+                                    {"torch": numpy_single, "native": native_single}, margin=MARGIN)
         self.kernel = layout if batched == "native" else None
         self.single_kernel = layout if single == "native" else None
 

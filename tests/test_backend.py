@@ -72,7 +72,7 @@ def test_machine_key_holds_versions_and_parts(monkeypatch):
 def test_value_function_keeps_the_calibrated_winner(cache, monkeypatch, winner):
     """FastValueFunction(native=None) uses the kernel exactly where calibration chose it, for the batched and the
     batch-1 path alike."""
-    monkeypatch.setattr(calibration, "fastest", lambda candidates, repeats=5: winner)
+    monkeypatch.setattr(calibration, "fastest", lambda candidates, repeats=5, margin=0.0: winner)
     fast = FastValueFunction(ValueNetwork(make_game("intersection")))
     assert fast.backend == fast.single_backend == winner
     assert (fast.kernel is not None) == (fast.single_kernel is not None) == (winner == "native")
@@ -136,3 +136,9 @@ def test_batched_values_on_cuda_equal_the_cpu():
     values, costate = on_gpu.value_and_costate_torch(torch.as_tensor(time_to_go, device="cuda"),
                                                      torch.as_tensor(state, device="cuda"))
     assert values.device.type == costate.device.type == "cuda"
+
+
+def test_a_near_tie_keeps_the_first_candidate():
+    """With a 50 % margin a candidate 6x faster displaces the first, one 1.5x faster does not."""
+    assert calibration.fastest({"first": sleeper(3e-3), "second": sleeper(2e-3)}, margin=0.5) == "first"
+    assert calibration.fastest({"first": sleeper(6e-3), "second": sleeper(1e-3)}, margin=0.5) == "second"

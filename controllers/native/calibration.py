@@ -38,8 +38,10 @@ def machine_key(*parts: object) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
-def fastest(candidates: dict[str, Callable[[], object]], repeats: int = 5) -> str:
-    """The candidate with the least median wall time over ``repeats`` interleaved rounds (one warm-up each)."""
+def fastest(candidates: dict[str, Callable[[], object]], repeats: int = 5, margin: float = 0.0) -> str:
+    """The candidate with the least median wall time over ``repeats`` interleaved rounds (one warm-up each); a
+    later candidate displaces an earlier one only where its median is below (1 - ``margin``) times the earlier's
+    (the first is the default that a near tie keeps)."""
     times: dict[str, list[float]] = {name: [] for name in candidates}
     for function in candidates.values():
         function()
@@ -48,7 +50,12 @@ def fastest(candidates: dict[str, Callable[[], object]], repeats: int = 5) -> st
             start = time.perf_counter()
             function()
             times[name].append(time.perf_counter() - start)
-    return min(times, key=lambda name: statistics.median(times[name]))
+    medians = {name: statistics.median(measured) for name, measured in times.items()}
+    best = next(iter(medians))
+    for name, median in medians.items():
+        if median < (1.0 - margin) * medians[best]:
+            best = name
+    return best
 
 
 def _cache_file() -> Path:
@@ -75,7 +82,7 @@ def _write(choices: dict) -> None:
         pass
 
 
-def choose(key: str, candidates: dict[str, Callable[[], object]], repeats: int = 5) -> str:
+def choose(key: str, candidates: dict[str, Callable[[], object]], repeats: int = 5, margin: float = 0.0) -> str:
     """The name of the fastest candidate under ``key``: ``$HJGAMES_BACKEND`` where it names one, else the cached
     choice, else :func:`fastest` (then cached)."""
     override = os.environ.get(OVERRIDE)
@@ -85,6 +92,6 @@ def choose(key: str, candidates: dict[str, Callable[[], object]], repeats: int =
         cached = _read().get(key)
         if cached in candidates:
             return cached
-        choice = fastest(candidates, repeats)
+        choice = fastest(candidates, repeats, margin)
         _write({**_read(), key: choice})
         return choice
