@@ -5,6 +5,7 @@ from .fast import FastValueFunction
 from .network import MLP, ValueNetwork
 from .policy import AutogradValueFunction, ValueFunction, ValuePolicy
 from .belief import BeliefAgents, BeliefSettings
+from .value_predictor import ValuePredictor
 
-__all__ = ["BeliefAgents", "BeliefSettings", "MLP", "AutogradValueFunction", "Checkpoint", "FastValueFunction", "ValueFunction", "ValueNetwork",
-           "ValuePolicy", "load", "save"]
+__all__ = ["AutogradValueFunction", "BeliefAgents", "BeliefSettings", "Checkpoint", "FastValueFunction", "MLP",
+           "ValueFunction", "ValueNetwork", "ValuePolicy", "ValuePredictor", "load", "save"]

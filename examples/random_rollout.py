@@ -13,7 +13,7 @@ from hjgames_env.simulator import rollout
 env = intersection_v0.parallel_env(types=("a", "na"))
 observations, infos = env.reset(seed=0)
 print("initial joint state (d1, v1, d2, v2):", env.state())
-print("player_1 sees [time_to_go, own d, own v, other d, other v]:", observations["player_1"])
+print("player_1 sees [time_to_go, own d, own v, other d, other v, player flag]:", observations["player_1"])
 returns = dict.fromkeys(env.possible_agents, 0.0)
 collided = False
 while env.agents:
