@@ -29,7 +29,7 @@ def test_record_writes_a_row_and_the_method_activation_grid(tmp_path):
     tables = (results / "tables.md").read_text()
     rate = row["tests"]["gt"]["collision_rate"]
     cell = "n/a" if rate is None else f"{100 * rate:.2f}%"
-    assert f"| sin | {cell} (0.50%) |" in tables  # ours, then the paper's Table 6 HL sin figure
+    assert f"| sin | {cell}* (0.50%) |" in tables  # ours (chosen on the test set: no validation), the paper's
     assert "| tanh | - (0.00%) |" in tables  # not run: a dash beside the paper's figure
     assert "`hjgames train ...`" in tables
 
@@ -54,3 +54,47 @@ def test_ship_writes_the_checkpoint_with_its_metrics_for_pretrained(tmp_path, mo
     metrics = policy.metadata["metrics"]["gt"]
     assert metrics["n_test_states"] == 2 and metrics["test_set"] == "test" and "collision_rate" in metrics
     assert policy.metadata["command"] == "hjgames train --method sl"
+
+
+def test_seeds_are_recorded_and_the_shipped_one_is_chosen_on_validation(tmp_path, monkeypatch):
+    from controllers import pretrained
+    from controllers.checkpoint import read
+    from training.record import selection_key
+
+    monkeypatch.setattr(pretrained, "FOLDER", tmp_path / "shipped")
+    game = make_game("lane_change")
+    sets = {}
+    for name, seed in [("test", 1000), ("validation", 2000)]:
+        sets[name] = tmp_path / name
+        assert main(["data", "--game", "lane_change", "--n", "3", "--seed", str(seed), "--out", str(sets[name]),
+                     "--workers", "1", "--quiet"]) == 0
+    models = []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        models.append(str(checkpoint.save(tmp_path / f"m{seed}.pt", ValueNetwork(game),
+                                          {"method": "sl", "seed": seed, "settings": {"activation": "tanh"}})))
+    results = tmp_path / "results"
+    assert main(["record", "--checkpoint", *models, "--label", "sl-tanh", "--results", str(results), "--command",
+                 "hjgames train ...", "--test", f"gt={sets['test']}", "--validation", f"gt={sets['validation']}",
+                 "--ship"]) == 0
+    rows = [json.loads((results / "rows" / f"sl-tanh_seed{seed}.json").read_text()) for seed in range(3)]
+    assert all(row["validation"]["gt"]["seed"] == 2000 and row["tests"]["gt"]["seed"] == 1000 for row in rows)
+    metadata = read(pretrained.FOLDER / "lane_change_sl.pt")["metadata"]
+    best = min(rows, key=selection_key)
+    assert metadata["selection"]["chosen_seed"] == best["seed"] == metadata["seed"]
+    assert metadata["selection"]["set"] == "validation" and metadata["selection"]["seed"] == 2000
+    assert [entry["seed"] for entry in metadata["seeds"]] == [0, 1, 2]
+    assert [entry["test"]["gt"]["value_mae"] for entry in metadata["seeds"]] == [
+        row["tests"]["gt"]["value_mae"] for row in rows]
+
+
+def test_several_checkpoints_must_be_seeds_of_one_recipe(tmp_path):
+    game = make_game("lane_change")
+    test_set = tmp_path / "test"
+    assert main(["data", "--game", "lane_change", "--n", "1", "--seed", "3", "--out", str(test_set), "--workers", "1",
+                 "--quiet"]) == 0
+    models = [str(checkpoint.save(tmp_path / f"m{index}.pt", ValueNetwork(game), {"method": "sl", "seed": 0}))
+              for index in range(2)]
+    with pytest.raises(SystemExit, match="distinct seeds"):
+        main(["record", "--checkpoint", *models, "--label", "x", "--results", str(tmp_path / "r"),
+              "--test", f"gt={test_set}"])

@@ -33,6 +33,7 @@ PAPER_GRID: dict[str, dict[str, dict[str, float]]] = {
 PAPER_INTERSECTION = {("a", "a"): "0.00% / 0.20%, MAE 0.46", ("a", "na"): "3.50% / 0.10%, MAE 9.43",
                       ("na", "na"): "1.33% / 0.00%, MAE 1.00"}
 METHOD_ORDER = ("hl", "vh", "el", "sl", "pinn")
+SELECTION_RULES = ("best", "median")
 ACTIVATIONS = ("tanh", "relu", "sin", "gelu")
 METRIC_KEYS = ("collision_rate", "value_mae", "control_mae", "n_states", "n_collision_free_equilibria",
                "n_closed_loop_collision", "raw_collision_fraction", "n_test_states", "value_mae_collision_free",
@@ -40,11 +41,18 @@ METRIC_KEYS = ("collision_rate", "value_mae", "control_mae", "n_states", "n_coll
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--checkpoint", help="value-network or EL checkpoint")
+    parser.add_argument("--checkpoint", nargs="+", default=None,
+                        help="value-network or EL checkpoint(s); several: the seeds of one recipe, one row each")
     parser.add_argument("--label", help="row label, e.g. hl-tanh")
     parser.add_argument("--results", required=True, help="results folder (rows/ and tables.md go here)")
     parser.add_argument("--command", default="", help="the commands that made the data and trained the checkpoint")
     parser.add_argument("--test", action="append", default=[], help="NAME=PATH of a test set (gt, xp)")
+    parser.add_argument("--validation", action="append", default=[],
+                        help="NAME=PATH of a validation set (hjgames data --validation-set); with --ship it chooses "
+                             "which checkpoint ships")
+    parser.add_argument("--select", choices=SELECTION_RULES, default="best",
+                        help="with --ship and several checkpoints: ship the best or the median seed on validation "
+                             "(ordered by X_GT collision rate, then X_XP's, then X_GT value MAE)")
     parser.add_argument("--allow-partial", action="store_true", help="evaluate on the shards a test set has so far")
     parser.add_argument("--max-states", type=int, default=None, help="evaluate on the first N test states only")
     parser.add_argument("--skip-states", type=int, default=0,
@@ -80,19 +88,22 @@ def _slice(dataset: dict, start: int = 0, stop: int | None = None) -> dict:
             for key, value in dataset.items()}
 
 
-def evaluate_row(args) -> dict:
-    """Evaluate ``args.checkpoint`` on every ``args.test`` set; the row as a JSON-ready dict."""
+def _parse_spec(spec: str, flag: str) -> tuple[str, str]:
+    if "=" not in spec:
+        raise SystemExit(f"{flag} takes NAME=PATH (e.g. gt=data/lane_change_test_gt), got {spec!r}")
+    name, path = spec.split("=", 1)
+    return name, path
+
+
+def evaluate_sets(args, checkpoint: str, specs: list[str], flag: str, figures: bool = False) -> tuple[dict, object]:
+    """Metrics of ``checkpoint`` on each NAME=PATH set of ``specs``; also the game's policy (for its metadata)."""
     from hjgames_env.games import game_from_parameters
     from training import data
     from training.evaluation import evaluate
 
-    if not args.test:
-        raise SystemExit("give at least one --test NAME=PATH")
-    row = {"label": args.label, "command": args.command, "checkpoint": args.checkpoint, "tests": {}}
-    for spec in args.test:
-        if "=" not in spec:
-            raise SystemExit(f"--test takes NAME=PATH (e.g. gt=data/lane_change_test_gt), got {spec!r}")
-        name, path = spec.split("=", 1)
+    metrics, policy = {}, None
+    for spec in specs:
+        name, path = _parse_spec(spec, flag)
         dataset = data.load(path, allow_partial=args.allow_partial)
         dataset = _slice(dataset, args.skip_states)
         if args.swap_players:
@@ -102,19 +113,31 @@ def evaluate_row(args) -> dict:
         if args.max_states:
             dataset = _slice(dataset, 0, args.max_states)
         game = game_from_parameters(dataset["metadata"]["game"])
-        policy = policy_for(args.checkpoint, game)
+        policy = policy_for(checkpoint, game)
         result = evaluate(policy, dataset)
-        row["tests"][name] = {"path": path, "skip_states": args.skip_states, "swap_players": args.swap_players,
-                              **{key: result.metrics[key] for key in METRIC_KEYS}}
-        if args.figures:
+        metrics[name] = {"path": path, "skip_states": args.skip_states, "swap_players": args.swap_players,
+                         "seed": dataset["metadata"].get("seed"), **{key: result.metrics[key] for key in METRIC_KEYS}}
+        if figures:
             from training.evaluation_plots import separation_against_time
 
             figure = pathlib.Path(args.results) / f"distance_{args.label}_{name}.png"
             figure.parent.mkdir(parents=True, exist_ok=True)
             separation_against_time(policy, result, figure)
-            row["tests"][name]["figure"] = figure.name
-        row["game"] = game.name
-        row["types"] = list(getattr(game, "types", ()))
+            metrics[name]["figure"] = figure.name
+    return metrics, policy
+
+
+def evaluate_row(args, checkpoint: str | None = None) -> dict:
+    """Evaluate ``checkpoint`` on every ``args.test`` (and ``args.validation``) set; the row as a JSON-ready dict."""
+    checkpoint = checkpoint or args.checkpoint[0]
+    if not args.test:
+        raise SystemExit("give at least one --test NAME=PATH")
+    row = {"label": args.label, "command": args.command, "checkpoint": checkpoint}
+    row["tests"], policy = evaluate_sets(args, checkpoint, args.test, "--test", figures=args.figures)
+    if args.validation:
+        row["validation"], _ = evaluate_sets(args, checkpoint, args.validation, "--validation")
+    row["game"] = policy.game.name
+    row["types"] = list(getattr(policy.game, "types", ()))
     meta = policy.metadata
     init = meta.get("init") or {}
     settings = meta.get("settings") or {}
@@ -129,16 +152,56 @@ def evaluate_row(args) -> dict:
     return row
 
 
-def ship(row: dict) -> pathlib.Path:
-    """Write the row's checkpoint as package data, its metadata extended by the row's metrics and command."""
+def selection_key(row: dict) -> tuple[float, float, float]:
+    """Validation order: X_GT collision rate, then X_XP's, then X_GT value MAE (missing figures last)."""
+    validation = row.get("validation") or {}
+    worst = float("inf")
+
+    def figure(name: str, key: str) -> float:
+        value = validation.get(name, {}).get(key)
+        return worst if value is None else float(value)
+
+    return figure("gt", "collision_rate"), figure("xp", "collision_rate"), figure("gt", "value_mae")
+
+
+def select(rows: list[dict], rule: str = "best") -> dict:
+    """The row to ship: the ``best`` or the ``median`` seed in validation order; refuses rows without validation."""
+    if rule not in SELECTION_RULES:
+        raise ValueError(f"unknown selection rule {rule!r}; choose one of {SELECTION_RULES}")
+    missing = [row["checkpoint"] for row in rows if not row.get("validation")]
+    if missing:
+        raise SystemExit(f"choosing among checkpoints needs --validation sets; {missing} have none "
+                         "(make them with hjgames data --validation-set)")
+    ordered = sorted(rows, key=selection_key)
+    return ordered[0] if rule == "best" else ordered[(len(ordered) - 1) // 2]
+
+
+def _test_metrics(tests: dict) -> dict:
+    return {name: {key: value for key, value in test.items() if key not in ("path", "figure")}
+            | {"test_set": pathlib.Path(test["path"]).name} for name, test in tests.items()}
+
+
+def ship(row: dict, seeds: list[dict] | None = None, rule: str | None = None) -> pathlib.Path:
+    """Write the row's checkpoint as package data, its metadata extended by the row's metrics and command.
+
+    With ``seeds`` (the rows of every seed of the recipe, ``row`` among them, chosen by ``rule`` on validation) the
+    metadata also holds ``selection`` and each seed's test and validation metrics.
+    """
     from controllers import pretrained
     from controllers.checkpoint import read, write_atomically
 
     payload = read(row["checkpoint"])  # refuses EL and anything else that is not a value-network checkpoint
-    metrics = {name: {key: value for key, value in test.items() if key not in ("path", "figure")} | {
-        "test_set": pathlib.Path(test["path"]).name} for name, test in row["tests"].items()}
-    payload["metadata"] = {**payload.get("metadata", {}), "metrics": metrics, "command": row["command"],
-                           "label": row["label"], "shipped": True}
+    metadata = {**payload.get("metadata", {}), "metrics": _test_metrics(row["tests"]), "command": row["command"],
+                "label": row["label"], "shipped": True}
+    if row.get("validation"):
+        validation_seeds = sorted({test.get("seed") for test in row["validation"].values()} - {None})
+        metadata["selection"] = {"set": "validation", "seed": validation_seeds[0] if len(validation_seeds) == 1
+                                 else validation_seeds, "rule": rule or "best", "chosen_seed": row["seed"],
+                                 "metrics": _test_metrics(row["validation"])}
+    if seeds:
+        metadata["seeds"] = [{"seed": other["seed"], "test": _test_metrics(other["tests"]),
+                              "validation": _test_metrics(other.get("validation") or {})} for other in seeds]
+    payload["metadata"] = metadata
     types = tuple(row["types"]) if row.get("types") else None
     target = pretrained.FOLDER / pretrained.file_name(row["game"], types, row["method"])
     return write_atomically(payload, target)
@@ -167,6 +230,16 @@ def _frequency(row: dict) -> float:
     return float((row.get("settings") or {}).get("input_frequency", 1.0))
 
 
+def cell_row(rows: list[dict]) -> tuple[dict | None, bool]:
+    """A table cell's row: the first in validation order where every row has validation figures; otherwise the
+    lowest X_GT test collision rate, flagged (``True``) as chosen on the test set."""
+    if not rows:
+        return None, False
+    if all(row.get("validation", {}).get("gt") for row in rows):
+        return min(rows, key=selection_key), False
+    return min(rows, key=lambda row: row["tests"]["gt"]["collision_rate"]), True
+
+
 def grid_table(game: str, rows: list[dict]) -> list[str]:
     """The paper-style grid: X_GT collision rate per activation (and first-layer w0) x method, ours (paper's)."""
     paper = PAPER_GRID.get(game, {})
@@ -180,10 +253,10 @@ def grid_table(game: str, rows: list[dict]) -> list[str]:
         for method in methods:
             found = [r for r in rows if r.get("method") == method and r.get("activation") == activation
                      and _frequency(r) == frequency and r["tests"].get("gt", {}).get("collision_rate") is not None]
-            ours = min((r["tests"]["gt"]["collision_rate"] for r in found), default=None)
+            chosen, on_test = cell_row(found)
             theirs = paper.get(activation, {}).get(method)
-            cells.append(("-" if ours is None else percent(ours))
-                         + ("" if theirs is None else f" ({theirs:.2f}%)"))
+            cells.append(("-" if chosen is None else percent(chosen["tests"]["gt"]["collision_rate"]))
+                         + ("*" if on_test else "") + ("" if theirs is None else f" ({theirs:.2f}%)"))
         name = activation if frequency == 1.0 else f"{activation}, first-layer w0 = {frequency:g}"
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
@@ -199,7 +272,7 @@ def cost_table(rows: list[dict]) -> list[str]:
                  is not None]
         if not found:
             continue
-        best = min(found, key=lambda r: r["tests"]["gt"]["collision_rate"])
+        best, _ = cell_row(found)
         data = best.get("data_minutes") or 0.0
         total = data + (best.get("training_minutes") or 0.0)
         lines.append(f"| {method.upper()} | {best['label']} | {best.get('data_minutes') or '-'} | "
@@ -220,7 +293,8 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
              "another checkpoint (--init) include that run's iterations and minutes.", ""]
     if game in PAPER_GRID:
         lines += ["## Collision rate on X_GT, method x activation (paper's figure in brackets)", "",
-                  "The best row per cell; a dash: not run. Rows with a first-layer frequency w0 are this project's "
+                  "One row per cell, chosen on validation where its rows have validation figures; a star: chosen "
+                  "by the test-set figure itself (rows without validation), so optimistic. A dash: not run. Rows with a first-layer frequency w0 are this project's "
                   "variant (`--input-frequency`); the bracket there is the paper's figure for the plain activation.",
                   "", *grid_table(game, rows), "",
                   "## Compute cost of each method's best row (paper Table 1 analogue)", "",
@@ -269,12 +343,25 @@ def run(args) -> int:
     if not args.tables_only:
         if not (args.checkpoint and args.label):
             raise SystemExit("give --checkpoint and --label (or --tables-only)")
-        row = evaluate_row(args)
-        path = row_path(results, row)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(row, indent=1))
-        print(json.dumps({key: row[key] for key in ("label", "types", "tests")}, indent=1))
+        rows = []
+        for checkpoint in args.checkpoint:
+            row = evaluate_row(args, checkpoint)
+            path = row_path(results, row)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(row, indent=1))
+            print(json.dumps({key: row[key] for key in ("label", "types", "seed", "tests")}, indent=1))
+            rows.append(row)
+        recipes = {(row["game"], tuple(row["types"]), row["method"]) for row in rows}
+        seeds = [row["seed"] for row in rows]
+        if len(recipes) > 1 or len(set(seeds)) < len(seeds):
+            raise SystemExit(f"several --checkpoint files must be seeds of one recipe (one game, types and method, "
+                             f"distinct seeds); got {sorted(recipes)} with seeds {seeds}")
         if args.ship:
-            print(f"shipped {ship(row)}")
+            if len(rows) > 1 or args.validation:
+                chosen = select(rows, args.select)
+                print(f"chosen on validation ({args.select}): seed {chosen['seed']} ({chosen['checkpoint']})")
+                print(f"shipped {ship(chosen, rows, args.select)}")
+            else:
+                print(f"shipped {ship(rows[0])}")
     print(f"wrote {write_tables(results)}")
     return 0
