@@ -32,9 +32,10 @@ _lock = threading.Lock()
 
 
 def machine_key(*parts: object) -> str:
-    """A hash of the CPU (model, flags), the platform, the Python, numpy and torch versions and ``parts``."""
+    """A hash of the CPU (model, flags), the platform, the Python, numpy and torch versions, the instruction set
+    torch dispatches to (``ATEN_CPU_CAPABILITY`` may lower it) and ``parts``."""
     text = "\0".join([cpu_signature(), platform.machine(), sys.version, np.__version__, torch.__version__,
-                      *map(str, parts)])
+                      torch.backends.cpu.get_cpu_capability(), *map(str, parts)])
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
