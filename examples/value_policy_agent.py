@@ -1,9 +1,9 @@
 """Plug a value network into the PettingZoo intersection as both agents, and score it in closed loop.
 
-    python examples/value_policy_agent.py [--checkpoint model.pt] [--seed 0]
+    python examples/value_policy_agent.py [--checkpoint model.pt | --types a,na] [--seed 0]
 
-Without a checkpoint it uses an untrained 3x64 tanh network (the story is the plumbing, not the skill):
-1. ValuePolicy(network) maps observations to actions through the game's closed-form optimal controls;
+Without a checkpoint it uses the shipped HL network of the type pair (``ValuePolicy.pretrained``):
+1. the ValuePolicy maps observations to actions through the game's closed-form optimal controls;
 2. it plays one episode of the PettingZoo env (both agents from one policy);
 3. the same policy drives 600 lock-step rollouts of the batched simulator.
 """
@@ -14,26 +14,24 @@ import argparse
 import time
 
 import numpy as np
-import torch
 
-from controllers import ValueNetwork, ValuePolicy
+from controllers import ValuePolicy
 from hjgames_env.env import GameEnv
-from hjgames_env.games import make_game, sample_states
+from hjgames_env.games import sample_states
 from hjgames_env.simulator import rollout
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoint", help="a controllers.checkpoint file (default: an untrained network)")
+    parser.add_argument("--checkpoint", help="a controllers.checkpoint file (default: the shipped HL checkpoint)")
+    parser.add_argument("--types", default="a,a", help="the intersection's type pair for the shipped checkpoint")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    torch.manual_seed(args.seed)
     if args.checkpoint:
         policy = ValuePolicy.load(args.checkpoint)
-        game = policy.game
     else:
-        game = make_game("intersection", types=("a", "a"))
-        policy = ValuePolicy(ValueNetwork(game, value_scale=100.0))
+        policy = ValuePolicy.pretrained("intersection", tuple(args.types.split(",")), "hl")
+    game = policy.game
 
     env = GameEnv(game)
     observations, _ = env.reset(seed=args.seed)

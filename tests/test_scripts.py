@@ -46,6 +46,13 @@ def test_example_runs(capsys):
     assert "600 random rollouts" in capsys.readouterr().out
 
 
+def test_value_policy_example_plays_the_shipped_checkpoint_without_collision(capsys, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["value_policy_agent.py", "--types", "a,a"])
+    runpy.run_path(str(ROOT / "examples" / "value_policy_agent.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    assert "collision False" in out and "600 lock-step rollouts" in out
+
+
 def test_benchmark_prints_its_machine_readable_last_line():
     done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "env_step.py"), "--seconds", "0.05",
                            "--batch", "64", "--repeats", "1"], capture_output=True, text=True, check=True, cwd=ROOT,
