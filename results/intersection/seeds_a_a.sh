@@ -3,13 +3,15 @@
 #   SL:  SL 100k (costate weight 1)
 #   HL:  SL 100k with costate weight 0.1, then HL 10k from it (costate weight 1, residual weight 0.01)
 # Two jobs at a time, one torch thread each; the BVP data is made (or completed) where missing.
-#   bash results/intersection/seeds_a_a.sh      (DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2" to change)
+#   bash results/intersection/seeds_a_a.sh      (DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2", RECIPES="sl hl")
 set -e
 cd "$(dirname "$0")/../.."
 H=${HJGAMES:-hjgames}
 D=${DATA:-data}
 R=${RUNS:-runs/seeds_a_a}
 SEEDS=${SEEDS:-0 1 2}
+RECIPES=${RECIPES:-sl hl}
+has() { [[ " $RECIPES " == *" $1 "* ]]; }
 mkdir -p "$R"
 again() { [ -f "$1.train.pt" ] && echo --resume || echo --overwrite; }  # a rerun continues an interrupted run
 data() { $H data --game intersection --types a,a "$@" --workers 2 --quiet; }
@@ -19,12 +21,12 @@ SL="--game intersection --types a,a --method sl --data $D/intersection_a_a_train
 HL="--game intersection --types a,a --method hl --data $D/intersection_a_a_train --pretrain-iterations 0
     --iterations 10000 --learning-rate 5e-4 --residual-weight 0.01 --activation tanh --threads 1 --quiet"
 for seed in $SEEDS; do
-    $H train $SL --seed $seed --out $R/sl_s$seed.pt $(again $R/sl_s$seed.pt) &
-    $H train $SL --costate-weight 0.1 --seed $seed --out $R/sl_cw0.1_s$seed.pt $(again $R/sl_cw0.1_s$seed.pt) &
+    has sl && $H train $SL --seed $seed --out $R/sl_s$seed.pt $(again $R/sl_s$seed.pt) &
+    has hl && $H train $SL --costate-weight 0.1 --seed $seed --out $R/sl_cw0.1_s$seed.pt $(again $R/sl_cw0.1_s$seed.pt) &
     wait
 done
 for seed in $SEEDS; do
-    $H train $HL --init $R/sl_cw0.1_s$seed.pt --seed $seed --out $R/hl_s$seed.pt $(again $R/hl_s$seed.pt) &
+    has hl && $H train $HL --init $R/sl_cw0.1_s$seed.pt --seed $seed --out $R/hl_s$seed.pt $(again $R/hl_s$seed.pt) &
 done
 wait
 data --validation-set --domain gt --out $D/intersection_a_a_validation_gt
@@ -33,8 +35,9 @@ data --test-set --domain gt --out $D/intersection_a_a_test_gt_v4
 data --test-set --domain xp --out $D/intersection_a_a_test_xp_v4
 SETS="--test gt=$D/intersection_a_a_test_gt_v4 --test xp=$D/intersection_a_a_test_xp_v4
       --validation gt=$D/intersection_a_a_validation_gt --validation xp=$D/intersection_a_a_validation_xp"
-$H record --checkpoint $(for s in $SEEDS; do echo $R/sl_s$s.pt; done) --label sl-tanh-100k-seeds \
-    --results results/intersection $SETS --ship --command "bash results/intersection/seeds_a_a.sh (SL)"
-$H record --checkpoint $(for s in $SEEDS; do echo $R/hl_s$s.pt; done) --label hl-tanh-100k-from-costate-weight-0.1-sl-seeds \
-    --results results/intersection $SETS --ship --command "bash results/intersection/seeds_a_a.sh (HL)"
+has sl && $H record --checkpoint $(for s in $SEEDS; do echo $R/sl_s$s.pt; done) --label sl-tanh-100k-seeds \
+    --results results/intersection $SETS --ship --command "bash results/intersection/seeds_a_a.sh (SL: $SL)"
+has hl && $H record --checkpoint $(for s in $SEEDS; do echo $R/hl_s$s.pt; done) \
+    --label hl-tanh-100k-from-costate-weight-0.1-sl-seeds --results results/intersection $SETS --ship \
+    --command "bash results/intersection/seeds_a_a.sh (HL: $HL from SL with --costate-weight 0.1)"
 $H record --summary --results results --readme README.md
