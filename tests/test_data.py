@@ -12,17 +12,7 @@ from hjgames_env.games import make_game
 from training.bvp import BVPSettings
 from training.data import concatenate, generate, initial_states, load
 
-FAST = BVPSettings(guess_levels=(2,), time_step=0.5)  # 4 guesses, coarse output grid: a test, not ground truth
-
-
-@pytest.fixture(scope="module")
-def game():
-    return make_game("intersection")
-
-
-@pytest.fixture(scope="module")
-def states(game):
-    return initial_states(game, 2, "gt", seed=3)
+from dataset_fixtures import FAST, game, states  # noqa: F401  (pytest fixtures)
 
 
 @pytest.fixture(scope="module")

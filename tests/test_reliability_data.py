@@ -9,24 +9,12 @@ import threading
 import numpy as np
 import pytest
 
-from hjgames_env.games import make_game
 from training import atomic
 from training import data as data_module
 from training.atomic import FolderBusy, exclusive_folder
-from training.bvp import BVPSettings
-from training.data import DatasetError, generate, initial_states, load, states_hash
+from training.data import DatasetError, generate, load, states_hash
 
-FAST = BVPSettings(guess_levels=(2,), time_step=0.5)  # 4 guesses, coarse output grid: a test, not ground truth
-
-
-@pytest.fixture(scope="module")
-def game():
-    return make_game("intersection")
-
-
-@pytest.fixture(scope="module")
-def states(game):
-    return initial_states(game, 2, "gt", seed=3)
+from dataset_fixtures import FAST, game, states  # noqa: F401  (pytest fixtures)
 
 
 @pytest.fixture(scope="module")
