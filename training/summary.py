@@ -85,39 +85,49 @@ def paper_figure(metadata: dict) -> str:
     return "-" if value is None else f"{value:.2f} %"
 
 
+def cells(metadata: dict) -> dict[str, str]:
+    """Every column's cell for one shipped checkpoint, keyed by column heading."""
+    game = metadata.get("game", {})
+    tests = metadata.get("metrics", {})
+    gt, xp = tests.get("gt"), tests.get("xp")
+    return {
+        "game": game.get("name", "?").replace("_", " "),
+        "types": ",".join(game.get("types", [])) or "-",
+        "method": str(metadata.get("method", "?")).upper(),
+        "activation": metadata.get("activation", "?"),
+        "X_GT col.": collision_cell(gt),
+        "X_GT raw": _percent(gt.get("raw_collision_fraction")) if gt else "-",
+        "X_GT value MAE": "-" if not gt or gt.get("value_mae") is None else f"{gt['value_mae']:.3g}",
+        "X_XP col.": collision_cell(xp),
+        "X_XP raw": _percent(xp.get("raw_collision_fraction")) if xp else "-",
+        "excluded GT / XP": f"{excluded_cell(gt)} / {excluded_cell(xp)}",
+        "test sets": ", ".join(f"`{tests[name].get('test_set', '?')}`" for name in TEST_SETS if name in tests),
+        "seeds (X_GT col. %)": seed_spread(metadata),
+        "chosen on": chosen_on(metadata),
+        "paper": paper_figure(metadata),
+    }
+
+
+FULL_COLUMNS = ("game", "types", "method", "activation", "X_GT col.", "X_GT raw", "X_GT value MAE", "X_XP col.",
+                "X_XP raw", "excluded GT / XP", "test sets", "seeds (X_GT col. %)", "chosen on", "paper")
+COMPACT_COLUMNS = ("game", "types", "method", "X_GT col.", "X_XP col.", "X_GT value MAE", "paper")
+
+
+def table(metadatas: list[dict], columns: tuple[str, ...]) -> list[str]:
+    """A markdown table of ``columns``, one row per shipped checkpoint."""
+    rows = [cells(metadata) for metadata in metadatas]
+    return (["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+            + ["| " + " | ".join(row[column] for column in columns) + " |" for row in rows])
+
+
 def summary_table(metadatas: list[dict]) -> list[str]:
-    """One markdown row per shipped checkpoint."""
-    lines = ["| game | types | method | activation | X_GT col. | X_GT raw | X_GT value MAE | X_XP col. | X_XP raw | "
-             "excluded GT / XP | test sets | seeds (X_GT col. %) | chosen on | paper |",
-             "|" + "---|" * 14]
-    for metadata in metadatas:
-        game = metadata.get("game", {})
-        tests = metadata.get("metrics", {})
-        gt, xp = tests.get("gt"), tests.get("xp")
-        names = ", ".join(f"`{tests[name].get('test_set', '?')}`" for name in TEST_SETS if name in tests)
-        value = "-" if not gt or gt.get("value_mae") is None else f"{gt['value_mae']:.3g}"
-        types = ",".join(game.get("types", [])) or "-"
-        lines.append(
-            f"| {game.get('name', '?').replace('_', ' ')} | {types} | {str(metadata.get('method', '?')).upper()} | "
-            f"{metadata.get('activation', '?')} | {collision_cell(gt)} | "
-            f"{_percent(gt.get('raw_collision_fraction')) if gt else '-'} | {value} | {collision_cell(xp)} | "
-            f"{_percent(xp.get('raw_collision_fraction')) if xp else '-'} | "
-            f"{excluded_cell(gt)} / {excluded_cell(xp)} | {names} | {seed_spread(metadata)} | "
-            f"{chosen_on(metadata)} | {paper_figure(metadata)} |")
-    return lines
+    """One markdown row per shipped checkpoint, every column."""
+    return table(metadatas, FULL_COLUMNS)
 
 
 def compact_table(metadatas: list[dict]) -> list[str]:
     """The README's narrow version: collision rates, value MAE and the paper's figure."""
-    lines = ["| game | types | method | X_GT col. | X_XP col. | X_GT value MAE | paper |", "|" + "---|" * 7]
-    for metadata in metadatas:
-        game = metadata.get("game", {})
-        gt, xp = metadata.get("metrics", {}).get("gt"), metadata.get("metrics", {}).get("xp")
-        value = "-" if not gt or gt.get("value_mae") is None else f"{gt['value_mae']:.3g}"
-        lines.append(f"| {game.get('name', '?').replace('_', ' ')} | {','.join(game.get('types', [])) or '-'} | "
-                     f"{str(metadata.get('method', '?')).upper()} | {collision_cell(gt)} | {collision_cell(xp)} | "
-                     f"{value} | {paper_figure(metadata)} |")
-    return lines
+    return table(metadatas, COMPACT_COLUMNS)
 
 
 def legend() -> list[str]:
