@@ -17,6 +17,8 @@ import pathlib
 
 import numpy as np
 
+from training import atomic
+
 #: Paper collision rates on X_GT (Tables 2, 5, 6, 7): game -> activation -> method -> percent.
 PAPER_GRID: dict[str, dict[str, dict[str, float]]] = {
     "narrow_road": {"tanh": {"hl": 1.67, "vh": 95.2, "el": 48.3, "sl": 2.17, "pinn": 81.3},
@@ -328,7 +330,7 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
         lines += ["## Distance between the players against time (red: closed-loop collisions)", ""]
         lines += [f"![{label} on {name}]({figure})" for label, name, figure in figures] + [""]
     path = results / "tables.md"
-    path.write_text("\n".join(lines))
+    atomic.write_bytes(path, "\n".join(lines).encode())
     return path
 
 
@@ -348,7 +350,7 @@ def run(args) -> int:
             row = evaluate_row(args, checkpoint)
             path = row_path(results, row)
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(row, indent=1))
+            atomic.write_json(path, row)
             print(json.dumps({key: row[key] for key in ("label", "types", "seed", "tests")}, indent=1))
             rows.append(row)
         recipes = {(row["game"], tuple(row["types"]), row["method"]) for row in rows}

@@ -12,6 +12,7 @@ from __future__ import annotations
 import pathlib
 import statistics
 
+from training import atomic
 from training.record import PAPER_GRID, PAPER_INTERSECTION
 
 #: The README's generated block lies between these two lines.
@@ -170,6 +171,6 @@ def write_summary(results: pathlib.Path, readme: pathlib.Path | None = None,
         if not path.exists():
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(f"# Results\n\n{BLOCK_START}\n{BLOCK_END}\n")
-        path.write_text(replace_block(path.read_text(), lines))
+        atomic.write_bytes(path, replace_block(path.read_text(), lines).encode())
         written.append(path)
     return written
