@@ -30,7 +30,7 @@ import contextlib
 import time
 import warnings
 
-from training import worker_environment
+from training.runtime import worker_environment
 
 worker_environment.apply()  # one BLAS thread, before numpy loads
 
@@ -39,11 +39,11 @@ import scipy.integrate._bvp as scipy_bvp  # noqa: E402
 import torch  # noqa: E402
 from scipy.integrate import solve_bvp  # noqa: E402
 
-STOCK_HELPERS = {name: getattr(scipy_bvp, name) for name in ("stacked_matmul", "splu")}  # before training.bvp
+STOCK_HELPERS = {name: getattr(scipy_bvp, name) for name in ("stacked_matmul", "splu")}  # before training.groundtruth.bvp
 
 from hjgames_env.games import GAMES, control_dim, make_game, sample_states  # noqa: E402
-from training.bvp import _initial_guess, guess_controls, rollouts, solve_equilibrium  # noqa: E402
-from training.bvp_system import PontryaginSystem  # noqa: E402
+from training.groundtruth.bvp import _initial_guess, guess_controls, rollouts, solve_equilibrium  # noqa: E402
+from training.groundtruth.bvp_system import PontryaginSystem  # noqa: E402
 
 
 def benchmark(game, count: int, seed: int, **settings) -> dict:
@@ -68,7 +68,7 @@ def benchmark(game, count: int, seed: int, **settings) -> dict:
 
 @contextlib.contextmanager
 def stock_scipy():
-    """SciPy's own solve_bvp helpers in place of the ones training.bvp routes to faster code."""
+    """SciPy's own solve_bvp helpers in place of the ones training.groundtruth.bvp routes to faster code."""
     patched = {name: getattr(scipy_bvp, name) for name in STOCK_HELPERS}
     for name, helper in STOCK_HELPERS.items():
         setattr(scipy_bvp, name, helper)

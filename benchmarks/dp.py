@@ -1,4 +1,4 @@
-"""Wall time and peak memory of the intersection DP solver (training.dp) per grid size, full 3 s horizon.
+"""Wall time and peak memory of the intersection DP solver (training.dp.solver) per grid size, full 3 s horizon.
 
 Each grid runs in its own subprocess so that its peak resident memory (ru_maxrss) is its own. The last line is
 ``grid_91x18x91x18_s=<float> peak_gib=<float> speedup_vs_plain=<float>`` (the authors' grid, dx = 1 m). Timings
@@ -8,7 +8,7 @@ on a shared machine are upper bounds of the solver's own cost.
     python benchmarks/dp.py --dx 1 0.5     # any list; the dx = 1 line is always printed last
     python benchmarks/dp.py --no-baseline  # without the anchor (speedup_vs_plain=nan)
 
-The solver runs on all cores and, for symmetric pairs, solves V_1 only (``training.dp.solve``); the anchor is the
+The solver runs on all cores and, for symmetric pairs, solves V_1 only (``training.dp.solver.solve``); the anchor is the
 plain single-thread two-value solve at dx = 1, measured in the same run; ``speedup_vs_plain`` is its wall time
 over the solver's.
 """
@@ -29,7 +29,7 @@ def measure(dx: float, types: str, plain: bool = False) -> dict:
 
     ``plain``: one thread and both values solved (the solver before threads and symmetry)."""
     from hjgames_env.games import make_game
-    from training.dp import DPSettings, solve
+    from training.dp.solver import DPSettings, solve
 
     game = make_game("intersection", types=tuple(types.split(",")))
     start = time.perf_counter()

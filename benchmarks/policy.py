@@ -29,7 +29,7 @@ from controllers import native
 from controllers.fast import FastValueFunction
 from hjgames_env.games import make_game, sample_states
 from hjgames_env.simulator import rollout
-from training.evaluation import EvaluationSettings, evaluate
+from training.experiments.evaluation import EvaluationSettings, evaluate
 
 
 def timed(function, repeats: int = 3) -> float:

@@ -21,7 +21,7 @@ import torch
 
 from controllers import ValueNetwork
 from hjgames_env.games import make_game, sample_states, state_dim
-from training.losses import boundary_loss, hji_residual, reduce, supervised_losses
+from training.learning.losses import boundary_loss, hji_residual, reduce, supervised_losses
 
 
 class AutogradOnly(torch.nn.Module):

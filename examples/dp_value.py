@@ -2,7 +2,7 @@
 
     python examples/dp_value.py [--dx 1.5] [--grid saved.npz]
 
-1. training.dp.solve: both players' values V_i(tau, d1, v1, d2, v2) backward from the terminal costs on a
+1. training.dp.solver.solve: both players' values V_i(tau, d1, v1, d2, v2) backward from the terminal costs on a
    coarse grid over d in [15, 60] (past 60 m no penalty acts, so the grid's linear ghost cells are exact there);
 2. the solution is a value function (value_and_costate), so a ValuePolicy plays both agents of the env;
 3. the same policy drives 200 lock-step rollouts from X_GT; how many collide, what each player pays.
@@ -19,8 +19,8 @@ from controllers import ValuePolicy
 from hjgames_env.env import GameEnv
 from hjgames_env.games import Box, make_game, sample_states
 from hjgames_env.simulator import rollout
-from training.dp import DPSettings, solve
-from training.dp_value import DPValue
+from training.dp.solver import DPSettings, solve
+from training.dp.value import DPValue
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -1,7 +1,7 @@
 """RLlib PPO with one shared policy on the intersection's PettingZoo parallel env: one iteration, locally.
 
 Needs the ``ray`` extra (``pip install 'hjgames[ray]'``, ray[rllib] >= 2.9, new API stack). The env is the same
-learner-unit parallel env the SB3 baselines train on (:func:`training.baselines.scaled_parallel_env`: observations
+learner-unit parallel env the SB3 baselines train on (:func:`training.experiments.baselines.scaled_parallel_env`: observations
 by the game's hj box, actions in [-1, 1], rewards -0.01 * cost) behind RLlib's ``ParallelPettingZooEnv``; both
 players map to the policy ``"shared"`` (parameter sharing, ego-first observations).
 
@@ -27,7 +27,7 @@ def make_env(config: dict):
     """RLlib env creator: the learner-unit intersection parallel env wrapped in ParallelPettingZooEnv."""
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
-    from training.baselines import BaselineSettings, scaled_parallel_env
+    from training.experiments.baselines import BaselineSettings, scaled_parallel_env
 
     settings = BaselineSettings(game=config.get("game", "intersection"), reward_scale=config.get("reward_scale", 0.01))
     return ParallelPettingZooEnv(scaled_parallel_env(settings))

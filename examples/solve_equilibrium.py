@@ -6,7 +6,7 @@
 import numpy as np
 
 from hjgames_env.games import make_game
-from training.bvp import solve_equilibrium
+from training.groundtruth.bvp import solve_equilibrium
 
 game = make_game("intersection", types=("a", "a"))
 x0 = np.array([18.0, 20.0, 17.0, 22.0])  # (d1, v1, d2, v2)

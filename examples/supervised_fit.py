@@ -3,7 +3,7 @@
     python examples/supervised_fit.py --train data/intersection_a_a_train --out runs/sl_a_a/model.pt \
         [--seconds 180] [--seed 0]
 
-A smoke-scale stand-in for ``hjgames train sl`` (training/methods/sl.py owns the real method): one visible loop
+A smoke-scale stand-in for ``hjgames train sl`` (training/learning/methods/sl.py owns the real method): one visible loop
 of Adam steps on random minibatches of the BVP trajectory points, then ``controllers.checkpoint.save``.
 Evaluate the result with ``hjgames evaluate --checkpoint runs/sl_a_a/model.pt --test-set ... --out ...``.
 """
@@ -20,13 +20,13 @@ from tqdm import tqdm
 
 from controllers import ValueNetwork, checkpoint
 from hjgames_env.games import game_from_parameters
-from training.evaluation import dataset_field
-from training.losses import supervised_losses
+from training.experiments.evaluation import dataset_field
+from training.learning.losses import supervised_losses
 
 
 @dataclasses.dataclass(frozen=True)
 class Args:
-    train: str  # training set directory (training.data.load)
+    train: str  # training set directory (training.groundtruth.data.load)
     out: str  # checkpoint path to write
     seconds: float = 180.0  # wall-clock training budget
     batch: int = 2048  # trajectory points per Adam step
@@ -93,7 +93,7 @@ def main() -> None:
         else:
             parser.add_argument(f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default)
     args = Args(**vars(parser.parse_args()))
-    from training import data
+    from training.groundtruth import data
 
     network, metadata = fit(data.load(args.train, allow_partial=True), args)
     print(f"wrote {checkpoint.save(args.out, network, metadata)}")

@@ -13,11 +13,11 @@ import torch
 
 from controllers.policy import ValuePolicy
 from hjgames_env.games import make_game
-from training import data
+from training.groundtruth import data
 from training.cli import main as hjgames
-from training.evaluation import evaluate
-from training.methods import fit
-from training.settings import HybridSettings
+from training.experiments.evaluation import evaluate
+from training.learning.methods import fit
+from training.learning.settings import HybridSettings
 
 
 def main() -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from hjgames_env.games import make_game
-from training.bvp import BVPSettings
-from training.data import initial_states
+from training.groundtruth.bvp import BVPSettings
+from training.groundtruth.data import initial_states
 
 FAST = BVPSettings(guess_levels=(2,), time_step=0.5)  # 4 guesses, coarse output grid: a test, not ground truth
 

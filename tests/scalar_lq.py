@@ -81,7 +81,7 @@ class ExactValue(torch.nn.Module):
 
 
 def exact_dataset(game: ScalarLQ, count: int = 64, points: int = 11, seed: int = 0) -> dict:
-    """Trajectory points of the exact closed loop y' = -P(T - t) y, in the training.data layout."""
+    """Trajectory points of the exact closed loop y' = -P(T - t) y, in the training.groundtruth.data layout."""
     rng = np.random.default_rng(seed)
     x0 = rng.uniform(-1, 1, size=(count, 2))
     t = np.linspace(0.0, game.horizon, points)

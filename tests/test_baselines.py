@@ -12,9 +12,9 @@ import pytest
 from controllers import ValuePolicy, ValueNetwork  # noqa: E402
 from hjgames_env.games import make_game  # noqa: E402
 from hjgames_env.single_agent import SingleAgentEnv  # noqa: E402
-from training import baselines  # noqa: E402
-from training.baseline_evaluation import Match, RLController, evaluate_match, states_only_test_set  # noqa: E402
-from training.evaluation import EvaluationSettings, evaluate  # noqa: E402
+from training.experiments import baselines  # noqa: E402
+from training.experiments.baseline_evaluation import Match, RLController, evaluate_match, states_only_test_set  # noqa: E402
+from training.experiments.evaluation import EvaluationSettings, evaluate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::UserWarning")

@@ -202,7 +202,7 @@ def test_bad_inputs_are_reported():
 
 
 def test_experiment_grid_counts_collisions_among_collision_free_equilibria():
-    from training.belief_experiment import ROWS, TestStates, markdown_table, run_experiment
+    from training.experiments.belief import ROWS, TestStates, markdown_table, run_experiment
 
     x0 = np.array([[17.0, 20.0, 16.0, 19.0], [15.0, 18.0, 20.0, 25.0], [16.0, 19.0, 16.0, 19.0]])
     states = {kind: TestStates(x0, np.array([True, True, False]), "hand-made") for kind in ("a", "na")}

@@ -14,8 +14,8 @@ from scipy.linalg import expm
 from hjgames_env.games import (
     GAMES, Box, hamiltonian, make_game, namespace, running_cost, sample_states, state_dim, step,
 )
-from training.bvp import BVPSettings, guess_controls, solve_equilibrium
-from training.bvp_system import PontryaginSystem
+from training.groundtruth.bvp import BVPSettings, guess_controls, solve_equilibrium
+from training.groundtruth.bvp_system import PontryaginSystem
 
 REFERENCE = Path(__file__).parent / "data" / "intersection_a_a_public.json"  # copy of shared/reference/
 
@@ -348,7 +348,7 @@ def test_solve_bvp_block_products_are_batched_and_unchanged():
     """solve_bvp's stacked Jacobian-block products go to np.matmul (8x faster than its einsum) with equal results."""
     import scipy.integrate._bvp as scipy_bvp
 
-    from training.bvp import BATCHED_BLOCK_PRODUCTS
+    from training.groundtruth.bvp import BATCHED_BLOCK_PRODUCTS
 
     assert BATCHED_BLOCK_PRODUCTS and scipy_bvp.stacked_matmul is np.matmul
     rng = np.random.default_rng(0)
@@ -377,7 +377,7 @@ def _collocation_like(rng, nodes: int = 12, width: int = 5, start_rows: int = 3)
 def test_banded_lu_solves_like_superlu_and_reports_singular_factors():
     from scipy.sparse.linalg import splu
 
-    from training.banded_lu import BandedLU, banded_lu
+    from training.groundtruth.banded_lu import BandedLU, banded_lu
 
     rng = np.random.default_rng(0)
     matrix, dense = _collocation_like(rng, nodes=40)
@@ -400,14 +400,14 @@ def test_banded_lu_solves_like_superlu_and_reports_singular_factors():
 def test_solve_bvp_factorises_with_the_banded_lu():
     import scipy.integrate._bvp as scipy_bvp
 
-    from training.banded_lu import banded_lu
-    from training.bvp import BANDED_FACTORISATION
+    from training.groundtruth.banded_lu import banded_lu
+    from training.groundtruth.bvp import BANDED_FACTORISATION
 
     assert BANDED_FACTORISATION and scipy_bvp.splu is banded_lu
 
 
 def test_resolved_settings_fill_each_games_defaults_and_keep_explicit_values():
-    from training.bvp import resolved
+    from training.groundtruth.bvp import resolved
 
     intersection = resolved(make_game("intersection"), BVPSettings())
     assert (intersection.class_tries, intersection.initial_nodes, intersection.guess_levels) == (8, 32, (6,))

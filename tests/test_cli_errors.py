@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from training import cli
-from training import data as data_module
+from training.groundtruth import data as data_module
 from training.cli import build_parser
 
 

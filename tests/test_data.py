@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from hjgames_env.games import make_game
-from training.bvp import BVPSettings
-from training.data import concatenate, generate, initial_states, load
+from training.groundtruth.bvp import BVPSettings
+from training.groundtruth.data import concatenate, generate, initial_states, load
 
 from dataset_fixtures import FAST, game, states  # noqa: F401  (pytest fixtures)
 
@@ -103,7 +103,7 @@ def test_workers_start_with_one_blas_thread_and_the_parent_environment_is_restor
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    from training.worker_environment import single_threaded_children
+    from training.runtime.worker_environment import single_threaded_children
 
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
     monkeypatch.setenv("MKL_NUM_THREADS", "3")

@@ -1,4 +1,4 @@
-"""Facts about the grid DP solver (training.dp): convergence against exact solutions, terminal condition,
+"""Facts about the grid DP solver (training.dp.solver): convergence against exact solutions, terminal condition,
 symmetry, interpolation, resumable checkpoints, agreement with the BVP, and the command line."""
 
 import json
@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from hjgames_env.games import Box, make_game, swap_players
-from training.dp import DPSettings, solve
-from training.dp_schemes import eno2_derivatives, shift_along
-from training.dp_value import DPValue
+from training.dp.solver import DPSettings, solve
+from training.dp.schemes import eno2_derivatives, shift_along
+from training.dp.value import DPValue
 
 SMALL_BOX = Box((30.0, 15.0, 30.0, 15.0), (45.0, 32.0, 45.0, 32.0))
 
@@ -177,7 +177,7 @@ def test_dp_agrees_with_bvp_away_from_the_collision_region():
     """Coarse grid (1.5 m, 1.4 m/s) on d in [15, 60]: past 60 m no penalty acts, so each value is affine in d
     there and the linear ghost cells are exact. For X_GT states whose BVP equilibria pass the box without
     meeting (collision-free, one a close pass) the DP's feedback values match the BVP's open-loop values."""
-    bvp = pytest.importorskip("training.bvp")
+    bvp = pytest.importorskip("training.groundtruth.bvp")
     game = make_game("intersection")
     box = Box((15.0, 15.0, 15.0, 15.0), (60.0, 32.0, 60.0, 32.0))
     solution = solve(game, DPSettings(position_step=1.5, speed_step=17 / 12, box=box, snapshot_interval=3.0),

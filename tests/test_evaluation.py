@@ -11,7 +11,7 @@ from lq_game import LQGame, RiccatiValueFunction, riccati
 
 from controllers import ValuePolicy
 from hjgames_env.games import make_game
-from training.evaluation import EvaluationSettings, evaluate, markdown_table
+from training.experiments.evaluation import EvaluationSettings, evaluate, markdown_table
 
 
 @dataclass
@@ -136,7 +136,7 @@ def test_no_converged_state_is_an_error():
 @pytest.mark.parametrize("name", ["intersection", "narrow_road"])
 def test_figures_are_written(name, tmp_path):
     from hjgames_env.games import control_dim, sample_states
-    from training.evaluation_plots import plot
+    from training.experiments.evaluation_plots import plot
 
     from controllers import ValueNetwork
 
@@ -187,12 +187,12 @@ def test_evaluate_command(tmp_path, monkeypatch):
     game = make_game("intersection", types=("a", "na"))
     test_set = coasting_test_set(game, [HEAD_ON, APART], collision=[False, False], converged=[True, True])
     test_set["metadata"] = {"game": game_parameters(game)}
-    fake = types.ModuleType("training.data")
+    fake = types.ModuleType("training.groundtruth.data")
     fake.load = lambda path: test_set if path == "memory-set" else None
-    monkeypatch.setitem(sys.modules, "training.data", fake)
-    import training
+    monkeypatch.setitem(sys.modules, "training.groundtruth.data", fake)
+    import training.groundtruth
 
-    monkeypatch.setattr(training, "data", fake, raising=False)
+    monkeypatch.setattr(training.groundtruth, "data", fake, raising=False)
     torch.manual_seed(0)
     path = checkpoint.save(tmp_path / "m.pt", ValueNetwork(game, value_scale=10.0), {})
     out = tmp_path / "report"

@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from scalar_lq import ExactValue, ScalarLQ, exact_dataset
-from training import losses
-from training.methods.common import SupervisedPoints
+from training.learning import losses
+from training.learning.methods.common import SupervisedPoints
 
 
 @pytest.fixture
@@ -114,7 +114,7 @@ def test_relative_costate_error_counts_large_costates_by_their_relative_error(ga
 def test_costate_options_pass_the_reference_only_for_relative(game):
     import dataclasses
 
-    from training.settings import SupervisedSettings
+    from training.learning.settings import SupervisedSettings
 
     points = SupervisedPoints(exact_dataset(game), game)
     settings = SupervisedSettings.tiny()
@@ -194,7 +194,7 @@ def test_autograd_derivatives_without_graph_are_detached():
 
 def test_empty_collocation_domain_names_are_refused():
     from hjgames_env.games import make_game
-    from training.methods.common import sample_states as sample_training_states
+    from training.learning.methods.common import sample_states as sample_training_states
 
     for domain in ("", "hj+", "+xp"):
         with pytest.raises(ValueError, match="empty domain name"):

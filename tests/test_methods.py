@@ -9,12 +9,12 @@ import torch
 from controllers.epigraph import EpigraphValue, least_level
 from hjgames_env.games import GAMES, control_dim, make_game, sample_states, state_dim
 from scalar_lq import ScalarLQ, exact_dataset
-from training.methods import METHOD_NAMES, fit
-from training.settings import METHODS, HybridSettings, SupervisedSettings, settings_for
+from training.learning.methods import METHOD_NAMES, fit
+from training.learning.settings import METHODS, HybridSettings, SupervisedSettings, settings_for
 
 
 def random_dataset(game, trajectories=4, points=5, seed=0):
-    """Random arrays in the training.data layout (enough to run the loops, not to learn anything)."""
+    """Random arrays in the training.groundtruth.data layout (enough to run the loops, not to learn anything)."""
     n, m = state_dim(game), control_dim(game)
     rng = np.random.default_rng(seed)
     x = sample_states(game, "gt", trajectories * points, rng).reshape(trajectories, points, n)
@@ -76,7 +76,7 @@ def test_loss_falls_on_a_tiny_lq_problem(tmp_path, method):
 
 
 def test_value_hardening_raises_the_slope_geometrically():
-    from training.methods.vh import slope
+    from training.learning.methods.vh import slope
 
     settings = dataclasses.replace(METHODS["vh"].tiny(), stages=5, initial_slope=0.05)
     slopes = [slope(stage, settings, 5.0) for stage in range(5)]
@@ -131,7 +131,7 @@ def test_hybrid_preset_has_both_phases():
 
 def test_swap_dataset_exchanges_players_and_is_an_involution():
     from hjgames_env.games import game_parameters
-    from training.methods.common import swap_dataset
+    from training.learning.methods.common import swap_dataset
 
     game = make_game("intersection", types=("a", "na"))
     data = random_dataset(game)
@@ -150,7 +150,7 @@ def test_swap_dataset_exchanges_players_and_is_an_involution():
 
 def test_collocation_domains_split_the_samples_and_unknown_names_fail_before_training(tmp_path):
     """'hj+xp' draws half the samples in each box; an unknown domain is refused by fit before any step."""
-    from training.methods.common import sample_states as sample_training_states
+    from training.learning.methods.common import sample_states as sample_training_states
 
     game = make_game("intersection")
     states = sample_training_states(game, 1001, torch.Generator().manual_seed(0), "hj+xp").numpy()
@@ -167,7 +167,7 @@ def test_collocation_domains_split_the_samples_and_unknown_names_fail_before_tra
 
 def test_future_constraint_is_the_worst_constraint_value_still_ahead():
     """Car 1 drives through the box while car 2 waits in it, on the (a,na) game: by hand, per player."""
-    from training.methods.common import SupervisedPoints, future_constraint
+    from training.learning.methods.common import SupervisedPoints, future_constraint
 
     game = make_game("intersection", types=("a", "na"))
     first = np.array([30.0, 33.0, 35.0, 37.0, 45.0])
@@ -189,7 +189,7 @@ def test_future_constraint_is_the_worst_constraint_value_still_ahead():
 
 def test_epigraph_boundary_pins_each_network():
     """A(x, 0) = c(x) and B(x, 0) = g(x) give zero loss; an A off by one metre costs 1 (L1) even where g - z > c."""
-    from training.losses import epigraph_boundary_loss
+    from training.learning.losses import epigraph_boundary_loss
 
     game = make_game("intersection")
     state = torch.as_tensor(sample_states(game, "hj", 64, 0))

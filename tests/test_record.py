@@ -59,7 +59,7 @@ def test_ship_writes_the_checkpoint_with_its_metrics_for_pretrained(tmp_path, mo
 def test_seeds_are_recorded_and_the_shipped_one_is_chosen_on_validation(tmp_path, monkeypatch):
     from controllers import pretrained
     from controllers.checkpoint import read
-    from training.record import selection_key
+    from training.experiments.record import selection_key
 
     monkeypatch.setattr(pretrained, "FOLDER", tmp_path / "shipped")
     game = make_game("lane_change")

@@ -9,10 +9,10 @@ import threading
 import numpy as np
 import pytest
 
-from training import atomic
-from training import data as data_module
-from training.atomic import FolderBusy, exclusive_folder
-from training.data import DatasetError, generate, load, states_hash
+from training.runtime import atomic
+from training.groundtruth import data as data_module
+from training.runtime.atomic import FolderBusy, exclusive_folder
+from training.groundtruth.data import DatasetError, generate, load, states_hash
 
 from dataset_fixtures import FAST, game, states  # noqa: F401  (pytest fixtures)
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from training.data import load
+from training.groundtruth.data import load
 
 ROOT = Path(__file__).resolve().parents[1]
 

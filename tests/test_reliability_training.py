@@ -16,10 +16,10 @@ import torch
 
 from controllers import checkpoint
 from scalar_lq import ScalarLQ, exact_dataset
-from training import trainer as trainer_module
-from training.methods import fit
-from training.settings import HybridSettings, SupervisedSettings
-from training.trainer import check_fresh_output, state_path
+from training.learning import trainer as trainer_module
+from training.learning.methods import fit
+from training.learning.settings import HybridSettings, SupervisedSettings
+from training.learning.trainer import check_fresh_output, state_path
 
 TESTS = Path(__file__).resolve().parent
 #: 50 supervised steps; the state is saved every 5 (a tenth of the run), the CSV log every 2 steps
@@ -63,9 +63,9 @@ def test_sigterm_to_a_training_process_saves_its_state(tmp_path):
 import os, signal, sys, dataclasses
 sys.path.insert(0, {str(TESTS)!r})
 from scalar_lq import ScalarLQ, exact_dataset
-from training import trainer
-from training.methods import fit
-from training.settings import SupervisedSettings
+from training.learning import trainer
+from training.learning.methods import fit
+from training.learning.settings import SupervisedSettings
 original = trainer.Trainer.step
 def step(self, terms, weights):
     total = original(self, terms, weights)

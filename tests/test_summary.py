@@ -8,7 +8,7 @@ import pytest
 
 from controllers import ValueNetwork, checkpoint
 from hjgames_env.games import make_game
-from training import summary
+from training.experiments import summary
 from training.cli import main
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -9,9 +9,9 @@ import torch
 
 from controllers import checkpoint
 from scalar_lq import ScalarLQ, exact_dataset
-from training.methods import fit
-from training.settings import HybridSettings, SupervisedSettings, add_settings_arguments, settings_from_arguments
-from training.trainer import state_path
+from training.learning.methods import fit
+from training.learning.settings import HybridSettings, SupervisedSettings, add_settings_arguments, settings_from_arguments
+from training.learning.trainer import state_path
 
 
 def weights(path):
@@ -52,7 +52,7 @@ def test_resume_midway_matches_straight_run(tmp_path):
     class Stop(Exception):
         pass
 
-    from training import trainer as trainer_module
+    from training.learning import trainer as trainer_module
 
     original = trainer_module.Trainer.step
 

@@ -16,8 +16,8 @@ import importlib
 import sys
 import warnings
 
-from training.atomic import FolderBusy
-from training.interrupts import Interrupted
+from training.runtime.atomic import FolderBusy
+from training.runtime.interrupts import Interrupted
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -29,7 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "dp": ("training.commands.dp", "grid dynamic programming for the intersection"),
     "belief": ("training.commands.belief", "incomplete-information belief-update experiment"),
     "baseline": ("training.commands.baseline", "RL baselines (PPO, SAC) on the same games"),
-    "record": ("training.record", "evaluate a checkpoint into a results row; regenerate the results tables"),
+    "record": ("training.experiments.record", "evaluate a checkpoint into a results row; regenerate the results tables"),
 }
 
 #: exceptions that report a user mistake (bad input, a path that is missing, busy or holds something else)

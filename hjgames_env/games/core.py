@@ -45,7 +45,7 @@ COMPLEX_STEP_LIMIT = 1e-12
 def tanh(z: Array) -> Array:
     """tanh; a complex-step input a + i b (numpy, |b| <= 1e-12) by tanh(a) + i b sech(a)^2, exact to rounding.
 
-    NumPy's complex tanh is about 3x slower and the complex step (training.bvp_system) only needs the first-order
+    NumPy's complex tanh is about 3x slower and the complex step (training.groundtruth.bvp_system) only needs the first-order
     term (the dropped terms are O(b^2)); sech(a)^2 = 4 e / (1 + e)^2 with e = exp(-2|a|) keeps its far tails
     (1 - tanh(a)^2 cancels to 0 beyond |a| = 19). Other complex inputs use the full complex tanh.
     """

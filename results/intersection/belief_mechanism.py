@@ -29,7 +29,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from near_ties import arrival_gap, arrival_times, exit_order  # noqa: E402
 
 from hjgames_env.games import game_from_parameters  # noqa: E402
-from training.data import load  # noqa: E402
+from training.groundtruth.data import load  # noqa: E402
 
 GAP = 0.05  # s: the near-tie band of near_ties.py
 
@@ -52,7 +52,7 @@ def recoverable(game, result, switch, collided, method, true_types, count) -> No
 
     from controllers import ValuePolicy, pretrained
     from hjgames_env.simulator import rollout
-    from training.bvp import solve_equilibrium
+    from training.groundtruth.bvp import solve_equilibrium
 
     before = collided & (switch > 0) & (result.collision_step < switch)  # crashed before both acted on the truth
     rows = np.flatnonzero(collided & (switch > 0) & ~before)[:count]
@@ -147,7 +147,7 @@ def beliefs(test_set: str, true_types: tuple[str, str], prior: str, method: str,
 
 def solve(types: tuple[str, str], count: int, seed: int, penalty_boxes: str) -> None:
     from hjgames_env.games import Intersection, sample_states
-    from training.bvp import solve_equilibrium
+    from training.groundtruth.bvp import solve_equilibrium
 
     game = Intersection(types=types, penalty_boxes=penalty_boxes)
     states = sample_states(game, "gt", count, np.random.default_rng(seed))

@@ -19,8 +19,8 @@ import sys
 import numpy as np
 
 from controllers import ValuePolicy
-from training.data import load
-from training.evaluation import evaluate
+from training.groundtruth.data import load
+from training.experiments.evaluation import evaluate
 
 BANDS = (0.0, 0.005, 0.01, 0.02, 0.05, np.inf)
 

@@ -3,7 +3,7 @@
     python results/intersection/record.py --checkpoint runs/hl_a_a.pt --label hl --command "hjgames train ..." \\
         --test gt=data/intersection_a_a_test_gt --test xp=data/intersection_a_a_test_xp
 
-The same as ``hjgames record --results results/intersection ...`` (see :mod:`training.record`).
+The same as ``hjgames record --results results/intersection ...`` (see :mod:`training.experiments.record`).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """``hjgames baseline --algo ppo|sac --game G --steps N --seed S --out DIR``: train and evaluate an RL baseline.
 
 Trains (or, when DIR/run.json already records the same settings, reuses) SB3 PPO with parameter sharing or SAC
-on the single-agent view (:mod:`training.baselines`), then scores matches with the value policies' evaluation
-(:mod:`training.baseline_evaluation`) on ``--test-set`` (a BVP test set; without one, ``--states`` initial
+on the single-agent view (:mod:`training.experiments.baselines`), then scores matches with the value policies' evaluation
+(:mod:`training.experiments.baseline_evaluation`) on ``--test-set`` (a BVP test set; without one, ``--states`` initial
 states drawn from X_GT with seed 1000 + S, where no equilibrium cost exists). Matches: the RL agent against
 itself, SAC's learner against its training opponent, both players idle (reference), and with
 ``--value-policy`` the value policy against itself and against the RL agent on either side.
@@ -17,8 +17,8 @@ import functools
 import json
 from pathlib import Path
 
-from training.arguments import non_negative_int, positive_float, positive_int
-from training.baselines import ALGORITHMS, BaselineSettings
+from training.commands.arguments import non_negative_int, positive_float, positive_int
+from training.experiments.baselines import ALGORITHMS, BaselineSettings
 
 OPPONENTS = ("idle", "random", "scripted", "value")
 
@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=non_negative_int, default=defaults.seed,
                         help="seed of training and of drawn states")
     parser.add_argument("--out", type=Path, required=True, help="run folder")
-    parser.add_argument("--test-set", default=None, help="BVP test set (training.data.load); default: X_GT draws")
+    parser.add_argument("--test-set", default=None, help="BVP test set (training.groundtruth.data.load); default: X_GT draws")
     parser.add_argument("--allow-partial", action="store_true",
                         help="evaluate on the finished shards of a test set still being solved (recorded)")
     parser.add_argument("--states", type=positive_int, default=600, help="drawn initial states when no --test-set")
@@ -53,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_value_policy(spec: str, game):
-    """A ValuePolicy from a checkpoint path, a DP grid (.npz, training.dp_value) or 'shipped' (hl checkpoint)."""
+    """A ValuePolicy from a checkpoint path, a DP grid (.npz, training.dp.value) or 'shipped' (hl checkpoint)."""
     from controllers import ValuePolicy
 
     if spec == "shipped":
@@ -61,7 +61,7 @@ def load_value_policy(spec: str, game):
 
         return ValuePolicy.load(path(game, method="hl"), game=game)
     if spec.endswith(".npz"):
-        from training.dp_value import DPValue
+        from training.dp.value import DPValue
 
         return ValuePolicy(DPValue.load(spec, game))
     return ValuePolicy.load(spec, game=game)
@@ -84,7 +84,7 @@ def make_opponent(name: str, game, value_policy):
 
 def matches(algo: str, game, agent, opponent, opponent_name: str, value_policy) -> dict:
     """name -> Match to evaluate."""
-    from training.baseline_evaluation import Match
+    from training.experiments.baseline_evaluation import Match
 
     result = {f"{algo} vs {algo}": Match(game, agent, agent), "idle vs idle": Match(game, "idle", "idle")}
     if algo == "sac" and opponent_name != "random":
@@ -129,8 +129,8 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from hjgames_env.env import GameEnv
-    from training import baselines
-    from training.baseline_evaluation import RLController, evaluate_match, states_only_test_set
+    from training.experiments import baselines
+    from training.experiments.baseline_evaluation import RLController, evaluate_match, states_only_test_set
 
     torch.set_num_threads(args.threads)
     settings = BaselineSettings(algo=args.algo, game=args.game, types=tuple(args.types) if args.types else None,
@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
                                 copies=args.copies, learner=args.learner)
     game = GameEnv(settings.game, **settings.game_kwargs()).game
     if args.test_set is not None:
-        from training import data
+        from training.groundtruth import data
 
         dataset = data.load(args.test_set, allow_partial=args.allow_partial)
         shards = "" if not args.allow_partial else \
@@ -173,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
               f"{record['train_wall_s'] / 60:.1f} min training)\n\ntest set: {test_set}\n\n")
     (args.out / f"{args.evaluation_name}.md").write_text(header + table)
     if not args.no_plots:
-        from training.baseline_plots import plot_curves
+        from training.experiments.baseline_plots import plot_curves
 
         plot_curves({f"{args.algo} {game.name}": args.out / "curve.csv"}, args.out / "curve.png")
     print(header + table, end="")

@@ -6,7 +6,7 @@
 (those two test sets are also the defaults when present).
 
 For each method, loads the four type pairs' checkpoints (``--checkpoints DIR`` with the shipped file names,
-default ``controllers/pretrained``), runs the grid of :mod:`training.belief_experiment` and writes
+default ``controllers/pretrained``), runs the grid of :mod:`training.experiments.belief` and writes
 ``OUT/belief.md`` (the Table 4 analogue, the command, sources) and ``OUT/belief_<method>.png`` (beliefs over time).
 Without a test set for a true type, ``--count`` seeded X_GT draws are used (every state counted).
 """
@@ -20,13 +20,13 @@ import shlex
 import sys
 import tempfile
 
-from training.arguments import non_negative_int, positive_float, positive_int, probability
+from training.commands.arguments import non_negative_int, positive_float, positive_int, probability
 
 DEFAULT_TEST_SETS = ("data/intersection_{0}_{0}_test_gt", "data/test_{0}_{0}_gt")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from training.belief_experiment import BeliefExperimentSettings
+    from training.experiments.belief import BeliefExperimentSettings
 
     defaults = BeliefExperimentSettings()
     parser.add_argument("--methods", default="hl,sl", help="comma-separated training methods (checkpoint names)")
@@ -52,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _test_states(args, settings) -> dict:
-    from training.belief_experiment import TestStates
+    from training.experiments.belief import TestStates
 
     given = {}
     for item in args.test_set:
@@ -67,7 +67,7 @@ def _test_states(args, settings) -> dict:
         if path is None:
             states[kind] = TestStates.drawn((kind, kind), settings.count, settings.seed)
             continue
-        from training import data
+        from training.groundtruth import data
 
         try:
             dataset = data.load(path, allow_partial=args.partial)
@@ -117,7 +117,7 @@ def _value_sets(methods: list[str], folder: str | None) -> tuple[dict, dict]:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from training.belief_experiment import (ROWS, BeliefExperimentSettings, belief_table, complete_information,
+    from training.experiments.belief import (ROWS, BeliefExperimentSettings, belief_table, complete_information,
                                             markdown_table, plot_beliefs, reference_table, run_experiment)
 
     settings = BeliefExperimentSettings(dt=args.dt, samples=args.samples, confident=args.confident,

@@ -19,7 +19,7 @@ import dataclasses
 
 import numpy as np
 
-from training.arguments import non_negative_int, positive_float, positive_int
+from training.commands.arguments import non_negative_int, positive_float, positive_int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,7 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--search", default="classes", choices=("classes", "all"), help="multi-start strategy")
     parser.add_argument("--class-tries", type=positive_int, default=None,
                         help="most guesses tried per interaction class (default: per game, "
-                             "training.bvp.DEFAULT_CLASS_TRIES: intersection 8, else 5)")
+                             "training.groundtruth.bvp.DEFAULT_CLASS_TRIES: intersection 8, else 5)")
     parser.add_argument("--class-solutions", type=positive_int, default=None,
                         help="stop a class once this many of its guesses converged (default 1)")
     parser.add_argument("--colliding-class-solutions", type=positive_int, default=None,
@@ -92,8 +92,8 @@ def load_states(path: str) -> np.ndarray:
 
 def run(args: argparse.Namespace) -> int:
     from hjgames_env.games import make_game
-    from training.bvp import BVPSettings
-    from training.data import generate, initial_states, load
+    from training.groundtruth.bvp import BVPSettings
+    from training.groundtruth.data import generate, initial_states, load
 
     parameters = {}
     if args.types is not None:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from training.arguments import non_negative_int, positive_int
+from training.commands.arguments import non_negative_int, positive_int
 
 TARGET_SPEED = 18.0
 

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from training.arguments import positive_float, positive_int
+from training.commands.arguments import positive_float, positive_int
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bvp-cache", default=None, help="npz cache of BVP slice values (default data/dp/...)")
     parser.add_argument("--plots", default=None, help="folder for dp_slice_*.png heat maps")
     parser.add_argument("--evaluate", default=None, metavar="GRID", help="closed-loop test of a solved grid")
-    parser.add_argument("--test-set", default=None, help="BVP test set for --evaluate (training.data.load)")
+    parser.add_argument("--test-set", default=None, help="BVP test set for --evaluate (training.groundtruth.data.load)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     if args.evaluate:
         return _evaluate(args)
     from hjgames_env.games import make_game
-    from training.dp import DPSettings, solve
+    from training.dp.solver import DPSettings, solve
 
     types = tuple(args.types.split(","))
     game = make_game("intersection", types=types)
@@ -77,8 +77,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     """Mean/max |V_BVP - V_DP| on the slice for each grid; heat maps of V_1 (BVP, each DP, |difference|)."""
-    from training.dp_compare import bvp_slice, differences, dp_slice, heat_maps
-    from training.dp_value import DPValue
+    from training.dp.compare import bvp_slice, differences, dp_slice, heat_maps
+    from training.dp.value import DPValue
 
     solutions = [DPValue.load(path) for path in args.compare]
     game = solutions[0].game
@@ -104,11 +104,11 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    """Closed-loop metrics (training.evaluation) of the policy u_i* = argmin H_i(x, dV_i/dx from the grid)."""
+    """Closed-loop metrics (training.experiments.evaluation) of the policy u_i* = argmin H_i(x, dV_i/dx from the grid)."""
     from controllers import ValuePolicy
-    from training.data import load
-    from training.dp_value import DPValue
-    from training.evaluation import evaluate
+    from training.groundtruth.data import load
+    from training.dp.value import DPValue
+    from training.experiments.evaluation import evaluate
 
     if not args.test_set:
         raise ValueError("--evaluate needs --test-set")

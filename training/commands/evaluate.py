@@ -11,14 +11,14 @@ import os
 import tempfile
 from pathlib import Path
 
-from training.arguments import positive_float, positive_int
-from training.evaluation import EvaluationSettings, evaluate, markdown_table
+from training.commands.arguments import positive_float, positive_int
+from training.experiments.evaluation import EvaluationSettings, evaluate, markdown_table
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = EvaluationSettings()
     parser.add_argument("--checkpoint", required=True, help="value-network checkpoint (controllers.checkpoint)")
-    parser.add_argument("--test-set", required=True, help="BVP test set (training.data.load)")
+    parser.add_argument("--test-set", required=True, help="BVP test set (training.groundtruth.data.load)")
     parser.add_argument("--out", required=True, help="output directory for metrics.json, metrics.md, figures")
     parser.add_argument("--dt", type=positive_float, default=defaults.dt, help="control period in seconds")
     parser.add_argument("--samples", type=positive_int, default=defaults.samples,
@@ -39,7 +39,7 @@ def write_json(path: Path, payload: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     from controllers import ValuePolicy
     from hjgames_env.games import game_from_parameters
-    from training import data
+    from training.groundtruth import data
 
     dataset = data.load(args.test_set, allow_partial=True) if args.allow_partial else data.load(args.test_set)
     metadata = dataset["metadata"] if isinstance(dataset, dict) else dataset.metadata
@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
                                     f"`{args.test_set}`\n\n" + markdown_table(result.metrics))
     figures = []
     if not args.no_plots:
-        from training.evaluation_plots import plot
+        from training.experiments.evaluation_plots import plot
 
         figures = plot(policy, result, out)
     print(markdown_table(result.metrics), end="")

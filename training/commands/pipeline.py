@@ -17,7 +17,7 @@ import pathlib
 import shlex
 import time
 
-from training.arguments import non_negative_float, non_negative_int, positive_float, positive_int
+from training.commands.arguments import non_negative_float, non_negative_int, positive_float, positive_int
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -85,10 +85,10 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from controllers.policy import ValuePolicy
-    from training import data
+    from training.groundtruth import data
     from training.commands.train import make_game_for
-    from training.evaluation import evaluate, markdown_table
-    from training.trainer import state_path
+    from training.experiments.evaluation import evaluate, markdown_table
+    from training.learning.trainer import state_path
 
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -157,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     figures = [_loss_plot(checkpoint.with_suffix(".csv"), out / "losses.png")]
     try:
-        from training.evaluation_plots import plot
+        from training.experiments.evaluation_plots import plot
 
         figures += [pathlib.Path(f) for f in plot(policy, result, out)]
     except Exception as error:  # plots are a convenience; the report says why one is missing

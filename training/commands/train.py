@@ -15,8 +15,8 @@ import json
 
 import numpy as np
 
-from training.arguments import non_negative_int, positive_float, positive_int
-from training.settings import METHODS, add_settings_arguments, settings_from_arguments
+from training.commands.arguments import non_negative_int, positive_float, positive_int
+from training.learning.settings import METHODS, add_settings_arguments, settings_from_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--types", default=None, help="player types for the intersection, e.g. a,na")
     parser.add_argument("--method", required=True, choices=sorted(METHODS))
     parser.add_argument("--data", nargs="+", default=None,
-                        help="BVP training dataset directories (training.data.load; several are concatenated in "
+                        help="BVP training dataset directories (training.groundtruth.data.load; several are concatenated in "
                              "order); sl/hl need it")
     parser.add_argument("--trajectories", type=positive_int, default=None,
                         help="use only the first K trajectories of --data (those shards must exist)")
@@ -103,8 +103,8 @@ def check_dataset_game(dataset, game) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from training.methods import fit
-    from training.trainer import check_fresh_output
+    from training.learning.methods import fit
+    from training.learning.trainer import check_fresh_output
 
     if not args.resume:
         check_fresh_output(args.out, args.overwrite)
@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     settings = settings_from_arguments(args.method, args.game, args)
     dataset = None
     if args.data:
-        from training.data import concatenate, load
+        from training.groundtruth.data import concatenate, load
 
         partial = args.trajectories is not None
         dataset = concatenate([load(path, allow_partial=partial and position == len(args.data) - 1)
@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         if args.collision_free_only:
             dataset = collision_free_trajectories(dataset)
         if args.swap_players:
-            from training.methods.common import swap_dataset
+            from training.learning.methods.common import swap_dataset
 
             dataset = swap_dataset(dataset)
         check_dataset_game(dataset, game)

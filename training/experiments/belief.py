@@ -51,7 +51,7 @@ class TestStates:
 
     @classmethod
     def from_dataset(cls, dataset, source: str) -> "TestStates":
-        """The converged states of a BVP test set (training.data.load)."""
+        """The converged states of a BVP test set (training.groundtruth.data.load)."""
         field = (lambda name: dataset[name]) if isinstance(dataset, dict) else (lambda name: getattr(dataset, name))
         converged = np.asarray(field("converged"), dtype=bool)
         collision = np.asarray(field("collision"), dtype=bool)

@@ -3,7 +3,7 @@
 A *controller* maps ``(time_to_go (B,), state (B, n)) -> controls (B, 2, m)`` (physical units), the policy
 type of :func:`hjgames_env.simulator.rollout`; a :class:`controllers.ValuePolicy`'s ``controls`` is one. A
 :class:`Match` takes player 0's control from one controller and player 1's from another (value policy against
-RL agent, RL self-play, ...) and is scored by :func:`training.evaluation.evaluate`, the value policies' own code
+RL agent, RL self-play, ...) and is scored by :func:`training.experiments.evaluation.evaluate`, the value policies' own code
 path: same rollouts, same collision rate and cost-vs-equilibrium metrics. A match has no value function, so
 ``value_mae``/``costate_mae`` are reported as None; ``control_mae`` is recomputed from the match's own controls
 at the BVP trajectory points (for a value policy that is exactly its optimal control there, as in evaluate).
@@ -20,7 +20,7 @@ import numpy as np
 from hjgames_env.env import AGENTS, ego_permutation
 from hjgames_env.games import Game, sample_states, state_dim
 from hjgames_env.scaling import Scaling
-from training.evaluation import Evaluation, EvaluationSettings, dataset_field, evaluate
+from training.experiments.evaluation import Evaluation, EvaluationSettings, dataset_field, evaluate
 
 
 def ego_observations(game: Game, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -88,7 +88,7 @@ def as_controller(agent: Any, game: Game) -> Any:
 
 
 class Match:
-    """Player 0 acts as ``first`` would, player 1 as ``second`` would; evaluable by training.evaluation.evaluate."""
+    """Player 0 acts as ``first`` would, player 1 as ``second`` would; evaluable by training.experiments.evaluation.evaluate."""
 
     def __init__(self, game: Game, first: Any, second: Any) -> None:
         self.game = game
@@ -108,7 +108,7 @@ class Match:
 
 
 def evaluate_match(match: Match, dataset, settings: EvaluationSettings = EvaluationSettings()) -> Evaluation:
-    """:func:`training.evaluation.evaluate` on a match; value metrics None, control MAE of the match's controls."""
+    """:func:`training.experiments.evaluation.evaluate` on a match; value metrics None, control MAE of the match's controls."""
     result = evaluate(match, dataset, settings)
     used = result.used
     t, x = dataset_field(dataset, "t")[used], dataset_field(dataset, "x")[used]

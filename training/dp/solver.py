@@ -13,7 +13,7 @@ Scheme (Strang splitting per step h, ``T_{h/2} S_h T_{h/2}``):
 - S (speeds): V_tau = l_i(u) + p_v1 u_1 + p_v2 u_2 by ENO2 one-sided derivatives, local Lax-Friedrichs
   dissipation and SSP-RK2; h = T / ceil(T / h_max) with h_max = CFL dv / (alpha_1 + alpha_2), alpha_j the
   largest |u_j| the control bounds allow.
-Boundaries: ghost cells, linear in the positions and constant in the speeds (see :mod:`training.dp_schemes`).
+Boundaries: ghost cells, linear in the positions and constant in the speeds (see :mod:`training.dp.schemes`).
 Values are float32; every loop runs over d1 slabs so the paper's dx = 0.3 grid (about 300M nodes per value)
 fits in 24 GiB.
 
@@ -34,8 +34,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from hjgames_env.games import Box, game_parameters
-from training.dp_schemes import bracket_range, eno2_derivatives, shift_along
-from training.dp_value import DPValue, atomic_save_npz
+from training.dp.schemes import bracket_range, eno2_derivatives, shift_along
+from training.dp.value import DPValue, atomic_save_npz
 
 
 @dataclasses.dataclass(frozen=True)

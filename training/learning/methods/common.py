@@ -10,7 +10,7 @@ from hjgames_env.games import Game
 
 
 def value_network(game: Game, settings) -> ValueNetwork:
-    """The value network the settings describe (architecture fields of :class:`training.settings.Common`)."""
+    """The value network the settings describe (architecture fields of :class:`training.learning.settings.Common`)."""
     return ValueNetwork(game, hidden=settings.hidden, activation=settings.activation, adaptive=settings.adaptive,
                         terminal_form=settings.terminal_form, value_scale=settings.value_scale,
                         input_frequency=settings.input_frequency, structure=settings.structure)
@@ -57,12 +57,12 @@ def window(iteration: int, start: int, length: int, growth_fraction: float, hori
 
 
 def field(dataset, name: str):
-    """An array (or the metadata) of a training.data dataset: a dict key or an attribute."""
+    """An array (or the metadata) of a training.groundtruth.data dataset: a dict key or an attribute."""
     return dataset[name] if isinstance(dataset, dict) else getattr(dataset, name)
 
 
 #: "none": the paper's plain norm; "std": each component over its spread; "relative": beyond a reference norm, the
-#: error relative to ||lambda|| (see training.losses.supervised_losses).
+#: error relative to ||lambda|| (see training.learning.losses.supervised_losses).
 COSTATE_NORMALISATIONS = ("none", "std", "relative")
 
 
@@ -105,7 +105,7 @@ class SupervisedPoints:
         return 1.0 / torch.clamp(spread, min=1e-3 * float(spread.max()))
 
     def costate_options(self, settings) -> dict:
-        """Keyword arguments of :func:`training.losses.supervised_losses` for the settings' costate normalisation."""
+        """Keyword arguments of :func:`training.learning.losses.supervised_losses` for the settings' costate normalisation."""
         reference = settings.costate_reference if settings.costate_normalisation == "relative" else None
         if reference is not None and not reference > 0:
             raise ValueError(f"costate_reference must be a positive costate norm, got {reference!r}")

@@ -42,7 +42,7 @@ class Evaluation:
 
 
 def dataset_field(dataset, name: str) -> np.ndarray:
-    """An array of a training.data Dataset (attribute or key)."""
+    """An array of a training.groundtruth.data Dataset (attribute or key)."""
     value = dataset.get(name) if isinstance(dataset, dict) else getattr(dataset, name, None)
     if value is None:
         raise ValueError(f"test set lacks the field {name!r} (needs {FIELDS})")

@@ -16,12 +16,12 @@ import torch
 
 from controllers.network import ValueNetwork
 from hjgames_env.games import Game
-from training.losses import (constraint_supervision_loss, epigraph_boundary_loss, epigraph_residual, reduce,
+from training.learning.losses import (constraint_supervision_loss, epigraph_boundary_loss, epigraph_residual, reduce,
                              supervised_losses)
-from training.methods.common import (SupervisedPoints, field, future_constraint, sample_collocation, sample_states,
+from training.learning.methods.common import (SupervisedPoints, field, future_constraint, sample_collocation, sample_states,
                                      value_network, window)
-from training.settings import EpigraphSettings
-from training.trainer import Trainer
+from training.learning.settings import EpigraphSettings
+from training.learning.trainer import Trainer
 
 NEEDS_DATA = False
 

@@ -4,7 +4,7 @@
 >>> equilibrium = solve_equilibrium(make_game("intersection"), [18.0, 20.0, 17.0, 22.0])
 >>> equilibrium.value0, equilibrium.collision          # doctest: +SKIP
 
-The two-point BVP (see :mod:`training.bvp_system`) is solved from constant-control rollouts on a grid of
+The two-point BVP (see :mod:`training.groundtruth.bvp_system`) is solved from constant-control rollouts on a grid of
 controls (``guess_levels`` per control dimension, the same grid for both players, all pairs). Rather than
 solving every guess, the guesses are grouped by how their rollout interacts: colliding or not (not in
 :data:`PATTERN_CLASS_GAMES`), and the sign pattern of the collision margin's gradient at the rollout's closest
@@ -36,7 +36,7 @@ import torch
 from scipy.integrate import solve_bvp
 
 from hjgames_env.games import control_dim, state_dim, step
-from training.bvp_system import PontryaginSystem
+from training.groundtruth.bvp_system import PontryaginSystem
 
 #: Guess levels per control dimension for each game (evenly spaced over the control bounds; 1 = midpoint).
 DEFAULT_GUESS_LEVELS: dict[str, tuple[int, ...]] = {
@@ -318,7 +318,7 @@ BATCHED_BLOCK_PRODUCTS = _batched_block_products()
 
 
 def _banded_factorisation() -> bool:
-    """Route solve_bvp's sparse LU (``splu`` in its module) to :func:`training.banded_lu.banded_lu`; True if patched.
+    """Route solve_bvp's sparse LU (``splu`` in its module) to :func:`training.groundtruth.banded_lu.banded_lu`; True if patched.
 
     The collocation Jacobian of a BVP with separated boundary conditions is banded once its rows are reordered:
     LAPACK's banded LU is 2-3x faster than SuperLU there, 25 % of an intersection state's CPU time (same solutions
@@ -328,7 +328,7 @@ def _banded_factorisation() -> bool:
 
     if getattr(_scipy_bvp, "splu", None) is not splu:
         return False
-    from training.banded_lu import banded_lu
+    from training.groundtruth.banded_lu import banded_lu
 
     _scipy_bvp.splu = banded_lu
     return True

@@ -9,7 +9,7 @@ A method owns its loop and calls the trainer::
 Two files are written: ``out`` (the model checkpoint, via the method's ``export``) and ``out.train.pt`` (the full
 training state: modules, optimiser, iteration, RNG, elapsed time, the run's identity) from which ``resume=True``
 continues exactly. The state is saved every ``checkpoint_every`` iterations and at least ten times per run, at the
-end, and on SIGINT/SIGTERM (after the step in progress; then :class:`training.interrupts.Interrupted` is raised).
+end, and on SIGINT/SIGTERM (after the step in progress; then :class:`training.runtime.interrupts.Interrupted` is raised).
 Resuming refuses a run whose identity (method, seed, game, settings, data) differs, naming each difference; only
 :data:`SAFE_TO_CHANGE` may change. On resume the CSV log keeps only the rows up to the restored iteration, so the
 replayed iterations are not logged twice; a fresh run starts a new log.
@@ -28,8 +28,8 @@ from typing import Callable, Iterator
 import torch
 from tqdm import tqdm
 
-from training.atomic import write_bytes
-from training.interrupts import DeferredSignals, Interrupted
+from training.runtime.atomic import write_bytes
+from training.runtime.interrupts import DeferredSignals, Interrupted
 
 
 def atomic_save(obj, path: pathlib.Path) -> None:

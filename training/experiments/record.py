@@ -17,7 +17,7 @@ import pathlib
 
 import numpy as np
 
-from training import atomic
+from training.runtime import atomic
 
 #: Paper collision rates on X_GT (Tables 2, 5, 6, 7): game -> activation -> method -> percent.
 PAPER_GRID: dict[str, dict[str, dict[str, float]]] = {
@@ -100,8 +100,8 @@ def _parse_spec(spec: str, flag: str) -> tuple[str, str]:
 def evaluate_sets(args, checkpoint: str, specs: list[str], flag: str, figures: bool = False) -> tuple[dict, object]:
     """Metrics of ``checkpoint`` on each NAME=PATH set of ``specs``; also the game's policy (for its metadata)."""
     from hjgames_env.games import game_from_parameters
-    from training import data
-    from training.evaluation import evaluate
+    from training.groundtruth import data
+    from training.experiments.evaluation import evaluate
 
     metrics, policy = {}, None
     for spec in specs:
@@ -109,7 +109,7 @@ def evaluate_sets(args, checkpoint: str, specs: list[str], flag: str, figures: b
         dataset = data.load(path, allow_partial=args.allow_partial)
         dataset = _slice(dataset, args.skip_states)
         if args.swap_players:
-            from training.methods.common import swap_dataset
+            from training.learning.methods.common import swap_dataset
 
             dataset = swap_dataset(dataset)
         if args.max_states:
@@ -120,7 +120,7 @@ def evaluate_sets(args, checkpoint: str, specs: list[str], flag: str, figures: b
         metrics[name] = {"path": path, "skip_states": args.skip_states, "swap_players": args.swap_players,
                          "seed": dataset["metadata"].get("seed"), **{key: result.metrics[key] for key in METRIC_KEYS}}
         if figures:
-            from training.evaluation_plots import separation_against_time
+            from training.experiments.evaluation_plots import separation_against_time
 
             figure = pathlib.Path(args.results) / f"distance_{args.label}_{name}.png"
             figure.parent.mkdir(parents=True, exist_ok=True)
@@ -337,7 +337,7 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
 def run(args) -> int:
     results = pathlib.Path(args.results)
     if args.summary:
-        from training.summary import write_summary
+        from training.experiments.summary import write_summary
 
         for path in write_summary(results, args.readme):
             print(f"wrote {path}")

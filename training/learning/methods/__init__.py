@@ -12,7 +12,7 @@ import pathlib
 import time
 
 from hjgames_env.games import Game, game_parameters
-from training.trainer import Trainer
+from training.learning.trainer import Trainer
 
 METHOD_NAMES = ("pinn", "sl", "hl", "vh", "el")
 
@@ -21,7 +21,7 @@ def method_module(name: str):
     """The module of method ``name``."""
     if name not in METHOD_NAMES:
         raise ValueError(f"unknown method {name!r}; choose one of {METHOD_NAMES}")
-    return importlib.import_module(f"training.methods.{name}")
+    return importlib.import_module(f"training.learning.methods.{name}")
 
 
 def exporter(method: str, modules: dict):
@@ -53,7 +53,7 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None,
         raise ValueError(f"method {method!r} needs a BVP dataset (--data)")
     domain = getattr(settings, "collocation_domain", None)
     if domain is not None:  # fail before any training, not at the first residual step
-        from training.methods.common import domain_names
+        from training.learning.methods.common import domain_names
 
         domain_names(game, domain)
     torch.manual_seed(seed)  # network initialisation

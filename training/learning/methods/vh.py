@@ -5,10 +5,10 @@ from __future__ import annotations
 import dataclasses
 
 from hjgames_env.games import Game
-from training.losses import boundary_loss, hji_residual, reduce
-from training.methods.common import sample_collocation, sample_states, value_network, window
-from training.settings import HardeningSettings
-from training.trainer import Trainer
+from training.learning.losses import boundary_loss, hji_residual, reduce
+from training.learning.methods.common import sample_collocation, sample_states, value_network, window
+from training.learning.settings import HardeningSettings
+from training.learning.trainer import Trainer
 
 NEEDS_DATA = False
 

@@ -1,6 +1,6 @@
 """The paper's DP-vs-BVP check (SV-B): values on the slice v1 = v2 = 18 m/s, t = 0, d in [15, 40]^2.
 
-BVP values come from :func:`training.bvp.solve_equilibrium` (lowest-total-cost open-loop Nash equilibrium),
+BVP values come from :func:`training.groundtruth.bvp.solve_equilibrium` (lowest-total-cost open-loop Nash equilibrium),
 computed once per lattice point and cached in an npz (resumable); in a symmetric game only d1 <= d2 is solved
 and the rest mirrored (V_1(d1, d2) = V_2(d2, d1)).
 """
@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from training.dp_value import DPValue, atomic_save_npz
+from training.dp.value import DPValue, atomic_save_npz
 
 
 def slice_states(positions: np.ndarray, speed: float) -> np.ndarray:
@@ -25,7 +25,7 @@ def bvp_slice(game, positions: np.ndarray, speed: float = 18.0, cache: str | Non
     """BVP values ``value (P, P, 2)``, ``converged``, ``collision`` (P, P) on the slice lattice; cached."""
     from tqdm import tqdm
 
-    from training.bvp import solve_equilibrium
+    from training.groundtruth.bvp import solve_equilibrium
 
     count = len(positions)
     result = {"positions": np.asarray(positions, float), "value": np.full((count, count, 2), np.nan),

@@ -11,7 +11,7 @@ File format (one directory per dataset):
   ``costate (S, K, 2, n)``, ``control (S, K, 2, m)``, ``collision (S,)`` bool (1 ms grid), ``converged (S,)`` bool,
   ``reason (S,)`` str (empty when converged), ``guesses_tried (S,)``, ``seconds (S,)``. A failed state keeps its
   row, NaN-filled, ``converged`` False.
-- ``.lock``: the writer lock (training.atomic): one ``generate`` per folder at a time; a second one is refused.
+- ``.lock``: the writer lock (training.runtime.atomic): one ``generate`` per folder at a time; a second one is refused.
 
 Every file is written to a temporary name, flushed and moved into place with ``os.replace``, so it is either
 complete or absent. Rerunning the same command verifies the existing shards (readable, the expected indices, the
@@ -41,10 +41,10 @@ import numpy as np
 
 from hjgames_env.games import (canonical_parameters, control_dim, game_from_parameters, game_parameters, sample_states,
                                state_dim)
-from training.atomic import exclusive_folder, write_json, write_npy, write_npz
-from training.bvp import BVPSettings, resolved, solve_equilibrium
-from training.interrupts import Interrupted, signals_raise
-from training.worker_environment import SINGLE_THREAD, single_threaded_children
+from training.runtime.atomic import exclusive_folder, write_json, write_npy, write_npz
+from training.groundtruth.bvp import BVPSettings, resolved, solve_equilibrium
+from training.runtime.interrupts import Interrupted, signals_raise
+from training.runtime.worker_environment import SINGLE_THREAD, single_threaded_children
 
 ARRAYS = ("t", "x", "value", "costate", "control", "collision", "converged", "x0")
 
@@ -135,8 +135,8 @@ def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: B
              progress: bool = True) -> Path:
     """Solve ``states (N, n)`` into ``directory`` (resuming: verified shards are kept); returns the directory.
 
-    One writer per directory: :class:`training.atomic.FolderBusy` if another process is generating into it. On
-    SIGINT/SIGTERM the workers are stopped, finished shards kept, and :class:`training.interrupts.Interrupted`
+    One writer per directory: :class:`training.runtime.atomic.FolderBusy` if another process is generating into it. On
+    SIGINT/SIGTERM the workers are stopped, finished shards kept, and :class:`training.runtime.interrupts.Interrupted`
     raised.
     """
     settings = resolved(game, settings or BVPSettings())  # per-game defaults recorded as the values used

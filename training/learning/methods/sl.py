@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from hjgames_env.games import Game
-from training.losses import supervised_losses
-from training.methods.common import SupervisedPoints, supervised_weights, value_network
-from training.settings import SupervisedSettings
-from training.trainer import Trainer
+from training.learning.losses import supervised_losses
+from training.learning.methods.common import SupervisedPoints, supervised_weights, value_network
+from training.learning.settings import SupervisedSettings
+from training.learning.trainer import Trainer
 
 NEEDS_DATA = True
 

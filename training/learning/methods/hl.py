@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from hjgames_env.games import Game
-from training.losses import boundary_loss, hji_residual, reduce, supervised_losses
-from training.methods.common import SupervisedPoints, sample_collocation, supervised_weights, value_network, window
-from training.settings import HybridSettings
-from training.trainer import Trainer
+from training.learning.losses import boundary_loss, hji_residual, reduce, supervised_losses
+from training.learning.methods.common import SupervisedPoints, sample_collocation, supervised_weights, value_network, window
+from training.learning.settings import HybridSettings
+from training.learning.trainer import Trainer
 
 NEEDS_DATA = True
 

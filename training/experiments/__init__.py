@@ -1,0 +1,1 @@
+"""Experiments: closed-loop evaluation, RL baselines, the belief experiment, result rows and their summaries."""

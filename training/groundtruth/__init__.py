@@ -1,0 +1,1 @@
+"""Ground truth: the Pontryagin two-point BVP, its banded Newton system, and the datasets it writes."""

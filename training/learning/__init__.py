@@ -1,0 +1,1 @@
+"""Learning values: the losses, the trainer, the per-method settings and the five methods."""

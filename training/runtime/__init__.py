@@ -1,0 +1,1 @@
+"""Runtime services for long jobs: atomic writes, interrupt handling, worker thread settings."""
