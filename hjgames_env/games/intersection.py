@@ -47,6 +47,8 @@ class Intersection:
     penalty_boxes: str = "paper"  # "paper": own box grows with own type, the other's is aggressive; "shared"
 
     name: ClassVar[str] = "intersection"
+    #: Interaction classes of an equilibrium (who passes first), indexed as :meth:`interaction_class` returns them.
+    interaction_classes: ClassVar[tuple[str, ...]] = ("player_0 first", "player_1 first")
     player_state_names: ClassVar[tuple[str, ...]] = ("d", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration",)
 
@@ -141,8 +143,28 @@ class Intersection:
         low, high = self.control_low[0], self.control_high[0]
         return both_players(lambda p: acceleration_control(p, low, high), costate)
 
+    def interaction_class(self, times: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Who passes first along trajectories ``(K,), (..., K, n) -> (...)`` int: 0 if player 1 leaves the aggressive
+        box first, else 1. A car still short of the exit at T leaves at T + (exit - d(T)) / max(v(T), 0.1)."""
+        exit_time = np.stack([_exit_time(times, x[..., 2 * player], x[..., 2 * player + 1], self._aggressive_box[1])
+                              for player in (0, 1)], axis=-1)
+        return (exit_time[..., 1] < exit_time[..., 0]).astype(int)
+
     def swapped(self) -> "Intersection":
         return dataclasses.replace(self, types=(self.types[1], self.types[0]))
+
+
+def _exit_time(times: np.ndarray, position: np.ndarray, speed: np.ndarray, exit_edge: float) -> np.ndarray:
+    """First time ``position (..., K)`` reaches ``exit_edge`` (linear between samples; extrapolated past T)."""
+    reached = position >= exit_edge
+    first = np.argmax(reached, axis=-1)
+    previous = np.maximum(first - 1, 0)
+    take = lambda values, index: np.take_along_axis(values, index[..., None], -1)[..., 0]  # noqa: E731
+    before, after = take(position, previous), take(position, first)
+    fraction = np.where(after > before, (exit_edge - before) / np.where(after > before, after - before, 1.0), 0.0)
+    crossing = times[previous] + np.clip(fraction, 0.0, 1.0) * (times[first] - times[previous])
+    late = times[-1] + (exit_edge - position[..., -1]) / np.maximum(speed[..., -1], 0.1)
+    return np.where(reached.any(-1), crossing, late)
 
 
 def _depth(position: Array, lower: float, upper: float) -> Array:

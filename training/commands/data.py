@@ -72,6 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--skip-colliding", default="auto", choices=("auto", "yes", "no"),
                         help="skip colliding-rollout guesses once a collision-free equilibrium converged (auto: "
                              "per game, searched on the intersection, where grazing equilibria can be cheapest)")
+    parser.add_argument("--branches", action="store_true",
+                        help="also keep the cheapest equilibrium of every interaction class (who passes first; "
+                             "arrays branch_*), the data of branch value models (hjgames train --method branch)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -114,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
     skip_colliding = {"auto": None, "yes": True, "no": False}[args.skip_colliding]
     searched = {name: getattr(args, name) for name in ("class_tries", "class_solutions", "colliding_class_solutions")
                 if getattr(args, name) is not None}
-    settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=skip_colliding, **searched)
+    settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=skip_colliding,
+                           branches=args.branches, **searched)
     metadata = {**origin, "test_set": bool(args.test_set), "validation_set": bool(args.validation_set)}
     directory = generate(game, states, args.out, settings, shard_size=args.shard_size, workers=args.workers,
                          backend=args.backend, metadata=metadata, progress=not args.quiet)

@@ -106,6 +106,8 @@ class BVPSettings:
     derivatives: str = "numpy"  # dH/dx by the complex step in numpy (fast) or "torch" (torch.func.vjp)
     time_step: float = 0.1  # output grid
     collision_step: float = 1e-3  # grid on which the collision flag is checked
+    branches: bool = False  # also keep the cheapest equilibrium of every interaction class the game declares
+    # (game.interaction_classes): the cheapest coarse solution of each class not yet refined is refined too
 
     def __post_init__(self) -> None:
         if self.search not in ("classes", "all"):
@@ -151,6 +153,9 @@ class Equilibrium:
     solution: Any = None  # scipy BVP result (dense .sol over y = (x, p_1, p_2, c))
     seconds: float = 0.0
     system: Any = None
+    branches: dict = dataclasses.field(default_factory=dict)  # class index -> Equilibrium of that class (settings
+    # branches=True; the kept equilibrium is one of them)
+    interaction_class: int | None = None  # the kept equilibrium's class (settings branches=True)
 
     @property
     def guesses_tried(self) -> int:
@@ -244,13 +249,15 @@ def interaction_classes(game, rolled: dict[str, np.ndarray], by_collision: bool 
     return [(bool(hit) if by_collision else None, tuple(row.tolist())) for hit, row in zip(rolled["collides"], signs)]
 
 
-def _refine(system, controls, coarse, settings, jacobian, records) -> tuple[float, int, Any] | None:
+def _refine(system, controls, coarse, settings, jacobian, records, converged=None) -> tuple[float, int, Any] | None:
     """Refine coarse equilibria (cheapest first) to ``tolerance``; skip those that cannot beat the best refined.
 
     A coarse equilibrium is refined unless its coarse cost exceeds the best refined cost by more than
-    ``refine_margin`` x |best| plus twice the largest coarse-to-refined cost change seen so far.
+    ``refine_margin`` x |best| plus twice the largest coarse-to-refined cost change seen so far. Every converged
+    refinement is appended to ``converged`` (a list) as (total cost, guess index, result) when given.
     """
     best, error, kept = None, 0.0, []
+    converged = [] if converged is None else converged
     for cost, index, result in coarse:
         if best is not None and cost - 2.0 * error > best[0] + settings.refine_margin * abs(best[0]):
             continue
@@ -262,6 +269,7 @@ def _refine(system, controls, coarse, settings, jacobian, records) -> tuple[floa
         if refined.status != 0:
             continue
         error = max(error, abs(records[-1].total_cost - cost))
+        converged.append((records[-1].total_cost, index, refined))
         if best is None or records[-1].total_cost < best[0]:
             best = (records[-1].total_cost, index, refined)
     return best
@@ -409,15 +417,50 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
         if not coarse:
             continue
         ranked = [item[:3] for item in sorted(coarse, key=lambda item: item[0])]
-        best = _refine(system, controls, ranked, settings, jacobian, records)
+        refined: list = []
+        best = _refine(system, controls, ranked, settings, jacobian, records, refined)
         if best is not None:
             break
-    seconds = time.perf_counter() - start
     if best is None:
         reasons = sorted({f"{r.stage}: {r.message}" for r in records})
         reason = f"no guess converged ({len(records)} solves): " + "; ".join(reasons)
-        return Equilibrium(game, system.x0, False, reason, records, seconds=seconds, system=system)
-    return Equilibrium(game, system.x0, True, "", records, best[1], best[2], seconds, system)
+        return Equilibrium(game, system.x0, False, reason, records, seconds=time.perf_counter() - start,
+                           system=system)
+    if not settings.branches:
+        return Equilibrium(game, system.x0, True, "", records, best[1], best[2], time.perf_counter() - start, system)
+    branches = _branches(system, controls, ranked, refined, settings, jacobian, records)
+    chosen = solution_class(game, best[2])
+    branches[chosen] = best  # the kept equilibrium is the cheapest of all, so of its class
+    seconds = time.perf_counter() - start
+    equilibria = {label: Equilibrium(game, system.x0, True, "", [], index, result, seconds, system)
+                  for label, (_, index, result) in sorted(branches.items())}
+    return Equilibrium(game, system.x0, True, "", records, best[1], best[2], seconds, system, equilibria, chosen)
+
+
+def solution_class(game, result, count: int = 301) -> int:
+    """``game.interaction_class`` of a BVP solution's state path on ``count`` uniform times."""
+    times = np.linspace(result.x[0], result.x[-1], count)
+    return int(game.interaction_class(times, result.sol(times)[: state_dim(game)].T))
+
+
+def _branches(system, controls, ranked, refined, settings, jacobian, records) -> dict[int, tuple]:
+    """Class index -> the cheapest refined (total, guess index, result) of that class: from the refined
+    equilibria, then by refining each missing class's cheapest coarse solution (classes of the paths)."""
+    game = system.game
+    if not getattr(game, "interaction_classes", None):
+        raise ValueError(f"branches=True needs a game that declares interaction_classes; {game.name} declares none")
+    branches: dict[int, tuple] = {}
+    for cost, index, result in sorted(refined, key=lambda item: item[0]):
+        branches.setdefault(solution_class(game, result), (cost, index, result))
+    for cost, index, result in ranked:  # cheapest coarse first
+        label = solution_class(game, result)
+        if label in branches:
+            continue
+        solved = _solve_one(system, result.x, result.y, settings.tolerance, settings, jacobian)
+        records.append(_record(system, index, controls[index], "branch", solved))
+        if solved.status == 0 and solution_class(game, solved) == label:
+            branches[label] = (records[-1].total_cost, index, solved)
+    return branches
 
 
 def _initial_guess(system, rolled, controls, index) -> np.ndarray:

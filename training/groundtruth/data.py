@@ -75,6 +75,8 @@ def solve_states(game, states: np.ndarray, settings: BVPSettings) -> dict[str, n
         "collision": np.zeros(count, bool), "converged": np.zeros(count, bool), "reason": np.zeros(count, "U400"),
         "guesses_tried": np.zeros(count, int), "seconds": np.zeros(count),
     }
+    if settings.branches:
+        out.update(branch_arrays(game, count, steps))
     for row, x0 in enumerate(out["x0"]):
         try:
             equilibrium = solve_equilibrium(game, x0, settings)
@@ -90,7 +92,28 @@ def solve_states(game, states: np.ndarray, settings: BVPSettings) -> dict[str, n
             out[key][row] = trajectory[key]
         out["collision"][row] = equilibrium.min_margin(settings.collision_step) < 0
         out["converged"][row] = True
+        if settings.branches:
+            out["interaction_class"][row] = equilibrium.interaction_class
+            for label, branch in equilibrium.branches.items():
+                path = branch.trajectory(settings.time_step)
+                out["branch_x"][row, label], out["branch_value"][row, label] = path["x"], path["value"]
+                out["branch_costate"][row, label] = path["costate"]
+                out["branch_collision"][row, label] = branch.min_margin(settings.collision_step) < 0
+                out["branch_converged"][row, label] = True
     return out
+
+
+def branch_arrays(game, count: int, steps: int) -> dict[str, np.ndarray]:
+    """Empty per-class arrays of a shard with branches (C = len(game.interaction_classes)): ``branch_x (S, C, K,
+    n)``, ``branch_value (S, C, K, 2)``, ``branch_costate (S, C, K, 2, n)`` (NaN where the class has no
+    equilibrium), ``branch_converged``, ``branch_collision (S, C)`` bool, ``interaction_class (S,)`` of the kept
+    equilibrium (-1 where none converged)."""
+    classes, n = len(game.interaction_classes), state_dim(game)
+    return {"branch_x": np.full((count, classes, steps, n), np.nan),
+            "branch_value": np.full((count, classes, steps, 2), np.nan),
+            "branch_costate": np.full((count, classes, steps, 2, n), np.nan),
+            "branch_converged": np.zeros((count, classes), bool), "branch_collision": np.zeros((count, classes), bool),
+            "interaction_class": np.full(count, -1)}
 
 
 class DatasetError(ValueError):
