@@ -60,6 +60,10 @@ class ValuePolicy:
 
     def __init__(self, value_function: ValueFunction | ValueNetwork, game: Game | None = None,
                  fast: bool = True) -> None:
+        from .branch import BranchValueFunction, BranchValueNetwork
+
+        if isinstance(value_function, BranchValueNetwork):
+            value_function = BranchValueFunction(value_function)
         if isinstance(value_function, ValueNetwork):
             value_function = FastValueFunction(value_function) if fast else AutogradValueFunction(value_function)
         if not callable(getattr(value_function, "value_and_costate", None)):
@@ -74,8 +78,13 @@ class ValuePolicy:
     @classmethod
     def load(cls, path: str | os.PathLike, game: Game | None = None, fast: bool = True) -> "ValuePolicy":
         """The policy of a checkpoint (validated against ``game`` when given); EL checkpoints load too."""
-        from . import epigraph
+        from . import branch, epigraph
 
+        if branch.is_branch(path):
+            value_function = branch.load(path, game)
+            policy = cls(value_function)
+            policy.metadata = value_function.metadata
+            return policy
         if epigraph.is_epigraph(path):
             value_function = epigraph.load(path, game)
             policy = cls(value_function)

@@ -7,6 +7,9 @@ collisions checked at ``samples`` points per step). Metrics over the test states
 - ``value_mae`` = mean |V_i - V_hat_i| and ``control_mae`` = mean |u_i - u_hat_i| at the BVP trajectory points
   (u_hat = game.optimal_control(x, dV_hat/dx)); ``costate_mae`` likewise; ``*_collision_free``: the same over the
   trajectories whose equilibrium is collision-free (the states the collision rate counts);
+- ``initial_value_mae``: the value MAE at the initial states alone (tau = T), where the equilibrium's class (who
+  passes first) decides the value; ``initial_value_mae_collision_free`` and the median and max over those states
+  of the two players' mean error likewise;
 - each player's realised closed-loop cost J_i against the equilibrium cost V_i(0, x0).
 """
 
@@ -83,6 +86,7 @@ def evaluate(policy, dataset, settings: EvaluationSettings = EvaluationSettings(
     control_error = np.abs(controls - arrays["control"][used].reshape(controls.shape))
     costate_error = np.abs(costate - arrays["costate"][used].reshape(costate.shape))
 
+    initial_error = value_error.reshape(len(x0), -1, 2)[:, 0]  # (M, 2) at t = 0
     collided = result.collision
     free = ~bvp_collision
     realised, equilibrium = result.cost, arrays["value"][used][:, 0, :]
@@ -110,6 +114,12 @@ def evaluate(policy, dataset, settings: EvaluationSettings = EvaluationSettings(
         # the same MAEs over the trajectories of collision-free equilibria only (a colliding one pays the penalty,
         # values of 100-1,000, and dominates the mean on X_XP)
         "value_mae_collision_free": _mean(value_error.reshape(len(free), -1)[free]),
+        # at the initial states (tau = T), where the selected equilibrium's class decides the value
+        "initial_value_mae": float(initial_error.mean()),
+        "initial_value_mae_collision_free": _mean(initial_error[free]),
+        "initial_value_error_median_collision_free": float(np.median(initial_error[free].mean(-1)))
+        if free.any() else None,
+        "initial_value_error_max_collision_free": float(initial_error[free].mean(-1).max()) if free.any() else None,
         "control_mae_collision_free": _mean(control_error.reshape(len(free), -1)[free]),
         "dt": settings.dt,
         "samples_per_step": settings.samples,

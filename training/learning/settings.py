@@ -18,7 +18,8 @@ LIMITS: dict[str, tuple[float, bool]] = {
     "final_learning_rate": (0.0, True), "value_scale": (0.0, False), "input_frequency": (0.0, False),
     "costate_reference": (0.0, False), "initial_slope": (0.0, False), "growth_fraction": (0.0, True),
     "value_weight": (0.0, True), "costate_weight": (0.0, True), "boundary_weight": (0.0, True),
-    "residual_weight": (0.0, True), "constraint_weight": (0.0, True),
+    "residual_weight": (0.0, True), "constraint_weight": (0.0, True), "feasibility_weight": (0.0, True),
+    "order_weight": (0.0, True), "order_margin": (0.0, True),
 }
 
 
@@ -106,6 +107,19 @@ class SupervisedSettings(Common):
 
 
 @dataclasses.dataclass(frozen=True)
+class BranchSettings(SupervisedSettings):
+    """Branch SL: a head per interaction class on its BVP trajectories, feasibility BCE, initial-state order hinge."""
+
+    structure: str | None = "joint"  # each head's structure (a class head is not player-symmetric)
+    feasibility_hidden: tuple[int, ...] = (32, 32)  # hidden widths of the feasibility network
+    feasibility_weight: float = 1.0  # C_f
+    order_weight: float = 0.0  # C_o of the hinge max(0, T_selected - T_other + order_margin) at initial states
+    order_margin: float = 0.0  # cost units
+
+    PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
+
+
+@dataclasses.dataclass(frozen=True)
 class PinnSettings(Common):
     """Vanilla PINN (DeepReach curriculum): boundary pretraining, then the tau-window grows from 0 to T."""
 
@@ -185,7 +199,7 @@ class EpigraphSettings(Common):
 
 
 METHODS: dict[str, type] = {"sl": SupervisedSettings, "pinn": PinnSettings, "hl": HybridSettings,
-                            "vh": HardeningSettings, "el": EpigraphSettings}
+                            "vh": HardeningSettings, "el": EpigraphSettings, "branch": BranchSettings}
 
 
 def settings_for(method: str, game: str):

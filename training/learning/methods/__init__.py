@@ -14,7 +14,7 @@ import time
 from hjgames_env.games import Game, game_parameters
 from training.learning.trainer import Trainer
 
-METHOD_NAMES = ("pinn", "sl", "hl", "vh", "el")
+METHOD_NAMES = ("pinn", "sl", "hl", "vh", "el", "branch")
 
 
 def method_module(name: str):
@@ -30,6 +30,10 @@ def exporter(method: str, modules: dict):
         from controllers.epigraph import save as save_epigraph
 
         return lambda path, metadata: save_epigraph(path, modules["a"], modules["b"], metadata)
+    if method == "branch":
+        from controllers.branch import save as save_branch
+
+        return lambda path, metadata: save_branch(path, modules["value"], metadata)
     from controllers.checkpoint import save
 
     return lambda path, metadata: save(path, modules["value"], metadata)

@@ -1,0 +1,180 @@
+"""Branch value models: one smooth value per interaction class, selected as the BVP selects equilibria.
+
+Where the selected equilibrium switches class (who passes first), each player's value jumps; within one class it
+is smooth. A :class:`BranchValueNetwork` holds one :class:`~controllers.network.ValueNetwork` per class of
+``game.interaction_classes`` (head k gives V_k = (V_k,1, V_k,2)) and a feasibility network giving a logit per
+class (positive: class k has an equilibrium at (tau, x)). The game's value is
+
+    V = V_k*,  k* = argmin over feasible k of V_k,1 + V_k,2     (lowest total cost, the BVP's rule)
+
+with every class feasible when none is. Both players evaluate the same k*, so they agree on the order by
+construction; controls come from the costate of V_k* through ``game.optimal_control``.
+
+A checkpoint is a ``torch.save`` of a plain dict (``weights_only`` loadable)::
+
+    {"format": FORMAT, "game": game_parameters(game), "heads": [{architecture, normalisation, state_dict}, ...],
+     "feasibility": {"hidden": [...], "state_dict": {...}}, "metadata": {...}}
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from hjgames_env.games import Game, canonical_parameters, game_from_parameters, game_parameters, state_dim
+
+from .checkpoint import plain, write_atomically
+from .fast import FastValueFunction
+from .network import MLP, ValueNetwork
+
+FORMAT = "hjgames-branch-value/1"
+
+
+def select_branch(totals: np.ndarray | torch.Tensor, feasible: np.ndarray | torch.Tensor):
+    """k* = argmin_k totals[b, k] over the feasible k (all k where none is): ``(B, C), (B, C) bool -> (B,)``."""
+    xp = np if isinstance(totals, np.ndarray) else torch
+    any_feasible = feasible.any(-1, keepdims=True) if xp is np else feasible.any(-1, keepdim=True)
+    allowed = feasible | ~any_feasible
+    masked = xp.where(allowed, totals, xp.full_like(totals, float("inf")))
+    return masked.argmin(-1)
+
+
+def classes_of(game: Game) -> int:
+    """Number of interaction classes ``game`` declares; a clear error where it declares none."""
+    classes = getattr(game, "interaction_classes", None)
+    if not classes:
+        raise ValueError(f"{game.name} declares no interaction_classes: branch value models need them")
+    return len(classes)
+
+
+class BranchValueNetwork(nn.Module):
+    """Per-class values ``(B,), (B, n) -> (B, C, 2)`` and feasibility logits ``(B, C)``; V = V_k* ``(B, 2)``."""
+
+    def __init__(self, game: Game, hidden: Sequence[int] = (64, 64, 64), activation: str = "tanh",
+                 structure: str = "joint", feasibility_hidden: Sequence[int] = (32, 32), **network_options) -> None:
+        super().__init__()
+        self.game = game
+        classes = classes_of(game)
+        self.heads = nn.ModuleList(ValueNetwork(game, hidden, activation, structure=structure, **network_options)
+                                   for _ in range(classes))
+        self.feasibility_hidden = [int(width) for width in feasibility_hidden]
+        self.feasibility = MLP(1 + state_dim(game), classes, self.feasibility_hidden, "tanh")
+
+    def head_values(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """V_k (B, C, 2) of every class."""
+        return torch.stack([head(time_to_go, state) for head in self.heads], dim=1)
+
+    def feasibility_logits(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Logit that class k has an equilibrium at (tau, x): ``(B, C)`` (inputs normalised as the first head's)."""
+        time_to_go, state = self.heads[0]._check(time_to_go, state)
+        return self.feasibility(self._normalised(time_to_go, state))
+
+    def _normalised(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """[tau_hat, x normalised by the hj box] ``(B, 1 + n)``."""
+        head = self.heads[0]
+        tau_hat = (2.0 / self.game.horizon) * time_to_go[:, None] - 1.0
+        return torch.cat([tau_hat, (state - head.center_first) / head.half_width_first], dim=-1)
+
+    def selected(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """k* (B,) long."""
+        totals = self.head_values(time_to_go, state).sum(-1)
+        return select_branch(totals, self.feasibility_logits(time_to_go, state) > 0)
+
+    def forward(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """V = V_k*: ``(B,), (B, n) -> (B, 2)``."""
+        values = self.head_values(time_to_go, state)
+        choice = select_branch(values.sum(-1), self.feasibility_logits(time_to_go, state) > 0)
+        return values[torch.arange(values.shape[0]), choice]
+
+
+class BranchValueFunction:
+    """A BranchValueNetwork behind the numpy value-function interface of ValuePolicy (heads on the fast path)."""
+
+    def __init__(self, network: BranchValueNetwork, metadata: dict | None = None) -> None:
+        self.network = network.eval()
+        self.game = network.game
+        self.heads = [FastValueFunction(head) for head in network.heads]
+        self.metadata = dict(metadata or {})
+
+    def branches(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every class's (V (B, C, 2), p (B, C, 2, n)) and feasibility (B, C) bool, float64."""
+        time_to_go = np.asarray(time_to_go, dtype=np.float64).reshape(-1)
+        state = np.asarray(state, dtype=np.float64)
+        pairs = [head.value_and_costate(time_to_go, state) for head in self.heads]
+        with torch.no_grad():
+            dtype = self.network.heads[0].center_first.dtype
+            logits = self.network.feasibility_logits(torch.as_tensor(time_to_go, dtype=dtype),
+                                                     torch.as_tensor(state, dtype=dtype)).double().numpy()
+        return (np.stack([values for values, _ in pairs], 1), np.stack([costate for _, costate in pairs], 1),
+                logits > 0)
+
+    def selected(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """k* (B,) int."""
+        values, _, feasible = self.branches(time_to_go, state)
+        return select_branch(values.sum(-1), feasible)
+
+    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(V_k* (B, 2), dV_k*/dx (B, 2, n))."""
+        values, costate, feasible = self.branches(time_to_go, state)
+        rows = np.arange(values.shape[0])
+        choice = select_branch(values.sum(-1), feasible)
+        return values[rows, choice], costate[rows, choice]
+
+
+def _head_payload(network: ValueNetwork) -> dict:
+    return {"architecture": dict(network.architecture), "normalisation": network.normalisation,
+            "state_dict": {key: value.detach().cpu().clone() for key, value in network.state_dict().items()}}
+
+
+def save(path: str | os.PathLike, network: BranchValueNetwork, metadata: dict | None = None) -> Path:
+    """Write every head, the feasibility network and ``metadata`` atomically to ``path``."""
+    payload = {"format": FORMAT, "game": game_parameters(network.game),
+               "heads": [_head_payload(head) for head in network.heads],
+               "feasibility": {"hidden": network.feasibility_hidden,
+                               "state_dict": {key: value.detach().cpu().clone()
+                                              for key, value in network.feasibility.state_dict().items()}},
+               "metadata": plain(dict(metadata or {}))}
+    return write_atomically(payload, path)
+
+
+def _read(path: str | os.PathLike) -> dict | None:
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001 - not a readable torch file: not a branch checkpoint
+        return None
+    return payload if isinstance(payload, dict) and payload.get("format") == FORMAT else None
+
+
+def is_branch(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a branch value checkpoint."""
+    return _read(path) is not None
+
+
+def load(path: str | os.PathLike, game: Game | None = None) -> BranchValueFunction:
+    """The :class:`BranchValueFunction` of a checkpoint (``game``, if given, must match exactly)."""
+    payload = _read(path)
+    if payload is None:
+        raise ValueError(f"{path} is not a branch value checkpoint (want format {FORMAT!r})")
+    stored = canonical_parameters(payload["game"])
+    if game is not None and game_parameters(game) != stored:
+        raise ValueError(f"checkpoint {path} is for another game: {payload['game']} vs {game_parameters(game)}")
+    stored_game = game_from_parameters(stored)
+    first = payload["heads"][0]["architecture"]
+    network = BranchValueNetwork(stored_game, first["hidden"], first["activation"], first["structure"],
+                                 payload["feasibility"]["hidden"],
+                                 **{key: first[key] for key in ("adaptive", "terminal_form", "value_scale",
+                                                                "input_frequency")})
+    if len(payload["heads"]) != len(network.heads):
+        raise ValueError(f"checkpoint {path} has {len(payload['heads'])} heads; {stored_game.name} declares "
+                         f"{len(network.heads)} interaction classes")
+    for head, stored_head in zip(network.heads, payload["heads"]):
+        if stored_head["architecture"] != head.architecture:
+            raise ValueError(f"checkpoint {path}: heads of different architectures are not supported")
+        head.load_state_dict(stored_head["state_dict"])
+    network.feasibility.load_state_dict(payload["feasibility"]["state_dict"])
+    return BranchValueFunction(network, payload["metadata"])

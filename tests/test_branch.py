@@ -1,0 +1,142 @@
+"""Branch value models: the selection rule, feasibility masking, a known jump fitted, the plumbing, branch datasets."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+import pytest
+import torch
+
+from dataset_fixtures import FAST
+from controllers import BeliefAgents, ValuePolicy
+from controllers.branch import BranchValueFunction, BranchValueNetwork, select_branch
+from hjgames_env.games import make_game, sample_states
+from training.groundtruth.data import generate, load
+from training.learning.methods import fit
+from training.learning.methods.branch import BranchPoints
+from training.learning.settings import BranchSettings
+
+GAME = make_game("intersection", types=("a", "a"))
+
+
+def test_selection_is_the_brute_force_argmin_over_feasible_classes():
+    generator = np.random.default_rng(0)
+    totals = generator.normal(size=(500, 3)) * 100
+    feasible = generator.random((500, 3)) < 0.6
+    expected = []
+    for row, allowed in zip(totals, feasible):
+        candidates = [k for k in range(3) if allowed[k]] or [0, 1, 2]
+        expected.append(min(candidates, key=lambda k: row[k]))
+    assert np.array_equal(select_branch(totals, feasible), expected)
+    assert torch.equal(select_branch(torch.as_tensor(totals), torch.as_tensor(feasible)), torch.as_tensor(expected))
+
+
+def test_an_infeasible_cheaper_class_never_wins():
+    totals = np.array([[1.0, 5.0], [1.0, 5.0], [9.0, 5.0]])
+    feasible = np.array([[False, True], [False, False], [True, True]])
+    assert select_branch(totals, feasible).tolist() == [1, 0, 1]  # masked; none feasible: all compete; plain argmin
+
+
+def jump_dataset(count: int = 400, steps: int = 4) -> dict:
+    """Class 0 (V = 10, 1000) exists where d1 > d2, class 1 (V = 1000, 20) everywhere: V jumps at d1 = d2."""
+    x0 = sample_states(GAME, "hj", count, np.random.default_rng(1))
+    t = np.linspace(0.0, GAME.horizon, steps)
+    exists = np.stack([x0[:, 0] > x0[:, 2], np.ones(count, bool)], 1)
+    constants = np.array([[10.0, 1000.0], [1000.0, 20.0]])
+    path = np.repeat(x0[:, None, None], 2, 1).repeat(steps, 2)  # (N, C, K, n): the state held still
+    value = np.broadcast_to(constants[None, :, None], (count, 2, steps, 2)).copy()
+    value[~exists] = np.nan
+    path[~exists] = np.nan
+    costate = np.where(np.isnan(value[..., None]), np.nan, 0.0) * np.ones((1, 1, 1, 1, 4))
+    selected = np.where(exists[:, 0], 0, 1)
+    return {"t": np.broadcast_to(t, (count, steps)), "x0": x0, "branch_x": path, "branch_value": value,
+            "branch_costate": costate, "branch_converged": exists, "interaction_class": selected,
+            "converged": np.ones(count, bool), "metadata": {}}
+
+
+def test_a_known_jump_is_fitted(tmp_path):
+    dataset = jump_dataset()
+    settings = dataclasses.replace(BranchSettings.tiny(), iterations=300, batch_size=128, hidden=(16, 16),
+                                   feasibility_hidden=(16,), learning_rate=1e-2, final_learning_rate=1e-3)
+    fit(GAME, "branch", settings, tmp_path / "jump.pt", dataset, progress=False)
+    policy = ValuePolicy.load(tmp_path / "jump.pt")
+    probe = sample_states(GAME, "hj", 300, np.random.default_rng(2))
+    clear = np.abs(probe[:, 0] - probe[:, 2]) > 5.0  # away from the jump's line d1 = d2 (the hj box spans 90 m)
+    values, _ = policy.value_and_costate(np.full(len(probe), GAME.horizon), probe)
+    expected = np.where((probe[:, 0] > probe[:, 2])[:, None], [10.0, 1000.0], [1000.0, 20.0])
+    error = np.abs(values - expected)[clear]
+    assert np.median(error) < 5.0 and np.mean(error > 100) < 0.02  # a jump of 990 held on both sides
+
+
+def untrained(game=GAME) -> BranchValueNetwork:
+    torch.manual_seed(0)
+    return BranchValueNetwork(game, hidden=(8, 8), feasibility_hidden=(4,), value_scale=50.0).double()
+
+
+def test_the_fast_path_equals_autograd_of_the_selected_head():
+    network = untrained()
+    states = sample_states(GAME, "xp", 64, np.random.default_rng(3))
+    time_to_go = np.linspace(0.0, GAME.horizon, 64)
+    values, costate = BranchValueFunction(network).value_and_costate(time_to_go, states)
+    choice = network.selected(torch.as_tensor(time_to_go), torch.as_tensor(states)).numpy()
+    for k, head in enumerate(network.heads):
+        rows = choice == k
+        if rows.any():
+            expected_values, expected_costate = head.value_and_costate(torch.as_tensor(time_to_go[rows]),
+                                                                       torch.as_tensor(states[rows]))
+            np.testing.assert_allclose(values[rows], expected_values.numpy(), rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(costate[rows], expected_costate.numpy(), rtol=1e-7, atol=1e-9)
+    torch_values = network(torch.as_tensor(time_to_go), torch.as_tensor(states)).detach().numpy()
+    np.testing.assert_allclose(values, torch_values, rtol=1e-9)
+
+
+def test_branch_models_plug_into_value_policy_and_belief_agents(tmp_path):
+    from controllers.branch import save
+    from controllers.belief import TYPE_PAIRS
+
+    policies = {}
+    for pair in TYPE_PAIRS:
+        game = make_game("intersection", types=pair)
+        path = save(tmp_path / f"{'_'.join(pair)}.pt", untrained(game), {"method": "branch"})
+        policies[pair] = ValuePolicy.load(path, game)
+    policy = policies[("a", "a")]
+    assert policy.metadata["method"] == "branch"
+    states = sample_states(GAME, "gt", 5, np.random.default_rng(4))
+    controls = policy.controls(np.full(5, 3.0), states)
+    assert controls.shape == (5, 2, 1) and np.all(controls >= -5.0) and np.all(controls <= 10.0)
+    observation = np.concatenate([[3.0], states[0]])
+    assert policy.act("player_0", observation).shape == (1,)
+    agents = BeliefAgents(policies)
+    agents.reset(("a", "na"), count=1, seed=0)
+    assert agents.costates(np.array([3.0]), states[:1]).shape[:2] == (1, len(TYPE_PAIRS))
+    with pytest.raises(ValueError, match="another game"):
+        ValuePolicy.load(tmp_path / "a_a.pt", make_game("intersection", types=("na", "na")))
+
+
+def test_a_dataset_with_branches_round_trips_and_old_ones_still_load(tmp_path):
+    game = make_game("intersection", types=("na", "na"))
+    states = sample_states(game, "gt", 2, np.random.default_rng(5))
+    plain = load(generate(game, states, tmp_path / "plain", FAST, workers=1, progress=False))
+    branches = load(generate(game, states, tmp_path / "branches", dataclasses.replace(FAST, branches=True),
+                             workers=1, progress=False))
+    assert not any(key.startswith("branch_") for key in plain)
+    assert branches["metadata"]["settings"]["branches"] is True
+    assert branches["branch_x"].shape == (2, 2) + plain["x"].shape[1:]
+    np.testing.assert_array_equal(branches["value"], plain["value"])  # the kept equilibrium is unchanged
+    for row, label in enumerate(branches["interaction_class"]):
+        assert branches["branch_converged"][row, label]
+        np.testing.assert_allclose(branches["branch_value"][row, label], branches["value"][row])
+        for k in np.flatnonzero(branches["branch_converged"][row]):  # a branch is its own class, cheapest kept
+            assert game.interaction_class(branches["t"][row], branches["branch_x"][row, k]) == k
+            assert branches["branch_value"][row, k, 0].sum() >= branches["value"][row, 0].sum() - 1e-6
+    with pytest.raises(ValueError, match="hjgames data --branches"):
+        BranchPoints(plain, game)
+
+
+@pytest.mark.parametrize("first,second", list(itertools.product([15.0, 25.0], [15.0, 25.0])))
+def test_who_passes_first_on_straight_runs(first, second):
+    times = np.linspace(0.0, 3.0, 31)
+    path = np.stack([15 + first * times, np.full(31, first), 15 + second * times, np.full(31, second)], -1)
+    assert GAME.interaction_class(times, path) == (0 if first >= second else 1)

@@ -1,0 +1,142 @@
+"""Branch SL: one value head per interaction class, supervised on that class's BVP trajectories, plus feasibility.
+
+Loss = sum_k [ |V_k - V^k| + C2 ||dV_k/dx - lambda^k|| ] on points of class-k equilibria (``hjgames data
+--branches``) + C_f BCE(feasibility logits, labels) + C_o mean max(0, T_s - T_o + margin) over initial states where
+the selected class s and another class o both have equilibria (T = the heads' predicted totals V_k,1 + V_k,2).
+
+Feasibility labels: at an initial state (tau = T) every class is labelled by whether its equilibrium converged;
+along a class-k trajectory class k is feasible, and a class infeasible from the trajectory's initial state stays
+infeasible along it; other (point, class) pairs carry no label.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from controllers.branch import BranchValueNetwork, classes_of
+from hjgames_env.games import Game
+from training.learning.losses import supervised_losses
+from training.learning.methods.common import field, supervised_weights
+from training.learning.settings import BranchSettings
+from training.learning.trainer import Trainer
+
+NEEDS_DATA = True
+BRANCH_ARRAYS = ("branch_x", "branch_value", "branch_costate", "branch_converged", "interaction_class")
+
+
+def networks(game: Game, settings: BranchSettings) -> dict:
+    """One branch value network (a head per interaction class and the feasibility network)."""
+    return {"value": BranchValueNetwork(game, settings.hidden, settings.activation, settings.structure or "joint",
+                                        settings.feasibility_hidden, adaptive=settings.adaptive,
+                                        terminal_form=settings.terminal_form, value_scale=settings.value_scale,
+                                        input_frequency=settings.input_frequency)}
+
+
+class BranchPoints:
+    """Per-class trajectory points, feasibility labels and initial-state orders as float32 tensors."""
+
+    def __init__(self, dataset, game: Game) -> None:
+        missing = [name for name in BRANCH_ARRAYS if _get(dataset, name) is None]
+        if missing:
+            raise ValueError(f"the dataset has no branch arrays ({', '.join(missing)}): make it with "
+                             "`hjgames data --branches`")
+        classes = classes_of(game)
+        x, value = np.asarray(_get(dataset, "branch_x")), np.asarray(_get(dataset, "branch_value"))
+        costate, exists = np.asarray(_get(dataset, "branch_costate")), np.asarray(_get(dataset, "branch_converged"))
+        if x.shape[1] != classes:
+            raise ValueError(f"the dataset has {x.shape[1]} classes per state; {game.name} declares {classes}")
+        t = np.asarray(field(dataset, "t"))[0]
+        steps, n = x.shape[2], x.shape[3]
+        tensor = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)  # noqa: E731
+        time_to_go = np.broadcast_to(game.horizon - t, (len(x), steps))
+        self.heads = []
+        for k in range(classes):
+            rows = exists[:, k]
+            self.heads.append((tensor(time_to_go[rows].reshape(-1)), tensor(x[rows, k].reshape(-1, n)),
+                               tensor(value[rows, k].reshape(-1, 2)), tensor(costate[rows, k].reshape(-1, 2, n))))
+        if not any(len(head[0]) for head in self.heads):
+            raise ValueError("the dataset has no converged branch trajectory to learn from")
+        # feasibility: initial states, all classes labelled; trajectory points, own class 1, infeasible-from-start 0
+        solved = exists.any(1)
+        states = [np.asarray(field(dataset, "x0"))[solved]]
+        labels = [exists[solved].astype(np.float32)]
+        known = [np.ones_like(labels[0])]
+        times = [np.full(len(states[0]), game.horizon)]
+        for k in range(classes):
+            rows = np.flatnonzero(exists[:, k])
+            count = len(rows) * (steps - 1)
+            states.append(x[rows, k, 1:].reshape(-1, n))
+            times.append(time_to_go[rows, 1:].reshape(-1))
+            own = np.zeros((count, classes), np.float32)
+            own[:, k] = 1.0
+            label_known = np.repeat(~exists[rows], steps - 1, axis=0).astype(np.float32)
+            label_known[:, k] = 1.0
+            labels.append(own)
+            known.append(label_known)
+        self.feasibility = (tensor(np.concatenate(times)), tensor(np.concatenate(states)),
+                            tensor(np.concatenate(labels)), tensor(np.concatenate(known)))
+        # initial-state orders: the selected class beats every other class that has an equilibrium there
+        selected = np.asarray(_get(dataset, "interaction_class"))
+        pairs = [(row, selected[row], other) for row in np.flatnonzero(selected >= 0) for other in range(classes)
+                 if other != selected[row] and exists[row, other]]
+        self.order = None
+        if pairs:
+            rows, winners, losers = (np.array(column) for column in zip(*pairs))
+            self.order = (tensor(np.full(len(rows), game.horizon)), tensor(x[rows, winners, 0]),
+                          torch.as_tensor(winners), torch.as_tensor(losers))
+
+    def sample_head(self, k: int, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...] | None:
+        """A minibatch (tau, x, V, lambda) of class k's points, None where the class has none."""
+        points = self.heads[k]
+        if not len(points[0]):
+            return None
+        index = torch.randint(len(points[0]), (count,), generator=generator)
+        return tuple(part[index] for part in points)
+
+    def sample_feasibility(self, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
+        """A minibatch (tau, x, labels (B, C), known (B, C))."""
+        index = torch.randint(len(self.feasibility[0]), (count,), generator=generator)
+        return tuple(part[index] for part in self.feasibility)
+
+    def sample_order(self, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...] | None:
+        """A minibatch (tau, x, winner class, loser class) of initial-state orders, None where there are none."""
+        if self.order is None:
+            return None
+        index = torch.randint(len(self.order[0]), (count,), generator=generator)
+        return tuple(part[index] for part in self.order)
+
+
+def _get(dataset, name: str):
+    return dataset.get(name) if isinstance(dataset, dict) else getattr(dataset, name, None)
+
+
+def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset) -> None:
+    """Minibatch Adam on every head's supervised loss, the feasibility BCE and the order hinge."""
+    network: BranchValueNetwork = trainer.modules["value"]
+    points = BranchPoints(dataset, game)
+    supervised = supervised_weights(settings)
+    weights = {f"{name}_{k}": weight for k in range(len(network.heads)) for name, weight in supervised.items()}
+    weights.update(feasibility=settings.feasibility_weight, order=settings.order_weight)
+    for _ in trainer.iterations(settings.iterations):
+        terms = {}
+        for k, head in enumerate(network.heads):
+            batch = points.sample_head(k, settings.batch_size, trainer.generator)
+            if batch is None:
+                continue
+            time_to_go, state, value, costate = batch
+            for name, term in supervised_losses(head, time_to_go, state, value,
+                                                costate if settings.costate_loss else None).items():
+                terms[f"{name}_{k}"] = term
+        time_to_go, state, labels, known = points.sample_feasibility(settings.batch_size, trainer.generator)
+        logits = network.feasibility_logits(time_to_go, state)
+        bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels, reduction="none")
+        terms["feasibility"] = (bce * known).sum() / known.sum().clamp(min=1.0)
+        order = points.sample_order(settings.batch_size, trainer.generator) if settings.order_weight > 0 else None
+        if order is not None:
+            time_to_go, state, winners, losers = order
+            totals = network.head_values(time_to_go, state).sum(-1)
+            rows = torch.arange(len(winners))
+            margin = settings.order_margin
+            terms["order"] = torch.relu(totals[rows, winners] - totals[rows, losers] + margin).mean()
+        trainer.step(terms, weights)
