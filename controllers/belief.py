@@ -34,14 +34,13 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.special import expit
 
-from hjgames_env.games import Game, hamiltonian, state_dim
+from hjgames_env.games import TYPE_FACTORS, TYPE_PAIRS, Game, Intersection, hamiltonian, state_dim
 
 from .fast import FastValueFunction
 from .network import ValueNetwork
 from .policy import ValueFunction, ValuePolicy
 
-TYPES = ("a", "na")  # index 0 = aggressive, 1 = non-aggressive
-TYPE_PAIRS = (("a", "a"), ("a", "na"), ("na", "a"), ("na", "na"))  # pair index = 2 * type_1 + type_2
+TYPES = tuple(TYPE_FACTORS)  # index 0 = aggressive, 1 = non-aggressive
 
 
 @dataclasses.dataclass(frozen=True)
@@ -191,7 +190,7 @@ class BeliefAgents:
         self.value_functions = [_as_value_function(keys[pair]) for pair in TYPE_PAIRS]
         self.games = [vf.game for vf in self.value_functions]
         for pair, game in zip(TYPE_PAIRS, self.games):
-            if getattr(game, "name", None) != "intersection" or tuple(game.types) != pair:
+            if not isinstance(game, Intersection) or tuple(game.types) != pair:
                 raise ValueError(f"the value function for {pair} is for {game}")
         self.settings = settings
         self.actions = np.asarray(settings.actions, dtype=np.float64)

@@ -19,15 +19,12 @@ import numpy as np
 import torch
 
 from hjgames_env.env import GameEnv
-from hjgames_env.games import Game, state_dim, swap_players
+from hjgames_env.games import AGENTS, Game, state_dim, swap_players
 from hjgames_env.scaling import FLAGS
 
 from .checkpoint import load as load_checkpoint
 from .fast import FastValueFunction
 from .network import ValueNetwork
-
-AGENTS = ("player_0", "player_1")
-
 
 class ValueFunction(Protocol):
     """What drives a ValuePolicy (numpy float64 in and out, physical units)."""

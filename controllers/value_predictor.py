@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from hjgames_env.env import AGENTS, GameEnv
-from hjgames_env.games import swap_players
+from hjgames_env.env import GameEnv
+from hjgames_env.games import AGENTS, swap_players
 from hjgames_env.scaling import Scaling
 from hjgames_env.single_agent import SingleAgentEnv
 

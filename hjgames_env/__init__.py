@@ -6,8 +6,8 @@
 
 from . import games, intersection_v0, lane_change_v0, narrow_road_v0, two_drones_v0
 from . import registration  # noqa: F401  (registers hjgames/<Game>-v0 with Gymnasium)
-from .env import AGENTS, GameEnv
-from .games import GAMES, make_game
+from .env import GameEnv
+from .games import AGENTS, GAMES, make_game
 from .simulator import BatchedSimulator, Rollout, rollout
 from .vector import GameVectorEnv
 

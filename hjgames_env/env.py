@@ -24,10 +24,9 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from .games import Game, make_game, outside_bounds_message, sample_states, state_bounds, state_dim, step
-from .scaling import Scaling, check_flag, default_reward_scale, ego_permutation, real_array
-
-AGENTS = ("player_0", "player_1")
+from .games import (AGENTS, Game, clip_control, ego_observations, make_game, outside_bounds_message, sample_states,
+                    state_bounds, state_dim, step)
+from .scaling import Scaling, check_flag, default_reward_scale, real_array
 
 #: Keys ``reset(options=...)`` accepts.
 RESET_OPTIONS = ("state",)
@@ -146,14 +145,11 @@ class GameEnv(ParallelEnv):
         self.indicator = self.scaling.indicator
         n = state_dim(game)
         self._action_shape = (len(game.control_names),)
-        self._control_low = np.asarray(game.control_low, dtype=np.float64)
-        self._control_high = np.asarray(game.control_high, dtype=np.float64)
         observation_space, action_space = self.scaling.observation_space(), self.scaling.action_space()
         self._observation_spaces = {agent: observation_space for agent in AGENTS}
         self._action_spaces = {agent: action_space for agent in AGENTS}
         bounds = state_bounds(game)
         self.state_space = gymnasium.spaces.Box(np.asarray(bounds.low), np.asarray(bounds.high), dtype=np.float64)
-        self._permutation = ego_permutation(game)
         self._rng: np.random.Generator | None = np.random.default_rng()
         self._seeded = False
         self._state = np.full(n, np.nan)
@@ -220,10 +216,7 @@ class GameEnv(ParallelEnv):
         }
 
     def _observations(self, time_to_go: float) -> dict[str, np.ndarray]:
-        extended = np.empty(len(self._state) + 1, dtype=np.float32)
-        extended[0] = time_to_go
-        extended[1:] = self._state
-        both = extended[self._permutation]
+        both = ego_observations(time_to_go, self._state, np.float32)
         if not (self.normalize or self.indicator):
             return {AGENTS[0]: both[0], AGENTS[1]: both[1]}
         return {agent: self.scaling.observation(both[index], index) for index, agent in enumerate(AGENTS)}
@@ -255,7 +248,7 @@ class GameEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("the episode has ended (or reset was never called): call reset() first")
         controls = self._controls(actions)
-        applied = np.minimum(np.maximum(controls, self._control_low, out=controls), self._control_high, out=controls)
+        applied = clip_control(self.game, controls)
         result = step(self.game, self._state, applied, self.dt, self.samples)
         self._cycle += 1
         state = result.state

@@ -35,11 +35,10 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from .env import AGENTS, GameEnv, check_options, fresh_generator_on_copy
-from .games import sample_states
+from .env import GameEnv, check_options, fresh_generator_on_copy
+from .games import AGENTS, TYPE_FACTORS, TYPE_PAIRS, sample_states
 
-TYPES = ("a", "na")
-TYPE_PAIRS = (("a", "a"), ("a", "na"), ("na", "a"), ("na", "na"))
+TYPES = tuple(TYPE_FACTORS)
 
 #: Keys ``reset(options=...)`` accepts.
 RESET_OPTIONS = ("types", "prior", "state")

@@ -15,7 +15,7 @@ import dataclasses
 import gymnasium
 import numpy as np
 
-from .games import Game, state_bounds, state_dim
+from .games import Game, ego_permutation, state_bounds, state_dim
 
 #: Default reward scale of normalised views: reward = -0.01 cost, so a collision (b = 1e4 per second) costs
 #: about 2 per 20 ms step instead of 200.
@@ -28,15 +28,6 @@ FLAGS = (-1.0, 1.0)
 def default_reward_scale(normalize: bool) -> float:
     """REWARD_SCALE in normalised units, 1 (reward = -cost) in physical units."""
     return REWARD_SCALE if normalize else 1.0
-
-
-def ego_permutation(game: Game) -> np.ndarray:
-    """Index ``(2, 1 + n)`` into ``[time_to_go, x]`` giving each player's ego-first observation."""
-    half = len(game.player_state_names)
-    own = np.arange(1, 1 + half)
-    first = np.concatenate([[0], own, own + half])
-    second = np.concatenate([[0], own + half, own])
-    return np.stack([first, second])
 
 
 def check_flag(name: str, value, allow_none: bool = False) -> bool | None:
@@ -151,4 +142,4 @@ class Scaling:
         return self.action(action) if self.normalize else np.asarray(action, dtype=np.float64)
 
 
-__all__ = ["FLAGS", "REWARD_SCALE", "Scaling", "check_flag", "default_reward_scale", "ego_permutation", "real_array"]
+__all__ = ["FLAGS", "REWARD_SCALE", "Scaling", "check_flag", "default_reward_scale", "real_array"]

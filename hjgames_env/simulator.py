@@ -14,8 +14,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .env import ego_permutation, steps_to_horizon
-from .games import Game, state_dim, step
+from .env import steps_to_horizon
+from .games import Game, clip_control, ego_observations, state_dim, step
 from .games.core import Array
 
 #: policy(time_to_go (B,), states (B, n)) -> controls (B, 2, m), physical units (tensors on the device, if any).
@@ -44,9 +44,6 @@ class BatchedSimulator:
         self.horizon = float(game.horizon if horizon is None else horizon)
         self.horizon_steps = steps_to_horizon(self.horizon, self.dt)
         self.samples = samples
-        self.control_low = self._array(game.control_low)
-        self.control_high = self._array(game.control_high)
-        self._permutation = ego_permutation(game)
         self.state = self._array(np.zeros((0, state_dim(game))))
         self.cycle = 0
 
@@ -57,9 +54,16 @@ class BatchedSimulator:
             return np.array(values, dtype=dtype) if copy else np.asarray(values, dtype=dtype)
         import torch
 
-        dtype = {np.float64: torch.float64, np.float32: torch.float32}[dtype]
-        tensor = torch.as_tensor(values, dtype=dtype, device=self.device)
+        tensor = torch.as_tensor(values, dtype=self._dtype(dtype), device=self.device)
         return tensor.clone() if copy else tensor
+
+    def _dtype(self, dtype):
+        """The numpy ``dtype``, or its torch equivalent where :attr:`device` is set."""
+        if self.device is None:
+            return dtype
+        import torch
+
+        return {np.float64: torch.float64, np.float32: torch.float32, np.int64: torch.int64}[dtype]
 
     def _empty(self, shape: tuple, dtype=np.float64) -> Array:
         """An uninitialised ``shape`` array in ``dtype``, on :attr:`device` where set."""
@@ -67,8 +71,7 @@ class BatchedSimulator:
             return np.empty(shape, dtype=dtype)
         import torch
 
-        dtype = {np.float64: torch.float64, np.float32: torch.float32, np.int64: torch.int64}[dtype]
-        return torch.empty(shape, dtype=dtype, device=self.device)
+        return torch.empty(shape, dtype=self._dtype(dtype), device=self.device)
 
     @property
     def batch_size(self) -> int:
@@ -97,23 +100,20 @@ class BatchedSimulator:
 
     def observations(self) -> np.ndarray:
         """Each player's ego-first observation ``(B, 2, 1 + n)`` float32: [time_to_go, own, other]."""
-        extended = self._empty((self.batch_size, self.state.shape[1] + 1), np.float32)
-        extended[:, 0] = self.time_to_go
-        extended[:, 1:] = self.state
-        return extended[:, self._permutation]
+        return ego_observations(self.time_to_go, self.state, self._dtype(np.float32))
 
     def clip(self, controls: np.ndarray) -> np.ndarray:
         """Validate controls ``(B, 2, m)`` (shape, finite) and clip them to the game's bounds."""
         controls = self._array(controls, copy=False)
         xp = _xp(controls)
-        shape = (self.batch_size, 2, len(self.control_low))
+        shape = (self.batch_size, 2, len(self.game.control_low))
         if tuple(controls.shape) != shape:
             raise ValueError(f"controls must have shape {shape}, got {tuple(controls.shape)}")
         finite = xp.isfinite(controls)
         if not bool(finite.all()):
             bad = tuple(int(index) for index in xp.argwhere(~finite)[0])
             raise ValueError(f"controls must be finite: state {bad[0]}, player_{bad[1]} has {float(controls[bad])}")
-        return xp.minimum(xp.maximum(controls, self.control_low), self.control_high)
+        return clip_control(self.game, controls)
 
     def step(self, controls: np.ndarray) -> BatchStep:
         """Hold ``controls (B, 2, m)`` for dt on every state; returns the step's results."""

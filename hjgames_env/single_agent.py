@@ -42,7 +42,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from .env import AGENTS, GameEnv
+from .env import GameEnv
+from .games import AGENTS
 from .games import Game
 from .scaling import Scaling, check_flag, default_reward_scale, real_array
 

@@ -24,9 +24,10 @@ from .core import (
     swap_players,
 )
 from .bounds import STATE_MARGIN, domain_hull, outside_bounds_message, state_bounds
-from .intersection import TYPE_FACTORS, Intersection
+from .intersection import TYPE_FACTORS, TYPE_PAIRS, Intersection
 from .lane_change import LaneChange
 from .narrow_road import NarrowRoad
+from .players import AGENTS, ego_observations, ego_permutation
 from .sampling import sample_states
 from .two_drones import TwoDrones
 
@@ -76,8 +77,9 @@ def _tuples(value):
 
 
 __all__ = [
-    "GAMES", "STATE_MARGIN", "TYPE_FACTORS", "Box", "Game", "Intersection", "LaneChange", "NarrowRoad", "Step",
-    "TwoDrones", "both", "canonical_parameters", "clip_control", "collided", "control_dim", "domain_hull",
-    "game_from_parameters", "game_parameters", "hamiltonian", "make_game", "namespace", "outside_bounds_message",
-    "running_cost", "sample_states", "sigmoid", "split_players", "state_bounds", "state_dim", "step", "swap_players",
+    "AGENTS", "GAMES", "STATE_MARGIN", "TYPE_FACTORS", "TYPE_PAIRS", "Box", "Game", "Intersection", "LaneChange",
+    "NarrowRoad", "Step", "TwoDrones", "both", "canonical_parameters", "clip_control", "collided", "control_dim",
+    "domain_hull", "ego_observations", "ego_permutation", "game_from_parameters", "game_parameters", "hamiltonian",
+    "make_game", "namespace", "outside_bounds_message", "running_cost", "sample_states", "sigmoid", "split_players",
+    "state_bounds", "state_dim", "step", "swap_players",
 ]

@@ -276,11 +276,6 @@ def both(value: Array) -> Array:
     return stack_last([value, value])
 
 
-def separation_penalty(separation: Array, threshold: float, weight: float, slope: float) -> Array:
-    """b * S(gamma (eta - s)) for both players, S the logistic function: ``(...) -> (..., 2)``."""
-    return both(weight * sigmoid(slope * (threshold - separation)))
-
-
 def norm(vector: Array) -> Array:
     """Euclidean norm over the last axis, with a 1e-12 floor under the root so its gradient is finite at 0."""
     return namespace(vector).sqrt((vector**2).sum(-1) + 1e-12)

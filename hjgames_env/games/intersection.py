@@ -15,6 +15,9 @@ from .vehicles import acceleration_control, acceleration_effort, both_players, d
 #: Player types and their collision-box factor theta (paper: aggressive 1, non-aggressive 5).
 TYPE_FACTORS = {"a": 1.0, "na": 5.0}
 
+#: The four type pairs (theta_1, theta_2); pair index = 2 * type_1 + type_2 (a = 0, na = 1).
+TYPE_PAIRS = (("a", "a"), ("a", "na"), ("na", "a"), ("na", "na"))
+
 
 def _check_types(types: tuple[str, str]) -> tuple[str, str]:
     types = tuple(types)

@@ -10,9 +10,10 @@ import dataclasses
 import math
 from typing import ClassVar
 
-from .core import Array, Box, as_array_like, both, namespace, norm, per_player, separation_penalty
+from .core import Array, Box, as_array_like, namespace, norm, per_player
+from .separation import separation_collision_margin, separation_constraint, separation_penalty
 from .validation import check_parameters
-from .vehicles import both_players, unicycle_control, unicycle_dynamics, unicycle_effort
+from .vehicles import unicycle_dynamics, unicycle_effort, unicycle_optimal_control
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,14 +58,16 @@ class LaneChange:
         """||(px2 - px1, py2 - py1)||: ``(..., 8) -> (...)``."""
         return norm(namespace(x).stack([x[..., 4] - x[..., 0], x[..., 5] - x[..., 1]], axis=-1))
 
+    penalty = separation_penalty
+    constraint = separation_constraint
+    collision_margin = separation_collision_margin
+    optimal_control = unicycle_optimal_control
+
     def dynamics(self, x: Array, u: Array) -> Array:
         return per_player(unicycle_dynamics, x, u)
 
     def control_cost(self, u: Array) -> Array:
         return unicycle_effort(u, self.turn_weight)
-
-    def penalty(self, x: Array) -> Array:
-        return separation_penalty(self.separation(x), self.threshold, self.penalty_weight, self.penalty_slope)
 
     def terminal_cost(self, x: Array) -> Array:
         px, py, heading, speed = x[..., 0::4], x[..., 1::4], x[..., 2::4], x[..., 3::4]
@@ -75,16 +78,6 @@ class LaneChange:
             + (speed - self.target_speed) ** 2
             + self.heading_weight * heading**2
         )
-
-    def constraint(self, x: Array) -> Array:
-        return both(self.threshold - self.separation(x))
-
-    def collision_margin(self, x: Array) -> Array:
-        return self.separation(x) - self.threshold
-
-    def optimal_control(self, x: Array, costate: Array) -> Array:
-        law = lambda p: unicycle_control(p, self.turn_weight, self.control_low, self.control_high)  # noqa: E731
-        return both_players(law, costate)
 
     def swapped(self) -> "LaneChange":
         return dataclasses.replace(

@@ -9,9 +9,10 @@ import dataclasses
 import math
 from typing import ClassVar
 
-from .core import Array, Box, both, norm, per_player, separation_penalty, stack_last
+from .core import Array, Box, norm, per_player, stack_last
+from .separation import separation_collision_margin, separation_constraint, separation_penalty
 from .validation import check_parameters
-from .vehicles import both_players, unicycle_control, unicycle_dynamics, unicycle_effort
+from .vehicles import unicycle_dynamics, unicycle_effort, unicycle_optimal_control
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,14 +61,16 @@ class NarrowRoad:
         first, second = self.global_positions(x)
         return norm(second - first)
 
+    penalty = separation_penalty
+    constraint = separation_constraint
+    collision_margin = separation_collision_margin
+    optimal_control = unicycle_optimal_control
+
     def dynamics(self, x: Array, u: Array) -> Array:
         return per_player(unicycle_dynamics, x, u)
 
     def control_cost(self, u: Array) -> Array:
         return unicycle_effort(u, self.turn_weight)
-
-    def penalty(self, x: Array) -> Array:
-        return separation_penalty(self.separation(x), self.threshold, self.penalty_weight, self.penalty_slope)
 
     def terminal_cost(self, x: Array) -> Array:
         px, py, speed = x[..., 0::4], x[..., 1::4], x[..., 3::4]
@@ -76,16 +79,6 @@ class NarrowRoad:
             + (speed - self.target_speed) ** 2
             + (py - self.target_lateral) ** 2
         )
-
-    def constraint(self, x: Array) -> Array:
-        return both(self.threshold - self.separation(x))
-
-    def collision_margin(self, x: Array) -> Array:
-        return self.separation(x) - self.threshold
-
-    def optimal_control(self, x: Array, costate: Array) -> Array:
-        law = lambda p: unicycle_control(p, self.turn_weight, self.control_low, self.control_high)  # noqa: E731
-        return both_players(law, costate)
 
     def swapped(self) -> "NarrowRoad":
         return self

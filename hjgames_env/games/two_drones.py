@@ -8,9 +8,10 @@ from __future__ import annotations
 import dataclasses
 from typing import ClassVar
 
-from .core import Array, Box, both, norm, per_player, separation_penalty, stack_last
+from .core import Array, Box, norm, per_player, stack_last
+from .separation import separation_collision_margin, separation_constraint, separation_penalty
 from .validation import check_parameters
-from .vehicles import GRAVITY, both_players, drone_control, drone_dynamics, drone_effort
+from .vehicles import GRAVITY, drone_dynamics, drone_effort, drone_optimal_control
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,29 +57,21 @@ class TwoDrones:
         first, second = self.global_positions(x)
         return norm(second - first)
 
+    penalty = separation_penalty
+    constraint = separation_constraint
+    collision_margin = separation_collision_margin
+    optimal_control = drone_optimal_control
+
     def dynamics(self, x: Array, u: Array) -> Array:
         return per_player(drone_dynamics, x, u)
 
     def control_cost(self, u: Array) -> Array:
         return drone_effort(u, self.tilt_weight)
 
-    def penalty(self, x: Array) -> Array:
-        return separation_penalty(self.separation(x), self.threshold, self.penalty_weight, self.penalty_slope)
-
     def terminal_cost(self, x: Array) -> Array:
         px, py, pz = x[..., 0::6], x[..., 1::6], x[..., 2::6]
         vx, vy, vz = x[..., 3::6], x[..., 4::6], x[..., 5::6]
         return -self.progress_weight * (px + py) + pz**2 + vx**2 + vy**2 + vz**2
-
-    def constraint(self, x: Array) -> Array:
-        return both(self.threshold - self.separation(x))
-
-    def collision_margin(self, x: Array) -> Array:
-        return self.separation(x) - self.threshold
-
-    def optimal_control(self, x: Array, costate: Array) -> Array:
-        law = lambda p: drone_control(p, self.tilt_weight, self.control_low, self.control_high)  # noqa: E731
-        return both_players(law, costate)
 
     def swapped(self) -> "TwoDrones":
         return self

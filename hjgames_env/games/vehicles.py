@@ -78,6 +78,16 @@ def drone_control(own_costate: Array, tilt_weight: float, low: tuple, high: tupl
     return stack_last([pitch, roll, thrust])
 
 
+def unicycle_optimal_control(game, x: Array, costate: Array) -> Array:
+    """Both players' :func:`unicycle_control` with the game's ``turn_weight`` and bounds: ``-> (..., 2, 2)``."""
+    return both_players(lambda p: unicycle_control(p, game.turn_weight, game.control_low, game.control_high), costate)
+
+
+def drone_optimal_control(game, x: Array, costate: Array) -> Array:
+    """Both players' :func:`drone_control` with the game's ``tilt_weight`` and bounds: ``-> (..., 2, 3)``."""
+    return both_players(lambda p: drone_control(p, game.tilt_weight, game.control_low, game.control_high), costate)
+
+
 def own_blocks(costate: Array) -> tuple[Array, Array]:
     """Costates ``(..., 2, n)`` -> (dV_1/dx_1, dV_2/dx_2), each ``(..., n/2)``."""
     half = costate.shape[-1] // 2

@@ -17,16 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from hjgames_env.env import AGENTS, ego_permutation
-from hjgames_env.games import Game, sample_states, state_dim
+from hjgames_env.games import AGENTS, Game, ego_observations, sample_states, state_dim
 from hjgames_env.scaling import Scaling
 from training.experiments.evaluation import Evaluation, EvaluationSettings, dataset_field, evaluate
-
-
-def ego_observations(game: Game, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
-    """Both players' ego-first physical observations ``(B, 2, 1 + n)``: [tau, own, other]."""
-    extended = np.concatenate([np.asarray(time_to_go, dtype=np.float64).reshape(-1, 1), state], axis=1)
-    return extended[:, ego_permutation(game)]
 
 
 class RLController:
@@ -37,7 +30,7 @@ class RLController:
 
     def controls(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Deterministic actions of the policy for each player from its own ego-first observation."""
-        observations = ego_observations(self.game, time_to_go, np.asarray(state, dtype=np.float64))
+        observations = ego_observations(time_to_go, np.asarray(state, dtype=np.float64))
         parts = []
         for index in range(2):
             action, _ = self.model.predict(self.scaling.observation(observations[:, index], index),
@@ -59,7 +52,7 @@ class ObservationController:
         self.game, self.policy = game, policy
 
     def controls(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
-        observations = ego_observations(self.game, time_to_go, np.asarray(state, dtype=np.float64))
+        observations = ego_observations(time_to_go, np.asarray(state, dtype=np.float64))
         return np.array([[np.asarray(self.policy(row), dtype=np.float64) for row in pair] for pair in observations])
 
 
@@ -144,5 +137,5 @@ def states_only_test_set(game: Game, count: int, seed: int, domain: str = "gt") 
             "metadata": {"kind": "states_only", "domain": domain, "seed": seed, "count": count}}
 
 
-__all__ = ["IdleController", "Match", "ObservationController", "RLController", "as_controller", "ego_observations",
+__all__ = ["IdleController", "Match", "ObservationController", "RLController", "as_controller",
            "evaluate_match", "states_only_test_set"]

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from hjgames_env.env import AGENTS, GameEnv
+from hjgames_env.env import GameEnv
+from hjgames_env.games import AGENTS
 from hjgames_env.scaling import REWARD_SCALE, Scaling
 from hjgames_env.single_agent import SingleAgentEnv
 
