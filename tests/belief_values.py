@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hjgames_env.games import make_game
+from hjgames_env.games import TYPE_PAIRS, make_game
 
 #: target speed s_i of player i as a function of (own type, other's type)
 TARGETS = {("a", "a"): 20.0, ("a", "na"): 22.0, ("na", "a"): 17.0, ("na", "na"): 19.0}
@@ -37,5 +37,4 @@ class QuadraticValues:
 
 def quadratic_values(targets: dict = TARGETS) -> dict:
     """{type pair: QuadraticValues} for all four pairs."""
-    pairs = (("a", "a"), ("a", "na"), ("na", "a"), ("na", "na"))
-    return {pair: QuadraticValues(pair, targets) for pair in pairs}
+    return {pair: QuadraticValues(pair, targets) for pair in TYPE_PAIRS}

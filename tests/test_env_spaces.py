@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from hjgames_env import ENVS, GameEnv, registration
-from hjgames_env.games import GAMES, make_game, state_bounds
+from hjgames_env.games import AGENTS, GAMES, make_game, state_bounds
 from hjgames_env.rendering import COLOURS
 from hjgames_env.scaling import REWARD_SCALE
 from hjgames_env.single_agent import SingleAgentEnv
@@ -73,7 +73,7 @@ def test_normalized_parallel_env_matches_the_gymnasium_view_and_round_trips(name
     reference, _ = physical.reset(seed=4)
     first, _ = view.reset(seed=4)
     np.testing.assert_array_equal(units["player_0"], first)
-    for index, agent in enumerate(("player_0", "player_1")):
+    for index, agent in enumerate(AGENTS):
         back = normalized.scaling.physical_observation(units[agent], index)
         np.testing.assert_allclose(back, reference[agent][: back.size], rtol=1e-6, atol=1e-5)
     unit_action = np.linspace(-1.0, 1.0, len(make_game(name).control_names), dtype=np.float32)

@@ -9,7 +9,7 @@ import torch
 from controllers import ValueNetwork, ValuePolicy
 from controllers.value_predictor import ValuePredictor
 from hjgames_env import ENVS
-from hjgames_env.games import GAMES, make_game
+from hjgames_env.games import AGENTS, GAMES, make_game
 from hjgames_env.sb3 import sb3_vec_env
 from hjgames_env.single_agent import SingleAgentEnv
 
@@ -56,7 +56,7 @@ def test_predict_gives_the_policys_control_in_the_envs_units(name, normalize):
     batch = np.stack([observations["player_0"], observations["player_1"]])
     actions, state = player.predict(batch, deterministic=True)
     assert state is None and actions.dtype == np.float32 and actions.shape == (2, len(game.control_names))
-    for index, agent in enumerate(("player_0", "player_1")):
+    for index, agent in enumerate(AGENTS):
         if not env.indicator and index == 1:
             continue  # without a flag a row is read as `agent`'s (player_0's) own view
         expected = policy.act(agent, reference[agent])

@@ -17,6 +17,7 @@ import functools
 import json
 from pathlib import Path
 
+from hjgames_env.games import AGENTS
 from training.commands.arguments import non_negative_int, positive_float, positive_int
 from training.experiments.baselines import ALGORITHMS, BaselineSettings
 
@@ -44,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reward-scale", type=positive_float, default=defaults.reward_scale,
                         help="reward = -scale * cost")
     parser.add_argument("--copies", type=positive_int, default=defaults.copies, help="PPO parallel env copies")
-    parser.add_argument("--learner", choices=("player_0", "player_1"), default=defaults.learner, help="SAC learner")
+    parser.add_argument("--learner", choices=AGENTS, default=defaults.learner, help="SAC learner")
     parser.add_argument("--evaluation-name", default="evaluation",
                         help="write DIR/<name>.json and .md (keep several evaluations of one model)")
     parser.add_argument("--retrain", action="store_true", help="train even if DIR holds a run with these settings")
