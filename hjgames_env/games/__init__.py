@@ -28,6 +28,7 @@ from .intersection import TYPE_FACTORS, TYPE_PAIRS, Intersection
 from .lane_change import LaneChange
 from .narrow_road import NarrowRoad
 from .players import AGENTS, ego_observations, ego_permutation
+from .presets import SolverPreset, solver_preset
 from .sampling import sample_states
 from .two_drones import TwoDrones
 
@@ -78,8 +79,8 @@ def _tuples(value):
 
 __all__ = [
     "AGENTS", "GAMES", "STATE_MARGIN", "TYPE_FACTORS", "TYPE_PAIRS", "Box", "Game", "Intersection", "LaneChange",
-    "NarrowRoad", "Step", "TwoDrones", "both", "canonical_parameters", "clip_control", "collided", "control_dim",
-    "domain_hull", "ego_observations", "ego_permutation", "game_from_parameters", "game_parameters", "hamiltonian",
-    "make_game", "namespace", "outside_bounds_message", "running_cost", "sample_states", "sigmoid", "split_players",
-    "state_bounds", "state_dim", "step", "swap_players",
+    "NarrowRoad", "SolverPreset", "Step", "TwoDrones", "both", "canonical_parameters", "clip_control", "collided",
+    "control_dim", "domain_hull", "ego_observations", "ego_permutation", "game_from_parameters", "game_parameters",
+    "hamiltonian", "make_game", "namespace", "outside_bounds_message", "running_cost", "sample_states", "sigmoid",
+    "solver_preset", "split_players", "state_bounds", "state_dim", "step", "swap_players",
 ]

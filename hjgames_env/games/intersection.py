@@ -9,6 +9,7 @@ from typing import ClassVar
 import numpy as np
 
 from .core import Array, Box, as_array_like, namespace, per_player, tanh
+from .presets import SolverPreset
 from .validation import check_parameters
 from .vehicles import acceleration_control, acceleration_effort, both_players, double_integrator_dynamics
 
@@ -52,6 +53,19 @@ class Intersection:
     name: ClassVar[str] = "intersection"
     player_state_names: ClassVar[tuple[str, ...]] = ("d", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration",)
+    costate_reference: ClassVar[float] = 20.0  # |p_v| beyond which u = -p_v / 2 saturates (relative costate loss)
+    bvp_preset: ClassVar[SolverPreset] = SolverPreset(
+        guess_levels=(6,),
+        initial_nodes=32,  # converges in fewer mesh refinements than 16
+        coarse_max_nodes=200,
+        # the merged classes hold up to 18 guesses, and a cheapest class can converge only at its 6th
+        class_tries=8,
+        # a grazing equilibrium can be the cheapest: the non-aggressive player's larger penalty box makes
+        # yielding costly, so colliding rollouts are searched too
+        search_colliding=True,
+        # colliding and collision-free rollouts of one passing order mostly reach the same equilibria
+        pattern_classes=True,
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "types", _check_types(self.types))

@@ -11,6 +11,7 @@ import math
 from typing import ClassVar
 
 from .core import Array, Box, as_array_like, namespace, norm, per_player
+from .presets import SolverPreset
 from .separation import separation_collision_margin, separation_constraint, separation_penalty
 from .validation import check_parameters
 from .vehicles import unicycle_dynamics, unicycle_effort, unicycle_optimal_control
@@ -42,6 +43,8 @@ class LaneChange:
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "psi", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration", "turn_rate")
     symmetric: ClassVar[bool] = False
+    costate_reference: ClassVar[float] = 20.0  # |p_v| beyond which a = -p_v / 2 saturates (relative costate loss)
+    bvp_preset: ClassVar[SolverPreset] = SolverPreset(guess_levels=(3, 3), coarse_max_nodes=200)
 
     def __post_init__(self) -> None:
         check_parameters(self, positive=("threshold", "turn_weight", "penalty_slope"),

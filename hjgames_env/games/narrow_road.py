@@ -10,6 +10,7 @@ import math
 from typing import ClassVar
 
 from .core import Array, Box, norm, per_player, stack_last
+from .presets import SolverPreset
 from .separation import separation_collision_margin, separation_constraint, separation_penalty
 from .validation import check_parameters
 from .vehicles import unicycle_dynamics, unicycle_effort, unicycle_optimal_control
@@ -39,6 +40,9 @@ class NarrowRoad:
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "psi", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration", "turn_rate")
     symmetric: ClassVar[bool] = True
+    costate_reference: ClassVar[float] = 20.0  # |p_v| beyond which a = -p_v / 2 saturates (relative costate loss)
+    # some cheapest equilibria need over 1,000 nodes even at the screening tolerance
+    bvp_preset: ClassVar[SolverPreset] = SolverPreset(guess_levels=(3, 3), coarse_max_nodes=1500)
 
     def __post_init__(self) -> None:
         check_parameters(self, positive=("road_length", "threshold", "turn_weight", "penalty_slope"),

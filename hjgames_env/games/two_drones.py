@@ -9,6 +9,7 @@ import dataclasses
 from typing import ClassVar
 
 from .core import Array, Box, norm, per_player, stack_last
+from .presets import SolverPreset
 from .separation import separation_collision_margin, separation_constraint, separation_penalty
 from .validation import check_parameters
 from .vehicles import GRAVITY, drone_dynamics, drone_effort, drone_optimal_control
@@ -37,6 +38,14 @@ class TwoDrones:
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "pz", "vx", "vy", "vz")
     control_names: ClassVar[tuple[str, ...]] = ("pitch", "roll", "thrust")
     symmetric: ClassVar[bool] = True
+    costate_reference: ClassVar[float] = 20.0  # costate norm beyond which the relative costate loss counts relative
+    bvp_preset: ClassVar[SolverPreset] = SolverPreset(
+        guess_levels=(1, 1, 3),
+        # uncapped, a bad guess can grow the screening mesh to the full max_nodes (several GB, CPU-minutes)
+        coarse_max_nodes=1000,
+        # two passing classes of nine guesses each are too coarse to find the cheapest equilibrium by
+        every_guess=True,
+    )
 
     def __post_init__(self) -> None:
         check_parameters(self, positive=("threshold", "tilt_weight", "penalty_slope"), nonnegative=("penalty_weight", "progress_weight"))

@@ -62,8 +62,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shard-size", type=positive_int, default=25, help="states per shard file")
     parser.add_argument("--search", default="classes", choices=("classes", "all"), help="multi-start strategy")
     parser.add_argument("--class-tries", type=positive_int, default=None,
-                        help="most guesses tried per interaction class (default: per game, "
-                             "training.groundtruth.bvp.DEFAULT_CLASS_TRIES: intersection 8, else 5)")
+                        help="most guesses tried per interaction class (default: the game's bvp_preset, "
+                             "hjgames_env.games.SolverPreset)")
     parser.add_argument("--class-solutions", type=positive_int, default=None,
                         help="stop a class once this many of its guesses converged (default 1)")
     parser.add_argument("--colliding-class-solutions", type=positive_int, default=None,

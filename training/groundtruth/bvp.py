@@ -6,14 +6,14 @@
 
 The two-point BVP (see :mod:`training.groundtruth.bvp_system`) is solved from constant-control rollouts on a grid of
 controls (``guess_levels`` per control dimension, the same grid for both players, all pairs). Rather than
-solving every guess, the guesses are grouped by how their rollout interacts: colliding or not (not in
-:data:`PATTERN_CLASS_GAMES`), and the sign pattern of the collision margin's gradient at the rollout's closest
-approach (which player passes first, on which side; every guess is its own class in :data:`EVERY_GUESS_GAMES`).
-Classes are visited by their cheapest rollout, and each class's guesses are solved cheapest first at a coarse
-tolerance on a small mesh until ``class_solutions`` converged, or ``colliding_class_solutions`` while every
-equilibrium the class reached collides (at most ``class_tries`` solves, per game :data:`DEFAULT_CLASS_TRIES`;
-the screening mesh is capped per game by :data:`DEFAULT_COARSE_MAX_NODES`). Outside
-:data:`COLLIDING_SEARCHED_GAMES`, collision-free rollouts go first and colliding ones are skipped once a
+solving every guess, the guesses are grouped by how their rollout interacts: colliding or not (unless the game's
+:class:`~hjgames_env.games.SolverPreset` sets ``pattern_classes``), and the sign pattern of the collision
+margin's gradient at the rollout's closest approach (which player passes first, on which side; every guess is its
+own class where the preset sets ``every_guess``). Classes are visited by their cheapest rollout, and each class's
+guesses are solved cheapest first at a coarse tolerance on a small mesh until ``class_solutions`` converged, or
+``colliding_class_solutions`` while every equilibrium the class reached collides (at most ``class_tries``
+solves; the screening mesh is capped at ``coarse_max_nodes``; both per game from its preset). Unless the preset
+sets ``search_colliding``, collision-free rollouts go first and colliding ones are skipped once a
 collision-free equilibrium has converged. Coarse equilibria are refined (warm start) to ``tolerance`` cheapest
 first: one that another guess already reached (same cost and path) is refined once, and one whose coarse cost
 exceeds the best refined cost by more than ``refine_margin`` plus the observed coarse-to-fine cost change is
@@ -35,52 +35,8 @@ import scipy.integrate._bvp as _scipy_bvp
 import torch
 from scipy.integrate import solve_bvp
 
-from hjgames_env.games import control_dim, state_dim, step
+from hjgames_env.games import control_dim, solver_preset, state_dim, step
 from training.groundtruth.bvp_system import PontryaginSystem
-
-#: Guess levels per control dimension for each game (evenly spaced over the control bounds; 1 = midpoint).
-DEFAULT_GUESS_LEVELS: dict[str, tuple[int, ...]] = {
-    "intersection": (6,),
-    "narrow_road": (3, 3),
-    "lane_change": (3, 3),
-    "two_drones": (1, 1, 3),
-}
-
-
-#: Nodes of the guesses' uniform mesh (and rollout grid) per game (else 16): on the intersection 32 converge in
-#: fewer mesh refinements, 0.83x the screening time of 16 (190 X_GT states, both matching search="all").
-DEFAULT_INITIAL_NODES: dict[str, int] = {"intersection": 32}
-
-
-#: Screening mesh cap per game (checked against search="all"; uncapped screening costs 30-80 s per state on the
-#: car games). Narrow road keeps 1500: one cheapest equilibrium checked needs 1256 nodes even when coarse. Drones:
-#: 1000; uncapped, a bad guess on some X_GT states grows the screening mesh to 20000 nodes and several GB for many
-#: CPU-minutes (two such states: 16 and 11 CPU s capped, equilibria of <= 733 nodes; 10 typical states: caps unused).
-DEFAULT_COARSE_MAX_NODES: dict[str, int] = {"intersection": 200, "lane_change": 200, "narrow_road": 1500,
-                                            "two_drones": 1000}
-
-#: Games whose colliding rollouts stay in the search after a collision-free equilibrium converged. On the
-#: intersection a grazing equilibrium can be the cheapest (the non-aggressive player's larger penalty box makes
-#: yielding costly): skipping colliding rollouts (with one guess per class) kept a costlier equilibrium on 10 % of
-#: the 1,000 (a,na) training states. Elsewhere skipping is 4-5x faster (drones 1.8 against 8.5 s per state) and
-#: matched search="all" on 15 of 15 drone states.
-COLLIDING_SEARCHED_GAMES: frozenset[str] = frozenset({"intersection"})
-
-#: Games whose interaction classes are the passing pattern alone, without the rollout's collision flag: on the
-#: intersection colliding and collision-free rollouts of one passing order mostly reach the same equilibria
-#: (keyed apart, 3 of the 7 coarse solves per X_GT state were duplicates). Merged, with up to
-#: DEFAULT_CLASS_TRIES guesses per class, they matched search="all" on the 190 X_GT states the rule was chosen on
-#: and on 110 fresh ones (benchmarks/bvp.py --against-all), with 0.65x the screening solves.
-PATTERN_CLASS_GAMES: frozenset[str] = frozenset({"intersection"})
-
-#: Most guesses tried per class, per game (else 5): the intersection's merged classes hold up to 18 guesses, and
-#: one X_GT state's cheapest class (seed-13 state 37, na,na) converges only at its 6th guess.
-DEFAULT_CLASS_TRIES: dict[str, int] = {"intersection": 8}
-
-#: Games whose interaction classes are too coarse to screen by (drones: 2 classes of 9 guesses missed the
-#: cheapest equilibrium): every guess is its own class there (coarse-solved, duplicates refined once).
-EVERY_GUESS_GAMES: frozenset[str] = frozenset({"two_drones"})
-
 
 @dataclasses.dataclass(frozen=True)
 class BVPSettings:
@@ -89,19 +45,19 @@ class BVPSettings:
     tolerance: float = 1e-4  # solve_bvp relative collocation residual (and boundary residual)
     coarse_tolerance: float = 5e-2  # screening tolerance before the warm-started refinement
     max_nodes: int = 20000
-    coarse_max_nodes: int | None = None  # screening mesh cap (None: DEFAULT_COARSE_MAX_NODES, else max_nodes);
+    coarse_max_nodes: int | None = None  # screening mesh cap (None: the game's preset, else max_nodes);
     # if no guess fits the cap, the class representatives are retried uncapped
-    initial_nodes: int | None = None  # uniform mesh of the guesses (None: DEFAULT_INITIAL_NODES, else 16)
-    guess_levels: tuple[int, ...] | None = None  # None: DEFAULT_GUESS_LEVELS[game.name]
+    initial_nodes: int | None = None  # uniform mesh of the guesses (None: the game's preset)
+    guess_levels: tuple[int, ...] | None = None  # None: the game's preset
     search: str = "classes"  # "classes" (screened multi-start) or "all" (solve every guess)
     refine_margin: float = 0.02  # refine coarse equilibria costing up to (1 + margin) x the best refined one
-    class_tries: int | None = None  # classes: most guesses tried per class, rollout-cost order (None:
-    # DEFAULT_CLASS_TRIES per game, else 5)
+    class_tries: int | None = None  # classes: most guesses tried per class, rollout-cost order (None: the
+    # game's preset)
     class_solutions: int = 1  # classes: stop a class once this many of its guesses converged ...
     colliding_class_solutions: int = 2  # ... or this many, while all of the class's equilibria enter the
     # collision set (colliding equilibria are many: the first found can cost 2x a later one of the same class)
     skip_colliding: bool | None = None  # classes: skip colliding rollouts once a collision-free equilibrium
-    # converged (None: per game, off for COLLIDING_SEARCHED_GAMES)
+    # converged (None: per game, off where the preset sets search_colliding)
     jacobian: str = "differences"  # "differences" (batched, fast) or "autodiff" (exact torch.func)
     derivatives: str = "numpy"  # dH/dx by the complex step in numpy (fast) or "torch" (torch.func.vjp)
     time_step: float = 0.1  # output grid
@@ -197,8 +153,8 @@ class Equilibrium:
 
 
 def default_guess_levels(game) -> tuple[int, ...]:
-    """Guess levels per control dimension: :data:`DEFAULT_GUESS_LEVELS` for the game, else 3 each."""
-    return DEFAULT_GUESS_LEVELS.get(game.name) or (3,) * control_dim(game)
+    """Guess levels per control dimension: the game's preset, else 3 each."""
+    return solver_preset(game).guess_levels or (3,) * control_dim(game)
 
 
 def guess_controls(game, levels: tuple[int, ...] | None = None) -> np.ndarray:
@@ -338,16 +294,17 @@ BANDED_FACTORISATION = _banded_factorisation()
 
 
 def resolved(game, settings: BVPSettings) -> BVPSettings:
-    """``settings`` with every per-game default (the None fields) filled in for ``game`` (as recorded in datasets)."""
+    """``settings`` with every per-game default (the None fields) filled in from the game's
+    :func:`~hjgames_env.games.solver_preset` (as recorded in datasets)."""
+    preset = solver_preset(game)
     return dataclasses.replace(
         settings,
         guess_levels=tuple(settings.guess_levels or default_guess_levels(game)),
-        coarse_max_nodes=min(settings.coarse_max_nodes or DEFAULT_COARSE_MAX_NODES.get(game.name, settings.max_nodes),
+        coarse_max_nodes=min(settings.coarse_max_nodes or preset.coarse_max_nodes or settings.max_nodes,
                              settings.max_nodes),
-        class_tries=settings.class_tries or DEFAULT_CLASS_TRIES.get(game.name, 5),
-        initial_nodes=settings.initial_nodes or DEFAULT_INITIAL_NODES.get(game.name, 16),
-        skip_colliding=(game.name not in COLLIDING_SEARCHED_GAMES if settings.skip_colliding is None
-                        else settings.skip_colliding))
+        class_tries=settings.class_tries or preset.class_tries,
+        initial_nodes=settings.initial_nodes or preset.initial_nodes,
+        skip_colliding=(not preset.search_colliding if settings.skip_colliding is None else settings.skip_colliding))
 
 
 def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides) -> Equilibrium:
@@ -364,8 +321,8 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
     collides = rolled["collides"]
     skip = settings.search == "classes" and settings.skip_colliding
     if settings.search == "classes":
-        keys = list(range(len(controls))) if game.name in EVERY_GUESS_GAMES else interaction_classes(
-            game, rolled, game.name not in PATTERN_CLASS_GAMES)
+        keys = list(range(len(controls))) if solver_preset(game).every_guess else interaction_classes(
+            game, rolled, not solver_preset(game).pattern_classes)
         if skip:
             order = order[np.argsort(collides[order], kind="stable")]  # collision-free rollouts first
         members: dict[Any, list[int]] = {}
