@@ -41,7 +41,7 @@ from scipy.integrate import solve_bvp  # noqa: E402
 
 STOCK_HELPERS = {name: getattr(scipy_bvp, name) for name in ("stacked_matmul", "splu")}  # before training.groundtruth.bvp
 
-from hjgames_env.games import GAMES, control_dim, make_game, sample_states  # noqa: E402
+from hjgames_env.games import GAMES, Intersection, control_dim, make_game, parameter_names, sample_states  # noqa: E402
 from training.groundtruth.bvp import _initial_guess, guess_controls, rollouts, solve_equilibrium  # noqa: E402
 from training.groundtruth.bvp_system import PontryaginSystem  # noqa: E402
 
@@ -119,7 +119,7 @@ def main() -> None:
     solve_equilibrium(make_game("intersection"), [18.0, 20.0, 17.0, 22.0])  # imports and caches out of the timing
     seconds, ratio = {}, float("nan")
     for name in args.games.split(","):
-        options = {"types": tuple(args.types.split(","))} if name == "intersection" else {}
+        options = {"types": tuple(args.types.split(","))} if "types" in parameter_names(name) else {}
         game = make_game(name, **options)
         result = benchmark(game, args.count, args.seed)
         seconds[name] = result["cpu"]
@@ -128,7 +128,7 @@ def main() -> None:
               f"{result['collisions']}", flush=True)
         for reason in result["failures"]:
             print(f"  failed: {reason}")
-        if name == "intersection":
+        if isinstance(game, Intersection):  # the anchor: the authors' four guesses, an intersection method
             anchor = four_guess(game, args.count, args.seed)
             ratio = anchor["cpu"] / result["cpu"]
             costlier = int(np.sum(anchor["totals"] > result["totals"] * (1 + 1e-3) + 1e-9))

@@ -4,25 +4,27 @@ World frames drawn (each player's own coordinates as the games define them):
 - intersection: car 1 drives east, car 2 north; d is the front bumper's distance, the crossing at d = R/2;
 - narrow road: player 2's global position is (R - px2, py2), heading pi - psi2;
 - lane change: both cars in one frame;
-- two drones: player 2's global position is (Rx - px2, Ry - py2, pz2); altitude as disc size and label.
+- two drones: player 2's global position is (Rx - px2, Ry - py2, pz2); altitude as disc size and label;
+- any other game: each player's first two state coordinates as a dot (or its own scene: :func:`register_scene`).
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 
 import numpy as np
 from PIL import Image, ImageDraw
 
-from .games import Game
+from .games import Game, Intersection, LaneChange, NarrowRoad, TwoDrones, domain_hull
 
 SIZE = 400
 COLOURS = ((40, 110, 220), (230, 140, 20))  # player_0 blue, player_1 orange (labelled in every frame)
 ROAD, GRASS, LINE, ALERT = (90, 90, 90), (200, 220, 190), (245, 245, 245), (220, 30, 30)
 
 
-class _Canvas:
+class Canvas:
     """World rectangle [x0, x1] x [y0, y1] (metres) drawn on a SIZE-wide image, y up."""
 
     def __init__(self, x0: float, x1: float, y0: float, y1: float, width: int = SIZE) -> None:
@@ -51,9 +53,9 @@ class _Canvas:
         self.draw.text(self.point(x, y), words, fill=fill)
 
 
-def _intersection(game, x: np.ndarray, collided: bool) -> _Canvas:
+def _intersection(game, x: np.ndarray, collided: bool) -> Canvas:
     half = game.road_length / 2
-    canvas = _Canvas(-30.0, 20.0, -30.0, 20.0)
+    canvas = Canvas(-30.0, 20.0, -30.0, 20.0)
     road = game.car_width
     canvas.rectangle(-30, -road, 20, road, ROAD)
     canvas.rectangle(-road, -30, road, 20, ROAD)
@@ -67,8 +69,8 @@ def _intersection(game, x: np.ndarray, collided: bool) -> _Canvas:
     return canvas
 
 
-def _road(x0: float, x1: float, y0: float, y1: float, lanes: tuple[float, ...]) -> _Canvas:
-    canvas = _Canvas(x0, x1, y0 - 3.0, y1 + 3.0)
+def _road(x0: float, x1: float, y0: float, y1: float, lanes: tuple[float, ...]) -> Canvas:
+    canvas = Canvas(x0, x1, y0 - 3.0, y1 + 3.0)
     canvas.rectangle(x0, y0, x1, y1, ROAD)
     for lane in lanes:
         for start in np.arange(math.floor(x0 / 4) * 4, x1, 4.0):
@@ -76,7 +78,7 @@ def _road(x0: float, x1: float, y0: float, y1: float, lanes: tuple[float, ...]) 
     return canvas
 
 
-def _narrow_road(game, x: np.ndarray, collided: bool) -> _Canvas:
+def _narrow_road(game, x: np.ndarray, collided: bool) -> Canvas:
     (px1, py1), (px2, py2) = game.global_positions(x)
     first = (px1, py1, x[2])
     second = (px2, py2, math.pi - x[6])  # the mirrored frame reverses player 2's heading
@@ -88,7 +90,7 @@ def _narrow_road(game, x: np.ndarray, collided: bool) -> _Canvas:
     return canvas
 
 
-def _lane_change(game, x: np.ndarray, collided: bool) -> _Canvas:
+def _lane_change(game, x: np.ndarray, collided: bool) -> Canvas:
     centre = 0.5 * (x[0] + x[4])
     canvas = _road(centre - 20.0, centre + 20.0, 0.0, 8.0, (4.0,))
     for player, colour in enumerate(COLOURS):
@@ -98,8 +100,8 @@ def _lane_change(game, x: np.ndarray, collided: bool) -> _Canvas:
     return canvas
 
 
-def _two_drones(game, x: np.ndarray, collided: bool) -> _Canvas:
-    canvas = _Canvas(-2.0, 16.0, -2.0, 16.0)
+def _two_drones(game, x: np.ndarray, collided: bool) -> Canvas:
+    canvas = Canvas(-2.0, 16.0, -2.0, 16.0)
     places = game.global_positions(x)
     positions = [(*places[0], x[3], x[4]), (*places[1], -x[9], -x[10])]  # mirrored frame: player 2's vx, vy flip
     for (px, py, pz, vx, vy), colour in zip(positions, COLOURS):
@@ -112,18 +114,39 @@ def _two_drones(game, x: np.ndarray, collided: bool) -> _Canvas:
     return canvas
 
 
-_SCENES = {"intersection": _intersection, "narrow_road": _narrow_road, "lane_change": _lane_change,
-           "two_drones": _two_drones}
+def _positions(game, x: np.ndarray, collided: bool) -> Canvas:
+    """Any other game: each player's first two state coordinates as a dot, in the hull of the sampling boxes."""
+    hull, half = domain_hull(game), len(game.player_state_names)
+    low, high = np.asarray(hull.low), np.asarray(hull.high)
+    x0, x1 = min(low[0], low[half]), max(high[0], high[half])
+    y0, y1 = min(low[1], low[half + 1]), max(high[1], high[half + 1])
+    pad = 0.1 * max(x1 - x0, y1 - y0, 1e-6)
+    canvas = Canvas(x0 - pad, x1 + pad, y0 - pad, y1 + pad)
+    for player, colour in enumerate(COLOURS):
+        px, py = x[player * half], x[player * half + 1]
+        (a, b), (c, d) = canvas.point(px - pad / 4, py + pad / 4), canvas.point(px + pad / 4, py - pad / 4)
+        canvas.draw.ellipse([a, b, c, d], fill=colour, outline=ALERT if collided else (0, 0, 0))
+    return canvas
+
+
+#: Game class -> scene(game, joint state (n,), collided) -> Canvas; other games are drawn by their positions.
+SCENES: dict[type, Callable] = {Intersection: _intersection, NarrowRoad: _narrow_road, LaneChange: _lane_change,
+                                TwoDrones: _two_drones}
+
+
+def register_scene(game_class: type, scene: Callable) -> None:
+    """Draw states of ``game_class`` with ``scene(game, state (n,), collided) -> Canvas``."""
+    SCENES[game_class] = scene
 
 
 def render_frame(game: Game, state: np.ndarray, time: float | None = None, collision: bool = False) -> np.ndarray:
     """H x W x 3 uint8 top-down picture of joint state ``(n,)``; a red frame and label mark a collision."""
     state = np.asarray(state, dtype=np.float64)
     if not np.isfinite(state).all():
-        canvas = _Canvas(0.0, 1.0, 0.0, 1.0)
+        canvas = Canvas(0.0, 1.0, 0.0, 1.0)
         canvas.text(0.05, 0.5, "no state (call reset)")
         return np.asarray(canvas.image, dtype=np.uint8)
-    canvas = _SCENES[game.name](game, state, collision)
+    canvas = SCENES.get(type(game), _positions)(game, state, collision)
     width, height = canvas.image.size
     if collision:
         canvas.draw.rectangle([0, 0, width - 1, height - 1], outline=ALERT, width=6)

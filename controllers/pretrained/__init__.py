@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import pathlib
 
+from hjgames_env.games import GAMES, parameter_names
+
 FOLDER = pathlib.Path(__file__).resolve().parent
 
 
@@ -32,8 +34,8 @@ def path(game, types=None, method: str = "hl") -> pathlib.Path:
         types = getattr(game, "types", None)
     if isinstance(types, str):
         types = tuple(types.split(","))
-    if name == "intersection" and types is None:
-        raise ValueError("the intersection's checkpoints are per type pair: pass types=('a', 'a') or similar")
+    if types is None and name in GAMES and "types" in parameter_names(name):
+        raise ValueError(f"the {name} checkpoints are per type pair: pass types=('a', 'a') or similar")
     candidate = FOLDER / file_name(name, tuple(types) if types else None, method)
     if not candidate.is_file():
         shipped = ", ".join(available()) or "none"

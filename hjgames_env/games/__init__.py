@@ -50,6 +50,15 @@ def make_game(name: str, **parameters) -> Game:
         raise ValueError(f"bad parameters for game {name!r}: {error}") from None
 
 
+def parameter_names(name: str) -> tuple[str, ...]:
+    """The parameters the game called ``name`` accepts (``"types"`` where its players have types)."""
+    import dataclasses
+
+    if name not in GAMES:
+        raise ValueError(f"unknown game {name!r}; choose one of {sorted(GAMES)}")
+    return tuple(field.name for field in dataclasses.fields(GAMES[name]))
+
+
 def game_parameters(game: Game) -> dict:
     """JSON-ready description of a game: its name and every parameter (for metadata and checkpoints)."""
     import dataclasses
@@ -81,6 +90,6 @@ __all__ = [
     "AGENTS", "GAMES", "STATE_MARGIN", "TYPE_FACTORS", "TYPE_PAIRS", "Box", "Game", "Intersection", "LaneChange",
     "NarrowRoad", "SolverPreset", "Step", "TwoDrones", "both", "canonical_parameters", "clip_control", "collided",
     "control_dim", "domain_hull", "ego_observations", "ego_permutation", "game_from_parameters", "game_parameters",
-    "hamiltonian", "make_game", "namespace", "outside_bounds_message", "running_cost", "sample_states", "sigmoid",
+    "hamiltonian", "make_game", "namespace", "outside_bounds_message", "parameter_names", "running_cost", "sample_states", "sigmoid",
     "solver_preset", "split_players", "state_bounds", "state_dim", "step", "swap_players",
 ]

@@ -17,7 +17,7 @@ import functools
 import json
 from pathlib import Path
 
-from hjgames_env.games import AGENTS
+from hjgames_env.games import AGENTS, Intersection
 from training.commands.arguments import non_negative_int, positive_float, positive_int
 from training.experiments.baselines import ALGORITHMS, BaselineSettings
 
@@ -71,7 +71,7 @@ def load_value_policy(spec: str, game):
 def make_opponent(name: str, game, value_policy):
     """The SAC opponent object for :class:`hjgames_env.single_agent.SingleAgentEnv`."""
     if name == "scripted":
-        if game.name != "intersection":
+        if not isinstance(game, Intersection):
             raise ValueError("the scripted opponent exists for the intersection only; use idle or value")
         from training.commands.demo import scripted_policy
 

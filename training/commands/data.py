@@ -91,14 +91,14 @@ def load_states(path: str) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hjgames_env.games import make_game
+    from hjgames_env.games import make_game, parameter_names
     from training.groundtruth.bvp import BVPSettings
     from training.groundtruth.data import generate, initial_states, load
 
     parameters = {}
     if args.types is not None:
-        if args.game != "intersection":
-            raise ValueError("--types applies to the intersection only")
+        if "types" not in parameter_names(args.game):
+            raise ValueError(f"--types applies to games with player types, not {args.game}")
         parameters["types"] = tuple(part.strip() for part in args.types.split(","))
     game = make_game(args.game, **parameters)
     held_out = held_out_set(args)

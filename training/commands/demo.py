@@ -1,7 +1,7 @@
 """``hjgames demo``: roll out the intersection with a scripted policy, save a GIF and a PNG, print the costs.
 
 The scripted policy: the car that would reach the crossing first accelerates fully, the other brakes fully,
-until one has cleared the crossing; then both steer their speed to the 18 m/s target. It is a demo, not an
+until one has cleared the crossing; then both steer their speed to the game's target speed (18 m/s). It is a demo, not an
 equilibrium: it collides from about 3 in 100 X_GT states (seeds 0-99, types a/a).
 """
 
@@ -14,15 +14,12 @@ import numpy as np
 
 from training.commands.arguments import non_negative_int, positive_int
 
-TARGET_SPEED = 18.0
-
-
 def scripted_policy(game, observation: np.ndarray) -> np.ndarray:
     """Ego-first observation [tau, d_own, v_own, d_other, v_other] -> acceleration (1,) in physical units."""
     _, own, own_speed, other, other_speed = (float(value) for value in observation)
     lower, upper = game.box_edges(1.0)
     if own >= upper or other >= upper:  # someone has cleared the crossing: no conflict left
-        acceleration = 2.0 * (TARGET_SPEED - own_speed)
+        acceleration = 2.0 * (game.target_speed - own_speed)
     else:
         own_arrival = (lower - own) / max(own_speed, 1e-3)
         other_arrival = (lower - other) / max(other_speed, 1e-3)

@@ -85,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from controllers.policy import ValuePolicy
+    from hjgames_env.games import make_game, parameter_names
     from training.groundtruth import data
     from training.commands.train import make_game_for
     from training.experiments.evaluation import evaluate, markdown_table
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
 
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    types = args.types or ("a,a" if args.game == "intersection" else None)
+    types = args.types or (",".join(make_game(args.game).types) if "types" in parameter_names(args.game) else None)
     type_flags = ["--types", types] if types else []
     game = make_game_for(args.game, types)
     label = f"{args.game}" + (f"_{types.replace(',', '_')}" if types else "")

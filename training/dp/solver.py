@@ -33,7 +33,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from hjgames_env.games import Box, game_parameters
+from hjgames_env.games import Box, Intersection, game_parameters
 from training.dp.schemes import bracket_range, eno2_derivatives, shift_along
 from training.dp.value import DPValue, atomic_save_npz
 
@@ -75,7 +75,7 @@ def _check_structure(game) -> None:
     rng = np.random.default_rng(0)
     x = rng.uniform(1.0, 30.0, size=(16, 4))
     u = rng.uniform(-5.0, 5.0, size=(16, 2, 1))
-    if getattr(game, "name", None) != "intersection" or x.shape[-1] != 4:
+    if not isinstance(game, Intersection):
         raise ValueError("the DP solver handles the intersection game only")
     f = game.dynamics(x, u)
     if not np.allclose(f, np.stack([x[:, 1], u[:, 0, 0], x[:, 3], u[:, 1, 0]], -1)):

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
+from hjgames_env.games import Intersection
 
 from .evaluation import Evaluation, rollout_values
 
@@ -82,9 +85,16 @@ def separation_against_time(policy, evaluation: Evaluation, path: Path, limit: i
     return path
 
 
+#: A game class -> its figure and file name; any other game gets :func:`separation_against_time`.
+FIGURES: dict[type, tuple[Callable, str]] = {Intersection: (intersection_plane, "trajectories_d1_d2.png")}
+
+
+def register_figure(game_class: type, figure: Callable, file_name: str) -> None:
+    """Draw ``figure(policy, evaluation, path)`` into ``file_name`` for evaluations of ``game_class``."""
+    FIGURES[game_class] = (figure, file_name)
+
+
 def plot(policy, evaluation: Evaluation, directory: Path) -> list[Path]:
     """The evaluation's figures for the policy's game written under ``directory``."""
-    directory = Path(directory)
-    if policy.game.name == "intersection":
-        return [intersection_plane(policy, evaluation, directory / "trajectories_d1_d2.png")]
-    return [separation_against_time(policy, evaluation, directory / "distance_vs_time.png")]
+    figure, file_name = FIGURES.get(type(policy.game), (separation_against_time, "distance_vs_time.png"))
+    return [figure(policy, evaluation, Path(directory) / file_name)]

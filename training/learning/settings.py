@@ -49,7 +49,7 @@ class Common:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            if field.name in LIMITS:
+            if field.name in LIMITS and getattr(self, field.name) is not None:
                 _check_limit(field.name, getattr(self, field.name))
         if not self.hidden or any(isinstance(width, bool) or not isinstance(width, int) or width < 1
                                   for width in self.hidden):
@@ -99,8 +99,8 @@ class SupervisedSettings(Common):
     costate_loss: bool = True  # include the costate term (ablation switch)
     costate_normalisation: str = "none"  # "none" (paper: plain norm), "std" (each component / its spread), or
     # "relative" (a point's error / max(1, ||lambda|| / costate_reference))
-    costate_reference: float = 20.0  # "relative": costate norm beyond which errors count relative (cars: the
-    # control u = -p_v / 2 is saturated once |p_v| > 20; set it per game)
+    costate_reference: float | None = None  # "relative": costate norm beyond which errors count relative
+    # (None: the game's costate_reference)
 
     PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
 
@@ -136,8 +136,8 @@ class HybridSettings(Common):
     costate_loss: bool = True
     costate_normalisation: str = "none"  # "none" (paper: plain norm), "std" (each component / its spread), or
     # "relative" (a point's error / max(1, ||lambda|| / costate_reference))
-    costate_reference: float = 20.0  # "relative": costate norm beyond which errors count relative (cars: the
-    # control u = -p_v / 2 is saturated once |p_v| > 20; set it per game)
+    costate_reference: float | None = None  # "relative": costate norm beyond which errors count relative
+    # (None: the game's costate_reference)
     boundary_weight: float = 1.0
     residual_weight: float = 0.01  # weight of the L1 HJI residual next to the supervised terms
     boundary_norm: str = "l1"
@@ -199,6 +199,8 @@ def settings_for(method: str, game: str):
 
 
 def _parser_for(annotation):
+    if isinstance(annotation, str) and annotation.endswith(" | None"):
+        annotation = annotation[: -len(" | None")]
     if annotation in ("bool", bool):
         return lambda text: {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}[
             text.lower()]

@@ -90,6 +90,7 @@ class SupervisedPoints:
         self.value = as_tensor(np.asarray(field(dataset, "value"))[converged]).reshape(-1, 2)
         self.costate = as_tensor(np.asarray(field(dataset, "costate"))[converged]).reshape(-1, 2, n)
         self.trajectories = int(converged.sum())
+        self.game = game
         self.future_constraint = None
         if constraint_labels:
             trajectories = np.asarray(field(dataset, "x"))[converged]
@@ -106,7 +107,9 @@ class SupervisedPoints:
 
     def costate_options(self, settings) -> dict:
         """Keyword arguments of :func:`training.learning.losses.supervised_losses` for the settings' costate normalisation."""
-        reference = settings.costate_reference if settings.costate_normalisation == "relative" else None
+        reference = None
+        if settings.costate_normalisation == "relative":
+            reference = self.game.costate_reference if settings.costate_reference is None else settings.costate_reference
         if reference is not None and not reference > 0:
             raise ValueError(f"costate_reference must be a positive costate norm, got {reference!r}")
         return {"costate_scale": self.costate_scale(settings.costate_normalisation), "costate_reference": reference}
