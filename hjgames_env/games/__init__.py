@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from .core import (
+    Array,
     Box,
     Game,
     Step,
@@ -16,9 +17,12 @@ from .core import (
     control_dim,
     hamiltonian,
     namespace,
+    norm,
+    per_player,
     running_cost,
     sigmoid,
     split_players,
+    stack_last,
     state_dim,
     step,
     swap_players,
@@ -30,7 +34,9 @@ from .narrow_road import NarrowRoad
 from .players import AGENTS, ego_observations, ego_permutation
 from .presets import SolverPreset, solver_preset
 from .sampling import sample_states
+from .separation import separation_collision_margin, separation_constraint, separation_penalty
 from .two_drones import TwoDrones
+from .vehicles import both_players
 
 GAMES: dict[str, type] = {
     Intersection.name: Intersection,
@@ -38,6 +44,23 @@ GAMES: dict[str, type] = {
     LaneChange.name: LaneChange,
     TwoDrones.name: TwoDrones,
 }
+
+
+def register_game(game_class: type) -> type:
+    """Make ``game_class`` (a frozen dataclass following :class:`Game`) known by its ``name`` to :func:`make_game`,
+    datasets, checkpoints and the envs; returns it, so it can decorate the class. Registering it again is a no-op."""
+    import dataclasses
+
+    if not (isinstance(game_class, type) and dataclasses.is_dataclass(game_class)):
+        raise ValueError(f"a game is a frozen dataclass, got {game_class!r}")
+    name = getattr(game_class, "name", None)
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"{game_class.__name__} needs a class attribute name (a non-empty string)")
+    known = GAMES.get(name)
+    if known is not None and known.__qualname__ != game_class.__qualname__:
+        raise ValueError(f"a game called {name!r} is registered already ({known.__qualname__})")
+    GAMES[name] = game_class
+    return game_class
 
 
 def make_game(name: str, **parameters) -> Game:
@@ -87,9 +110,11 @@ def _tuples(value):
 
 
 __all__ = [
-    "AGENTS", "GAMES", "STATE_MARGIN", "TYPE_FACTORS", "TYPE_PAIRS", "Box", "Game", "Intersection", "LaneChange",
-    "NarrowRoad", "SolverPreset", "Step", "TwoDrones", "both", "canonical_parameters", "clip_control", "collided",
-    "control_dim", "domain_hull", "ego_observations", "ego_permutation", "game_from_parameters", "game_parameters",
-    "hamiltonian", "make_game", "namespace", "outside_bounds_message", "parameter_names", "running_cost", "sample_states", "sigmoid",
-    "solver_preset", "split_players", "state_bounds", "state_dim", "step", "swap_players",
+    "AGENTS", "GAMES", "STATE_MARGIN", "TYPE_FACTORS", "TYPE_PAIRS", "Array", "Box", "Game", "Intersection",
+    "LaneChange", "NarrowRoad", "SolverPreset", "Step", "TwoDrones", "both", "both_players", "canonical_parameters",
+    "clip_control", "collided", "control_dim", "domain_hull", "ego_observations", "ego_permutation",
+    "game_from_parameters", "game_parameters", "hamiltonian", "make_game", "namespace", "norm",
+    "outside_bounds_message", "parameter_names", "per_player", "register_game", "running_cost", "sample_states",
+    "separation_collision_margin", "separation_constraint", "separation_penalty", "sigmoid", "solver_preset",
+    "split_players", "stack_last", "state_bounds", "state_dim", "step", "swap_players",
 ]
