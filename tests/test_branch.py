@@ -94,7 +94,7 @@ def test_the_fast_path_equals_autograd_of_the_selected_head():
 
 def test_branch_models_plug_into_value_policy_and_belief_agents(tmp_path):
     from controllers.branch import save
-    from controllers.belief import TYPE_PAIRS
+    from hjgames_env.games import TYPE_PAIRS
 
     policies = {}
     for pair in TYPE_PAIRS:
