@@ -150,6 +150,14 @@ def _read(path: str | os.PathLike) -> dict | None:
     return payload if isinstance(payload, dict) and payload.get("format") == FORMAT else None
 
 
+def read(path: str | os.PathLike) -> dict:
+    """The raw checkpoint dict of a branch checkpoint; ValueError for anything else."""
+    payload = _read(path)
+    if payload is None:
+        raise ValueError(f"{path} is not a branch value checkpoint (want format {FORMAT!r})")
+    return payload
+
+
 def is_branch(path: str | os.PathLike) -> bool:
     """Whether ``path`` is a branch value checkpoint."""
     return _read(path) is not None
@@ -157,9 +165,7 @@ def is_branch(path: str | os.PathLike) -> bool:
 
 def load(path: str | os.PathLike, game: Game | None = None) -> BranchValueFunction:
     """The :class:`BranchValueFunction` of a checkpoint (``game``, if given, must match exactly)."""
-    payload = _read(path)
-    if payload is None:
-        raise ValueError(f"{path} is not a branch value checkpoint (want format {FORMAT!r})")
+    payload = read(path)
     stored = canonical_parameters(payload["game"])
     if game is not None and game_parameters(game) != stored:
         raise ValueError(f"checkpoint {path} is for another game: {payload['game']} vs {game_parameters(game)}")

@@ -34,12 +34,13 @@ PAPER_GRID: dict[str, dict[str, dict[str, float]]] = {
 #: Paper HL figures for the intersection type pairs (Table 2): collision GT / XP, value MAE on X_GT.
 PAPER_INTERSECTION = {("a", "a"): "0.00% / 0.20%, MAE 0.46", ("a", "na"): "3.50% / 0.10%, MAE 9.43",
                       ("na", "na"): "1.33% / 0.00%, MAE 1.00"}
-METHOD_ORDER = ("hl", "vh", "el", "sl", "pinn")
+METHOD_ORDER = ("hl", "vh", "el", "sl", "pinn", "branch")
 SELECTION_RULES = ("best", "median")
 ACTIVATIONS = ("tanh", "relu", "sin", "gelu")
 METRIC_KEYS = ("collision_rate", "value_mae", "control_mae", "n_states", "n_collision_free_equilibria",
                "n_closed_loop_collision", "raw_collision_fraction", "n_test_states", "value_mae_collision_free",
-               "control_mae_collision_free")
+               "control_mae_collision_free", "initial_value_mae", "initial_value_mae_collision_free",
+               "initial_value_error_median_collision_free", "initial_value_error_max_collision_free")
 
 
 def add_arguments(parser) -> None:
@@ -189,10 +190,11 @@ def ship(row: dict, seeds: list[dict] | None = None, rule: str | None = None) ->
     With ``seeds`` (the rows of every seed of the recipe, ``row`` among them, chosen by ``rule`` on validation) the
     metadata also holds ``selection`` and each seed's test and validation metrics.
     """
-    from controllers import pretrained
+    from controllers import branch, pretrained
     from controllers.checkpoint import read, write_atomically
 
-    payload = read(row["checkpoint"])  # refuses EL and anything else that is not a value-network checkpoint
+    path = row["checkpoint"]  # value-network and branch checkpoints ship; EL and anything else is refused
+    payload = branch.read(path) if branch.is_branch(path) else read(path)
     metadata = {**payload.get("metadata", {}), "metrics": _test_metrics(row["tests"]), "command": row["command"],
                 "label": row["label"], "shipped": True}
     if row.get("validation"):

@@ -24,12 +24,16 @@ TEST_SETS = ("gt", "xp")
 def shipped_metadata(folder: pathlib.Path | None = None) -> list[dict]:
     """Metadata of every shipped checkpoint, with its file name under ``"file"`` and its game under ``"game"``."""
     from controllers import pretrained
+    from controllers import branch
     from controllers.checkpoint import read
 
     folder = pretrained.FOLDER if folder is None else pathlib.Path(folder)
-    payloads = [(path, read(path)) for path in sorted(folder.glob("*.pt"))]
+    payloads = [(path, branch.read(path) if branch.is_branch(path) else read(path))
+                for path in sorted(folder.glob("*.pt"))]
+    architecture = lambda payload: payload["heads"][0]["architecture"] if "heads" in payload else payload.get(  # noqa: E731
+        "architecture", {})
     return [{**payload.get("metadata", {}), "game": payload["game"], "file": path.name,
-             "activation": payload.get("architecture", {}).get("activation", "?")} for path, payload in payloads]
+             "activation": architecture(payload).get("activation", "?")} for path, payload in payloads]
 
 
 def _percent(value: float | None) -> str:
@@ -99,6 +103,8 @@ def cells(metadata: dict) -> dict[str, str]:
         "X_GT col.": collision_cell(gt),
         "X_GT raw": _percent(gt.get("raw_collision_fraction")) if gt else "-",
         "X_GT value MAE": "-" if not gt or gt.get("value_mae") is None else f"{gt['value_mae']:.3g}",
+        "X_GT MAE at tau = T": ("-" if not gt or gt.get("initial_value_mae_collision_free") is None
+                                else f"{gt['initial_value_mae_collision_free']:.3g}"),
         "X_XP col.": collision_cell(xp),
         "X_XP raw": _percent(xp.get("raw_collision_fraction")) if xp else "-",
         "excluded GT / XP": f"{excluded_cell(gt)} / {excluded_cell(xp)}",
@@ -109,7 +115,8 @@ def cells(metadata: dict) -> dict[str, str]:
     }
 
 
-FULL_COLUMNS = ("game", "types", "method", "activation", "X_GT col.", "X_GT raw", "X_GT value MAE", "X_XP col.",
+FULL_COLUMNS = ("game", "types", "method", "activation", "X_GT col.", "X_GT raw", "X_GT value MAE",
+                "X_GT MAE at tau = T", "X_XP col.",
                 "X_XP raw", "excluded GT / XP", "test sets", "seeds (X_GT col. %)", "chosen on", "paper")
 COMPACT_COLUMNS = ("game", "types", "method", "X_GT col.", "X_XP col.", "X_GT value MAE", "paper")
 
