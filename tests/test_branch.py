@@ -140,3 +140,13 @@ def test_who_passes_first_on_straight_runs(first, second):
     times = np.linspace(0.0, 3.0, 31)
     path = np.stack([15 + first * times, np.full(31, first), 15 + second * times, np.full(31, second)], -1)
     assert GAME.interaction_class(times, path) == (0 if first >= second else 1)
+
+
+@pytest.mark.parametrize("offset", [1.0, -1.0])
+def test_the_side_of_passage_on_the_narrow_road(offset):
+    game = make_game("narrow_road")
+    times = np.linspace(0.0, 3.0, 61)
+    path = np.zeros((61, 8))
+    path[:, 0] = path[:, 4] = 10.0 + 20.0 * times  # head-on: they meet at px1 = R - px2, i.e. t = 1.25 s
+    path[:, 1], path[:, 5] = 3.0, 3.0 + offset * (1.0 - np.abs(times - 1.25) / 3.0)
+    assert game.interaction_class(times, path) == (0 if offset > 0 else 1)

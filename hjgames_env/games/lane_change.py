@@ -12,7 +12,8 @@ from typing import ClassVar
 
 from .core import Array, Box, as_array_like, namespace, norm, per_player
 from .presets import SolverPreset
-from .separation import separation_collision_margin, separation_constraint, separation_penalty
+from .separation import (separation_collision_margin, separation_constraint, separation_interaction_class,
+                         separation_penalty)
 from .validation import check_parameters
 from .vehicles import unicycle_dynamics, unicycle_effort, unicycle_optimal_control
 
@@ -40,6 +41,9 @@ class LaneChange:
     control_high: tuple[float, ...] = (10.0, 1.0)
 
     name: ClassVar[str] = "lane_change"
+    #: Interaction classes (the side of passage at the closest approach), indexed as interaction_class returns them.
+    interaction_classes: ClassVar[tuple[str, ...]] = ("player_1 ahead", "player_0 ahead")
+    interaction_axis: ClassVar[int] = 0  # the relative-position component whose sign decides the class
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "psi", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration", "turn_rate")
     symmetric: ClassVar[bool] = False
@@ -64,6 +68,11 @@ class LaneChange:
     penalty = separation_penalty
     constraint = separation_constraint
     collision_margin = separation_collision_margin
+    interaction_class = separation_interaction_class
+
+    def relative_position(self, x: Array) -> Array:
+        """(px2 - px1, py2 - py1): ``(..., 8) -> (..., 2)``."""
+        return namespace(x).stack([x[..., 4] - x[..., 0], x[..., 5] - x[..., 1]], axis=-1)
     optimal_control = unicycle_optimal_control
 
     def dynamics(self, x: Array, u: Array) -> Array:

@@ -11,7 +11,8 @@ from typing import ClassVar
 
 from .core import Array, Box, norm, per_player, stack_last
 from .presets import SolverPreset
-from .separation import separation_collision_margin, separation_constraint, separation_penalty
+from .separation import (separation_collision_margin, separation_constraint, separation_interaction_class,
+                         separation_penalty)
 from .validation import check_parameters
 from .vehicles import unicycle_dynamics, unicycle_effort, unicycle_optimal_control
 
@@ -37,6 +38,9 @@ class NarrowRoad:
     control_high: tuple[float, ...] = (10.0, 1.0)
 
     name: ClassVar[str] = "narrow_road"
+    #: Interaction classes (the side of passage at the closest approach), indexed as interaction_class returns them.
+    interaction_classes: ClassVar[tuple[str, ...]] = ("player_1 passes at greater y", "player_1 passes at smaller y")
+    interaction_axis: ClassVar[int] = 1  # the relative-position component whose sign decides the class
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "psi", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration", "turn_rate")
     symmetric: ClassVar[bool] = True
@@ -68,6 +72,12 @@ class NarrowRoad:
     penalty = separation_penalty
     constraint = separation_constraint
     collision_margin = separation_collision_margin
+    interaction_class = separation_interaction_class
+
+    def relative_position(self, x: Array) -> Array:
+        """Player 2's position relative to player 1's in player 1's road frame: ``(..., 8) -> (..., 2)``."""
+        first, second = self.global_positions(x)
+        return second - first
     optimal_control = unicycle_optimal_control
 
     def dynamics(self, x: Array, u: Array) -> Array:

@@ -7,6 +7,8 @@ methods (``penalty = separation_penalty``), give both players the same constrain
 
 from __future__ import annotations
 
+import numpy as np
+
 from .core import Array, both, sigmoid
 
 
@@ -23,3 +25,12 @@ def separation_constraint(game, x: Array) -> Array:
 def separation_collision_margin(game, x: Array) -> Array:
     """s(x) - eta, negative inside the collision set: ``(..., n) -> (...)``."""
     return game.separation(x) - game.threshold
+
+
+def separation_interaction_class(game, times: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Side of passage along trajectories ``(K,), (..., K, n) -> (...)`` int: 0 where component
+    ``game.interaction_axis`` of the relative position (second - first, ``game.relative_position``) is >= 0 at the
+    closest approach (least separation), else 1."""
+    closest = np.argmin(np.asarray(game.separation(x)), axis=-1)
+    relative = np.asarray(game.relative_position(x))[..., game.interaction_axis]
+    return (np.take_along_axis(relative, closest[..., None], -1)[..., 0] < 0).astype(int)

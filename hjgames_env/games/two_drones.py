@@ -10,7 +10,8 @@ from typing import ClassVar
 
 from .core import Array, Box, norm, per_player, stack_last
 from .presets import SolverPreset
-from .separation import separation_collision_margin, separation_constraint, separation_penalty
+from .separation import (separation_collision_margin, separation_constraint, separation_interaction_class,
+                         separation_penalty)
 from .validation import check_parameters
 from .vehicles import GRAVITY, drone_dynamics, drone_effort, drone_optimal_control
 
@@ -35,6 +36,9 @@ class TwoDrones:
     control_high: tuple[float, ...] = (0.05, 0.05, GRAVITY + 2.0)
 
     name: ClassVar[str] = "two_drones"
+    #: Interaction classes (the side of passage at the closest approach), indexed as interaction_class returns them.
+    interaction_classes: ClassVar[tuple[str, ...]] = ("player_1 passes above", "player_1 passes below")
+    interaction_axis: ClassVar[int] = 2  # the relative-position component whose sign decides the class
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "pz", "vx", "vy", "vz")
     control_names: ClassVar[tuple[str, ...]] = ("pitch", "roll", "thrust")
     symmetric: ClassVar[bool] = True
@@ -69,6 +73,12 @@ class TwoDrones:
     penalty = separation_penalty
     constraint = separation_constraint
     collision_margin = separation_collision_margin
+    interaction_class = separation_interaction_class
+
+    def relative_position(self, x: Array) -> Array:
+        """Drone 2's position relative to drone 1's in drone 1's frame: ``(..., 12) -> (..., 3)``."""
+        first, second = self.global_positions(x)
+        return second - first
     optimal_control = drone_optimal_control
 
     def dynamics(self, x: Array, u: Array) -> Array:
