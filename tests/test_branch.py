@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 
 import numpy as np
 import pytest
@@ -133,6 +134,16 @@ def test_a_dataset_with_branches_round_trips_and_old_ones_still_load(tmp_path):
             assert branches["branch_value"][row, k, 0].sum() >= branches["value"][row, 0].sum() - 1e-6
     with pytest.raises(ValueError, match="hjgames data --branches"):
         BranchPoints(plain, game)
+    from training.cli import main  # the command line end to end: train on the branches, evaluate on the plain set
+
+    model = tmp_path / "branch.pt"
+    assert main(["train", "--game", "intersection", "--types", "na,na", "--method", "branch", "--data",
+                 str(tmp_path / "branches"), "--out", str(model), "--iterations", "4", "--batch-size", "8",
+                 "--hidden", "8,8", "--quiet"]) == 0
+    assert main(["evaluate", "--checkpoint", str(model), "--test-set", str(tmp_path / "plain"), "--out",
+                 str(tmp_path / "report")]) == 0
+    metrics = json.loads((tmp_path / "report" / "metrics.json").read_text())
+    assert metrics["initial_value_mae"] >= 0 and metrics["n_states"] == 2
 
 
 @pytest.mark.parametrize("first,second", list(itertools.product([15.0, 25.0], [15.0, 25.0])))
