@@ -20,13 +20,13 @@ from tqdm import tqdm
 
 from controllers import ValueNetwork, checkpoint
 from hjgames_env.games import game_from_parameters
-from training.experiments.evaluation import dataset_field
+from training.groundtruth.dataset import Dataset
 from training.learning.losses import supervised_losses
 
 
 @dataclasses.dataclass(frozen=True)
 class Args:
-    train: str  # training set directory (training.groundtruth.data.load)
+    train: str  # training set directory (training.groundtruth.dataset.Dataset.load)
     out: str  # checkpoint path to write
     seconds: float = 180.0  # wall-clock training budget
     batch: int = 2048  # trajectory points per Adam step
@@ -36,21 +36,20 @@ class Args:
     threads: int = 1  # torch threads (more spin-wait and slow down on a shared CPU)
 
 
-def fit(dataset, args: Args) -> tuple[ValueNetwork, dict]:
+def fit(dataset: Dataset, args: Args) -> tuple[ValueNetwork, dict]:
     """Adam on random minibatches of the converged BVP trajectory points for ``args.seconds``."""
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     rng = np.random.default_rng(args.seed)
-    metadata = dataset["metadata"] if isinstance(dataset, dict) else dataset.metadata
-    game = game_from_parameters(metadata["game"])
-    used = dataset_field(dataset, "converged").astype(bool)
-    t, x = dataset_field(dataset, "t")[used], dataset_field(dataset, "x")[used]
+    game = game_from_parameters(dataset.metadata["game"])
+    used = dataset.converged.astype(bool)
+    t, x = dataset.t[used], dataset.x[used]
     n = x.shape[-1]
     points = {
         "time_to_go": torch.as_tensor((game.horizon - t).reshape(-1), dtype=torch.float32),
         "state": torch.as_tensor(x.reshape(-1, n), dtype=torch.float32),
-        "value": torch.as_tensor(dataset_field(dataset, "value")[used].reshape(-1, 2), dtype=torch.float32),
-        "costate": torch.as_tensor(dataset_field(dataset, "costate")[used].reshape(-1, 2, n), dtype=torch.float32),
+        "value": torch.as_tensor(dataset.value[used].reshape(-1, 2), dtype=torch.float32),
+        "costate": torch.as_tensor(dataset.costate[used].reshape(-1, 2, n), dtype=torch.float32),
     }
     count = len(points["state"])
     scale = max(float(points["value"].abs().mean()), 1e-3)
@@ -82,7 +81,7 @@ def fit(dataset, args: Args) -> tuple[ValueNetwork, dict]:
     return network.eval(), {
         "method": "supervised (examples/supervised_fit.py)", "settings": dataclasses.asdict(args),
         "data": {"train": args.train, "trajectories": int(used.sum()), "points": count,
-                 "data_metadata": metadata}, "wall_s": wall, "steps": steps, "history": history[-20:]}
+                 "data_metadata": dataset.metadata}, "wall_s": wall, "steps": steps, "history": history[-20:]}
 
 
 def main() -> None:
@@ -93,9 +92,7 @@ def main() -> None:
         else:
             parser.add_argument(f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default)
     args = Args(**vars(parser.parse_args()))
-    from training.groundtruth import data
-
-    network, metadata = fit(data.load(args.train, allow_partial=True), args)
+    network, metadata = fit(Dataset.load(args.train, allow_partial=True), args)
     print(f"wrote {checkpoint.save(args.out, network, metadata)}")
 
 

@@ -13,7 +13,7 @@ import torch
 
 from controllers.policy import ValuePolicy
 from hjgames_env.games import make_game
-from training.groundtruth import data
+from training.groundtruth.dataset import Dataset
 from training.cli import main as hjgames
 from training.experiments.evaluation import evaluate
 from training.learning.methods import fit
@@ -33,11 +33,11 @@ def main() -> None:
 
     # 2. Hybrid learning: supervised pretraining, then supervised + HJI residual with a growing time window.
     settings = dataclasses.replace(HybridSettings.preset("intersection"), pretrain_iterations=1000, iterations=500)
-    trainer = fit(game, "hl", settings, out / "hl.pt", data.load(out / "train"), seed=0, minutes=1.0)
+    trainer = fit(game, "hl", settings, out / "hl.pt", Dataset.load(out / "train"), seed=0, minutes=1.0)
     print(f"trained {trainer.iteration} iterations in {trainer.elapsed:.0f} s; last losses {trainer.last_terms}")
 
     # 3. Both players act from the value network; score against the BVP test set.
-    metrics = evaluate(ValuePolicy.load(out / "hl.pt", game=game), data.load(out / "test")).metrics
+    metrics = evaluate(ValuePolicy.load(out / "hl.pt", game=game), Dataset.load(out / "test")).metrics
     print({key: metrics[key] for key in ("collision_rate", "value_mae", "control_mae", "n_states")})
 
 

@@ -14,6 +14,8 @@ from typing import ClassVar
 import numpy as np
 import torch
 
+from training.groundtruth.dataset import Dataset
+
 from hjgames_env.games import Box, namespace
 
 
@@ -80,8 +82,8 @@ class ExactValue(torch.nn.Module):
         return self.game.riccati(self.sign * time_to_go)[:, None] * state**2
 
 
-def exact_dataset(game: ScalarLQ, count: int = 64, points: int = 11, seed: int = 0) -> dict:
-    """Trajectory points of the exact closed loop y' = -P(T - t) y, in the training.groundtruth.data layout."""
+def exact_dataset(game: ScalarLQ, count: int = 64, points: int = 11, seed: int = 0) -> Dataset:
+    """Trajectory points of the exact closed loop y' = -P(T - t) y, as a training.groundtruth.dataset.Dataset."""
     rng = np.random.default_rng(seed)
     x0 = rng.uniform(-1, 1, size=(count, 2))
     t = np.linspace(0.0, game.horizon, points)
@@ -95,7 +97,6 @@ def exact_dataset(game: ScalarLQ, count: int = 64, points: int = 11, seed: int =
     costate = np.zeros(x.shape[:2] + (2, 2))
     costate[..., 0, 0] = 2 * riccati[None] * x[..., 0]
     costate[..., 1, 1] = 2 * riccati[None] * x[..., 1]
-    return {"t": np.tile(t, (count, 1)), "x": x, "value": value, "costate": costate,
-            "control": -0.5 * np.stack([costate[..., 0, 0], costate[..., 1, 1]], -1)[..., None],
-            "collision": np.zeros(count, bool), "converged": np.ones(count, bool), "x0": x0,
-            "metadata": {"seed": seed}}
+    return Dataset(t=np.tile(t, (count, 1)), x=x, value=value, costate=costate,
+                   control=-0.5 * np.stack([costate[..., 0, 0], costate[..., 1, 1]], -1)[..., None],
+                   collision=np.zeros(count, bool), converged=np.ones(count, bool), x0=x0, metadata={"seed": seed})

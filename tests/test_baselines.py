@@ -81,7 +81,7 @@ def test_rl_controller_in_the_batched_closed_loop_equals_the_single_agent_env(pp
     agent = RLController(model, game, baselines.scaling_for(game))
     test_set = states_only_test_set(game, 3, seed=2)
     evaluation = evaluate_match(Match(game, agent, "idle"), test_set, EvaluationSettings(samples=8))
-    for index, state in enumerate(test_set["x0"]):
+    for index, state in enumerate(test_set.x0):
         env = SingleAgentEnv("intersection", opponent="idle")
         observation, _ = env.reset(options={"state": state})
         done = False
@@ -179,6 +179,6 @@ def test_a_test_set_of_another_type_pair_is_refused():
 
     game = make_game("intersection", types=("a", "na"))
     test_set = states_only_test_set(game, 2, seed=0)
-    check_test_set_game({**test_set, "metadata": {"game": game_parameters(game)}}, game)
+    check_test_set_game(test_set.annotated(game=game_parameters(game)), game)
     with pytest.raises(ValueError, match="--types"):
-        check_test_set_game({**test_set, "metadata": {"game": game_parameters(game)}}, make_game("intersection"))
+        check_test_set_game(test_set.annotated(game=game_parameters(game)), make_game("intersection"))

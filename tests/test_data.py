@@ -10,7 +10,8 @@ import pytest
 
 from hjgames_env.games import make_game
 from training.groundtruth.bvp import BVPSettings
-from training.groundtruth.data import concatenate, generate, initial_states, load
+from training.groundtruth.data import generate, initial_states
+from training.groundtruth.dataset import Dataset
 
 from dataset_fixtures import FAST, game, states  # noqa: F401  (pytest fixtures)
 
@@ -30,14 +31,14 @@ def test_initial_states_are_seeded_and_in_domain(game):
 
 
 def test_load_returns_common_shapes(dataset_directory, states):
-    data = load(dataset_directory)
+    data = Dataset.load(dataset_directory)
     count, steps = 2, 7  # T = 3 s on a 0.5 s grid
-    assert data["t"].shape == (count, steps) and np.allclose(data["t"][0], np.linspace(0, 3, steps))
-    assert data["x"].shape == (count, steps, 4) and data["value"].shape == (count, steps, 2)
-    assert data["costate"].shape == (count, steps, 2, 4) and data["control"].shape == (count, steps, 2, 1)
-    assert data["collision"].shape == (count,) and data["converged"].all()
-    assert np.array_equal(data["x0"], states) and np.allclose(data["x"][:, 0], states)
-    metadata = data["metadata"]
+    assert data.t.shape == (count, steps) and np.allclose(data.t[0], np.linspace(0, 3, steps))
+    assert data.x.shape == (count, steps, 4) and data.value.shape == (count, steps, 2)
+    assert data.costate.shape == (count, steps, 2, 4) and data.control.shape == (count, steps, 2, 1)
+    assert data.collision.shape == (count,) and data.converged.all()
+    assert np.array_equal(data.x0, states) and np.allclose(data.x[:, 0], states)
+    metadata = data.metadata
     assert metadata["game"]["types"] == ["a", "a"] and metadata["seed"] == 3
     assert metadata["settings"]["guess_levels"] == [2] and "scipy" in metadata["versions"]
     assert metadata["settings"]["class_tries"] == 8 and metadata["settings"]["initial_nodes"] == 32  # resolved
@@ -50,12 +51,12 @@ def test_resume_keeps_finished_shards(dataset_directory, game, states):
     shards[1].unlink()  # an interrupted run: shard 1 never got written, a temporary file was left behind
     (dataset_directory / ".shard_00001.npz.999.tmp").write_bytes(b"partial")
     with pytest.raises(FileNotFoundError, match="incomplete"):
-        load(dataset_directory)
+        Dataset.load(dataset_directory)
     generate(game, states, dataset_directory, FAST, shard_size=1, workers=1, progress=False, metadata={"seed": 3})
     after = {path.name: path.stat().st_mtime_ns for path in dataset_directory.glob("shard_*.npz")}
     assert after.keys() == before.keys()
     assert after["shard_00000.npz"] == before["shard_00000.npz"]
-    assert load(dataset_directory)["converged"].all()
+    assert Dataset.load(dataset_directory).converged.all()
 
 
 def test_different_dataset_in_same_directory_is_refused(dataset_directory, game, states):
@@ -66,15 +67,15 @@ def test_different_dataset_in_same_directory_is_refused(dataset_directory, game,
 def test_failures_are_stored_not_dropped(tmp_path, game, states):
     failing = BVPSettings(guess_levels=(2,), time_step=0.5, max_nodes=32)
     generate(game, states[:1], tmp_path, failing, shard_size=1, workers=1, progress=False)
-    data = load(tmp_path)
-    assert data["x0"].shape == (1, 4) and not data["converged"][0]
-    assert "no guess converged" in data["reason"][0] and np.isnan(data["value"]).all()
+    data = Dataset.load(tmp_path)
+    assert data.x0.shape == (1, 4) and not data.converged[0]
+    assert "no guess converged" in data.reason[0] and np.isnan(data.value).all()
 
 
 @pytest.mark.slow  # spawn + import + one solve: minutes on a loaded 2-core machine
 def test_process_pool_writes_every_shard(tmp_path, game, states):
     generate(game, states[:1], tmp_path, FAST, shard_size=1, workers=2, progress=False)
-    assert load(tmp_path)["converged"].all()
+    assert Dataset.load(tmp_path).converged.all()
     assert not list(tmp_path.glob(".*.tmp"))
 
 
@@ -93,7 +94,7 @@ def test_cli_explicit_states(tmp_path, game, states):
     out = tmp_path / "out"
     code = main(["data", "--game", "intersection", "--types", "a,a", "--states", str(path), "--out", str(out),
                  "--workers", "1", "--time-step", "0.5", "--quiet"])
-    assert code == 0 and load(out)["x"].shape == (1, 7, 4)
+    assert code == 0 and Dataset.load(out).x.shape == (1, 7, 4)
     assert os.path.exists(out / "manifest.json")
 
 
@@ -117,18 +118,18 @@ def test_datasets_concatenate_in_order_and_refuse_another_game(tmp_path, game, s
     first, second = tmp_path / "first", tmp_path / "second"
     generate(game, states[:1], first, FAST, workers=1, progress=False)
     generate(game, states[1:], second, FAST, workers=1, progress=False)
-    combined = concatenate([load(first), load(second)])
-    assert np.array_equal(combined["x0"], states) and combined["index"].tolist() == [0, 1]
-    assert combined["x"].shape[0] == combined["t"].shape[0] == 2
-    assert combined["metadata"]["count"] == 2 and len(combined["metadata"]["parts"]) == 2
-    other = load(second)
-    other["metadata"] = {**other["metadata"], "game": {"name": "lane_change"}}
+    combined = Dataset.concatenate([Dataset.load(first), Dataset.load(second)])
+    assert np.array_equal(combined.x0, states) and combined.index.tolist() == [0, 1]
+    assert combined.x.shape[0] == combined.t.shape[0] == 2
+    assert combined.metadata["count"] == 2 and len(combined.metadata["parts"]) == 2
+    other = Dataset.load(second)
+    other = other.annotated(game={"name": "lane_change"})
     with pytest.raises(ValueError, match="different games"):
-        concatenate([load(first), other])
-    older = load(second)  # made before a game parameter existed: its default is assumed
-    older["metadata"] = {**older["metadata"], "game": {key: value for key, value in
-                                                        older["metadata"]["game"].items() if key != "penalty_boxes"}}
-    assert concatenate([load(first), older])["metadata"]["count"] == 2
+        Dataset.concatenate([Dataset.load(first), other])
+    older = Dataset.load(second)  # made before a game parameter existed: its default is assumed
+    older = older.annotated(game={key: value for key, value in older.metadata["game"].items()
+                                  if key != "penalty_boxes"})
+    assert Dataset.concatenate([Dataset.load(first), older]).metadata["count"] == 2
     from training.commands.train import check_dataset_game
 
     check_dataset_game(older, game)

@@ -12,6 +12,7 @@ from lq_game import LQGame, RiccatiValueFunction, riccati
 from controllers import ValuePolicy
 from hjgames_env.games import make_game
 from training.experiments.evaluation import EvaluationSettings, evaluate, markdown_table
+from training.groundtruth.dataset import Dataset
 
 
 @dataclass
@@ -32,13 +33,13 @@ def coasting_test_set(game, states, collision, converged, times=np.linspace(0.0,
     count, steps = len(states), len(times)
     x = np.repeat(states[:, None], steps, 1)
     x[..., 0::2] += states[:, None, 1::2] * times[None, :, None]
-    return {
-        "t": np.broadcast_to(times, (count, steps)).copy(), "x": x,
-        "value": np.broadcast_to([11.0, 23.0], (count, steps, 2)).copy(),
-        "costate": np.zeros((count, steps, 2, 4)), "control": np.full((count, steps, 2, 1), 0.5),
-        "collision": np.asarray(collision), "converged": np.asarray(converged), "x0": states,
-        "metadata": {"game": {"name": game.name}},
-    }
+    return Dataset(
+        t=np.broadcast_to(times, (count, steps)).copy(), x=x,
+        value=np.broadcast_to([11.0, 23.0], (count, steps, 2)).copy(),
+        costate=np.zeros((count, steps, 2, 4)), control=np.full((count, steps, 2, 1), 0.5),
+        collision=np.asarray(collision), converged=np.asarray(converged), x0=states,
+        metadata={"game": {"name": game.name}},
+    )
 
 
 # Constant-speed crossings of the box [34.25, 38.75] (T = 3 s):
@@ -75,8 +76,8 @@ def test_collision_free_maes_leave_out_colliding_equilibria():
     game = make_game("intersection")
     test_set = coasting_test_set(game, [HEAD_ON, APART, TWINS], collision=[False, False, True],
                                  converged=[True, True, True])
-    test_set["value"][2] = [41.0, 53.0]  # errors 31 and 33 on the colliding equilibrium's trajectory
-    test_set["control"][2] = 2.5  # control error 2.5 there
+    test_set.value[2] = [41.0, 53.0]  # errors 31 and 33 on the colliding equilibrium's trajectory
+    test_set.control[2] = 2.5  # control error 2.5 there
     metrics = evaluate(ValuePolicy(CoastingValueFunction(game)), test_set).metrics
     assert metrics["value_mae"] == pytest.approx((2.0 + 2.0 + 32.0) / 3)
     assert metrics["value_mae_collision_free"] == pytest.approx(2.0)
@@ -113,10 +114,10 @@ def test_exact_lq_value_realises_equilibrium_cost():
         x[index] = solve_ivp(closed_loop, (0, game.horizon), x0[index], t_eval=times, rtol=1e-10, atol=1e-12).y.T
     tau = np.broadcast_to(game.horizon - times, (8, 41)).reshape(-1)
     values, costate = exact.value_and_costate(tau, x.reshape(-1, 2))
-    test_set = {"t": np.broadcast_to(times, (8, 41)).copy(), "x": x, "value": values.reshape(8, 41, 2),
-                "costate": costate.reshape(8, 41, 2, 2),
-                "control": game.optimal_control(x.reshape(-1, 2), costate).reshape(8, 41, 2, 1),
-                "collision": np.zeros(8, bool), "converged": np.ones(8, bool), "x0": x0}
+    test_set = Dataset(t=np.broadcast_to(times, (8, 41)).copy(), x=x, value=values.reshape(8, 41, 2),
+                       costate=costate.reshape(8, 41, 2, 2),
+                       control=game.optimal_control(x.reshape(-1, 2), costate).reshape(8, 41, 2, 1),
+                       collision=np.zeros(8, bool), converged=np.ones(8, bool), x0=x0)
     result = evaluate(ValuePolicy(exact), test_set, EvaluationSettings(dt=0.005))
     assert result.metrics["value_mae"] < 1e-12 and result.metrics["control_mae"] < 1e-12
     np.testing.assert_allclose(result.rollout.cost, values.reshape(8, 41, 2)[:, 0], rtol=2e-3, atol=2e-4)
@@ -128,9 +129,9 @@ def test_no_converged_state_is_an_error():
     test_set = coasting_test_set(game, [APART], collision=[False], converged=[False])
     with pytest.raises(ValueError, match="no converged"):
         evaluate(ValuePolicy(CoastingValueFunction(game)), test_set)
-    del test_set["control"]
-    with pytest.raises(ValueError, match="control"):
-        evaluate(ValuePolicy(CoastingValueFunction(game)), test_set)
+    fields = {name: getattr(test_set, name) for name in ("t", "x", "value", "costate", "collision", "converged", "x0")}
+    with pytest.raises(TypeError, match="control"):
+        Dataset(**fields)
 
 
 @pytest.mark.parametrize("name", ["intersection", "narrow_road"])
@@ -143,9 +144,9 @@ def test_figures_are_written(name, tmp_path):
     game = make_game(name)
     x0 = sample_states(game, "gt", 3, np.random.default_rng(0))
     n, m = x0.shape[1], control_dim(game)
-    test_set = {"t": np.zeros((3, 1)), "x": x0[:, None], "value": np.zeros((3, 1, 2)),
-                "costate": np.zeros((3, 1, 2, n)), "control": np.zeros((3, 1, 2, m)),
-                "collision": np.zeros(3, bool), "converged": np.ones(3, bool), "x0": x0}
+    test_set = Dataset(t=np.zeros((3, 1)), x=x0[:, None], value=np.zeros((3, 1, 2)),
+                       costate=np.zeros((3, 1, 2, n)), control=np.zeros((3, 1, 2, m)),
+                       collision=np.zeros(3, bool), converged=np.ones(3, bool), x0=x0)
     policy = ValuePolicy(ValueNetwork(game, value_scale=10.0))
     figures = plot(policy, evaluate(policy, test_set), tmp_path)
     assert figures and all(path.stat().st_size > 10_000 for path in figures)
@@ -164,7 +165,7 @@ def test_supervised_fit_example_smoke(tmp_path, monkeypatch):
     supervised_fit = __import__("supervised_fit")
     game = make_game("intersection")
     test_set = coasting_test_set(game, [HEAD_ON, APART], collision=[False, False], converged=[True, True])
-    test_set["metadata"] = {"game": game_parameters(game)}
+    test_set = test_set.annotated(game=game_parameters(game))
     args = supervised_fit.Args(train="memory", out=str(tmp_path / "m.pt"), seconds=1.0, batch=8)
     network, metadata = supervised_fit.fit(test_set, args)
     assert metadata["steps"] > 0 and metadata["data"]["points"] == 8
@@ -175,9 +176,6 @@ def test_supervised_fit_example_smoke(tmp_path, monkeypatch):
 
 def test_evaluate_command(tmp_path, monkeypatch):
     """`hjgames evaluate` end to end: checkpoint + test set -> metrics.json, metrics.md, figure."""
-    import sys
-    import types
-
     import torch
 
     from controllers import ValueNetwork, checkpoint
@@ -186,13 +184,8 @@ def test_evaluate_command(tmp_path, monkeypatch):
 
     game = make_game("intersection", types=("a", "na"))
     test_set = coasting_test_set(game, [HEAD_ON, APART], collision=[False, False], converged=[True, True])
-    test_set["metadata"] = {"game": game_parameters(game)}
-    fake = types.ModuleType("training.groundtruth.data")
-    fake.load = lambda path: test_set if path == "memory-set" else None
-    monkeypatch.setitem(sys.modules, "training.groundtruth.data", fake)
-    import training.groundtruth
-
-    monkeypatch.setattr(training.groundtruth, "data", fake, raising=False)
+    test_set = test_set.annotated(game=game_parameters(game))
+    monkeypatch.setattr(Dataset, "load", staticmethod(lambda path: test_set if path == "memory-set" else None))
     torch.manual_seed(0)
     path = checkpoint.save(tmp_path / "m.pt", ValueNetwork(game, value_scale=10.0), {})
     out = tmp_path / "report"

@@ -68,7 +68,7 @@ def test_reduce_norms_and_bad_norm():
 def test_lq_dataset_is_consistent(game):
     """The helper's trajectories follow the closed loop (value decreases like the LQ cost-to-go)."""
     data = exact_dataset(game)
-    assert np.allclose(data["costate"][..., 0, 0], 2 * data["value"][..., 0] / data["x"][..., 0])
+    assert np.allclose(data.costate[..., 0, 0], 2 * data.value[..., 0] / data.x[..., 0])
     assert math.isclose(np.tanh(math.atanh(0.5)), 0.5)
 
 

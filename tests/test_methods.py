@@ -9,26 +9,27 @@ import torch
 from controllers.epigraph import EpigraphValue, least_level
 from hjgames_env.games import GAMES, control_dim, make_game, sample_states, state_dim
 from scalar_lq import ScalarLQ, exact_dataset
-from training.learning.methods import METHOD_NAMES, fit
-from training.learning.settings import METHODS, HybridSettings, SupervisedSettings, settings_for
+from training.groundtruth.dataset import Dataset
+from training.learning.methods import METHODS, fit
+from training.learning.settings import HybridSettings, SupervisedSettings, settings_for
 
 
 def random_dataset(game, trajectories=4, points=5, seed=0):
-    """Random arrays in the training.groundtruth.data layout (enough to run the loops, not to learn anything)."""
+    """A dataset of random arrays (enough to run the loops, not to learn anything)."""
     n, m = state_dim(game), control_dim(game)
     rng = np.random.default_rng(seed)
     x = sample_states(game, "gt", trajectories * points, rng).reshape(trajectories, points, n)
-    return {"t": np.tile(np.linspace(0, game.horizon, points), (trajectories, 1)), "x": x,
-            "value": rng.normal(size=(trajectories, points, 2)), "costate": rng.normal(size=(trajectories, points, 2, n)),
-            "control": np.zeros((trajectories, points, 2, m)), "collision": np.zeros(trajectories, bool),
-            "converged": np.array([True] * (trajectories - 1) + [False]), "x0": x[:, 0], "metadata": {}}
+    return Dataset(t=np.tile(np.linspace(0, game.horizon, points), (trajectories, 1)), x=x,
+                   value=rng.normal(size=(trajectories, points, 2)), costate=rng.normal(size=(trajectories, points, 2, n)),
+                   control=np.zeros((trajectories, points, 2, m)), collision=np.zeros(trajectories, bool),
+                   converged=np.array([True] * (trajectories - 1) + [False]), x0=x[:, 0], metadata={})
 
 
-@pytest.mark.parametrize("method", METHOD_NAMES)
+@pytest.mark.parametrize("method", list(METHODS))
 @pytest.mark.parametrize("name", sorted(GAMES))
 def test_each_method_runs_a_few_steps_on_each_game(tmp_path, name, method):
     game = make_game(name)
-    settings = METHODS[method].tiny()
+    settings = METHODS[method].SETTINGS.tiny()
     trainer = fit(game, method, settings, tmp_path / "model.pt", random_dataset(game), progress=False)
     assert trainer.iteration == trainer.total > 0
     assert np.isfinite(trainer.last_terms["total"])
@@ -41,7 +42,7 @@ def test_structure_setting_reaches_the_network_and_checkpoint(tmp_path, method):
     from controllers import ValuePolicy
 
     game = make_game("intersection", types=("na", "na"))
-    settings = dataclasses.replace(METHODS[method].tiny(), structure="player_input")
+    settings = dataclasses.replace(METHODS[method].SETTINGS.tiny(), structure="player_input")
     fit(game, method, settings, tmp_path / "model.pt", random_dataset(game), progress=False)
     policy = ValuePolicy.load(tmp_path / "model.pt")
     value = policy.value_function
@@ -64,7 +65,7 @@ def test_every_preset_exists_and_sl_needs_data(tmp_path):
 def test_loss_falls_on_a_tiny_lq_problem(tmp_path, method):
     game = ScalarLQ()
     fields = {"batch_size": 64} if method == "sl" else {"collocation_size": 64}
-    settings = dataclasses.replace(METHODS[method].tiny(), **fields, hidden=(16, 16), iterations=300,
+    settings = dataclasses.replace(METHODS[method].SETTINGS.tiny(), **fields, hidden=(16, 16), iterations=300,
                                    learning_rate=1e-2,
                                    value_scale=1.0, log_every=10, checkpoint_every=1000)
     if method == "hl":
@@ -78,7 +79,7 @@ def test_loss_falls_on_a_tiny_lq_problem(tmp_path, method):
 def test_value_hardening_raises_the_slope_geometrically():
     from training.learning.methods.vh import slope
 
-    settings = dataclasses.replace(METHODS["vh"].tiny(), stages=5, initial_slope=0.05)
+    settings = dataclasses.replace(METHODS["vh"].SETTINGS.tiny(), stages=5, initial_slope=0.05)
     slopes = [slope(stage, settings, 5.0) for stage in range(5)]
     assert np.isclose(slopes[0], 0.05) and np.isclose(slopes[-1], 5.0)
     assert np.all(np.diff(slopes) > 0)
@@ -131,21 +132,19 @@ def test_hybrid_preset_has_both_phases():
 
 def test_swap_dataset_exchanges_players_and_is_an_involution():
     from hjgames_env.games import game_parameters
-    from training.learning.methods.common import swap_dataset
 
     game = make_game("intersection", types=("a", "na"))
-    data = random_dataset(game)
-    data["metadata"] = {"game": game_parameters(game)}
-    swapped = swap_dataset(data)
-    assert swapped["metadata"]["game"]["types"] == ["na", "a"]
-    assert np.allclose(swapped["x"][..., :2], data["x"][..., 2:])
-    assert np.allclose(swapped["value"][..., 0], data["value"][..., 1])
+    data = dataclasses.replace(random_dataset(game), metadata={"game": game_parameters(game)})
+    swapped = data.swapped()
+    assert swapped.metadata["game"]["types"] == ["na", "a"]
+    assert np.allclose(swapped.x[..., :2], data.x[..., 2:])
+    assert np.allclose(swapped.value[..., 0], data.value[..., 1])
     # lambda'_1 = d V_2 / d x' : player 2's own block becomes the first block
-    assert np.allclose(swapped["costate"][..., 0, :2], data["costate"][..., 1, 2:])
-    back = swap_dataset(swapped)
+    assert np.allclose(swapped.costate[..., 0, :2], data.costate[..., 1, 2:])
+    back = swapped.swapped()
     for name in ("x", "value", "costate", "control", "x0"):
-        assert np.array_equal(back[name], data[name]), name
-    assert back["metadata"]["game"] == game_parameters(game)
+        assert np.array_equal(getattr(back, name), getattr(data, name)), name
+    assert back.metadata["game"] == game_parameters(game)
 
 
 def test_collocation_domains_split_the_samples_and_unknown_names_fail_before_training(tmp_path):
@@ -159,7 +158,7 @@ def test_collocation_domains_split_the_samples_and_unknown_names_fail_before_tra
         box = game.domains[name]
         assert np.all(part >= np.asarray(box.low, np.float32)) and np.all(part <= np.asarray(box.high, np.float32))
     assert states[501:, 0].max() <= 30.0 < states[:501, 0].max()  # the xp half stays in d in [15, 30]
-    settings = dataclasses.replace(METHODS["hl"].tiny(), collocation_domain="hj+nowhere")
+    settings = dataclasses.replace(METHODS["hl"].SETTINGS.tiny(), collocation_domain="hj+nowhere")
     with pytest.raises(ValueError, match="unknown domain 'nowhere'"):
         fit(game, "hl", settings, tmp_path / "model.pt", random_dataset(game), progress=False)
     assert not (tmp_path / "model.pt").exists()
@@ -178,8 +177,9 @@ def test_future_constraint_is_the_worst_constraint_value_still_ahead():
     assert np.allclose(labels[0, :, 0], [1.75, 1.75, 1.75, 1.75, 2.25 - 8.5])
     # player 2 (na): c_2 = min(inside(d_2, own na box), 2.25 - |d_1 - 36.5|): the same while car 2 sits deep inside
     assert np.allclose(labels[0, :, 1], labels[0, :, 0])
-    dataset = {"t": np.linspace(0, 3, 5)[None], "x": trajectory, "value": np.zeros((1, 5, 2)),
-               "costate": np.zeros((1, 5, 2, 4)), "converged": np.array([True])}
+    dataset = Dataset(t=np.linspace(0, 3, 5)[None], x=trajectory, value=np.zeros((1, 5, 2)),
+                      costate=np.zeros((1, 5, 2, 4)), control=np.zeros((1, 5, 2, 1)), collision=np.array([False]),
+                      converged=np.array([True]), x0=trajectory[:, 0])
     points = SupervisedPoints(dataset, game, constraint_labels=True)
     torch.testing.assert_close(points.future_constraint, torch.as_tensor(labels.reshape(-1, 2), dtype=torch.float32))
     other = np.stack([np.full(5, 36.5), np.zeros(5), np.array([30.0, 32.0, 33.0, 33.5, 34.0]), np.full(5, 1.0)], -1)
@@ -206,26 +206,26 @@ def test_supervised_el_keeps_only_trajectories_that_meet_its_constraint(tmp_path
 
     game = make_game("intersection")
     dataset = random_dataset(game)
-    dataset["collision"][0] = True
+    dataset.collision[0] = True
     with pytest.warns(RuntimeWarning, match="keeps 2 of 3 trajectories: 1 collide"):
-        fit(game, "el", METHODS["el"].tiny(), tmp_path / "m.pt", dataset, progress=False)
+        fit(game, "el", METHODS["el"].SETTINGS.tiny(), tmp_path / "m.pt", dataset, progress=False)
     counts = load_epigraph(tmp_path / "m.pt", game=game).metadata["el_supervision"]
     assert counts == {"trajectories": 3, "kept": 2, "colliding": 1, "violating_constraint": 0}
-    dataset["collision"][:] = True
+    dataset.collision[:] = True
     with pytest.raises(ValueError, match="none of the dataset's 3"):
-        fit(game, "el", METHODS["el"].tiny(), tmp_path / "m2.pt", dataset, progress=False)
+        fit(game, "el", METHODS["el"].SETTINGS.tiny(), tmp_path / "m2.pt", dataset, progress=False)
 
 
 def test_el_costate_loss_needs_data(tmp_path):
     with pytest.raises(ValueError, match="needs BVP data"):
-        fit(make_game("intersection"), "el", dataclasses.replace(METHODS["el"].tiny(), costate_loss=True),
+        fit(make_game("intersection"), "el", dataclasses.replace(METHODS["el"].SETTINGS.tiny(), costate_loss=True),
             tmp_path / "m.pt", None, progress=False)
 
 
 def test_supervised_el_fits_a_to_the_constraint_labels(tmp_path):
     """Pretraining alone on the LQ data: A moves to the constant label c = -1 and B's value error falls."""
     game = ScalarLQ()
-    settings = dataclasses.replace(METHODS["el"].tiny(), pretrain_iterations=300, iterations=1, hidden=(16, 16),
+    settings = dataclasses.replace(METHODS["el"].SETTINGS.tiny(), pretrain_iterations=300, iterations=1, hidden=(16, 16),
                                    learning_rate=1e-2, batch_size=64, collocation_size=64, log_every=10,
                                    checkpoint_every=1000, value_scale=1.0, costate_loss=True)
     trainer = fit(game, "el", settings, tmp_path / "m.pt", exact_dataset(game), progress=False)
@@ -248,12 +248,12 @@ def test_init_starts_hl_from_the_checkpoint_and_el_from_it_as_b(tmp_path):
     still = {"hidden": (16, 16), "learning_rate": 1e-12, "final_learning_rate": 1e-12, "pretrain_iterations": 1,
              "iterations": 1}
     for method in ("hl", "el"):
-        settings = dataclasses.replace(METHODS[method].tiny(), **still)
+        settings = dataclasses.replace(METHODS[method].SETTINGS.tiny(), **still)
         fit(game, method, settings, tmp_path / f"{method}.pt", dataset, progress=False, init=str(tmp_path / "sl.pt"))
         started = (load_epigraph(tmp_path / "el.pt", game=game).b if method == "el"
                    else load(tmp_path / "hl.pt", game=game).network)
         for name, tensor in started.state_dict().items():
             torch.testing.assert_close(tensor, reference[name], atol=1e-6, rtol=0)
     with pytest.raises(ValueError, match="architecture"):  # same shapes, another output scale: refused, not loaded
-        fit(game, "el", dataclasses.replace(METHODS["el"].tiny(), hidden=(16, 16), value_scale=1.0), tmp_path / "x.pt",
+        fit(game, "el", dataclasses.replace(METHODS["el"].SETTINGS.tiny(), hidden=(16, 16), value_scale=1.0), tmp_path / "x.pt",
             dataset, progress=False, init=str(tmp_path / "sl.pt"))

@@ -12,7 +12,8 @@ import pytest
 from training.runtime import atomic
 from training.groundtruth import data as data_module
 from training.runtime.atomic import FolderBusy, exclusive_folder
-from training.groundtruth.data import DatasetError, generate, load, states_hash
+from training.groundtruth.data import DatasetError, generate, states_hash
+from training.groundtruth.dataset import Dataset
 
 from dataset_fixtures import FAST, game, states  # noqa: F401  (pytest fixtures)
 
@@ -56,8 +57,8 @@ def test_a_second_writer_is_refused_while_the_first_is_solving(tmp_path, game, s
     finally:
         release.set()
         first.join(120)
-    dataset = load(tmp_path)
-    assert np.array_equal(dataset["x0"], states[:1]) and np.array_equal(np.load(tmp_path / "states.npy"), states[:1])
+    dataset = Dataset.load(tmp_path)
+    assert np.array_equal(dataset.x0, states[:1]) and np.array_equal(np.load(tmp_path / "states.npy"), states[:1])
 
 
 def test_a_held_lock_refuses_a_writer_and_its_release_admits_it(tmp_path, game, states):
@@ -66,7 +67,7 @@ def test_a_held_lock_refuses_a_writer_and_its_release_admits_it(tmp_path, game, 
             make(game, states[:1], tmp_path)
         assert not (tmp_path / "manifest.json").exists()
     make(game, states[:1], tmp_path)
-    assert load(tmp_path)["converged"].all()
+    assert Dataset.load(tmp_path).converged.all()
 
 
 def test_states_and_manifest_are_written_atomically(tmp_path, game, states, monkeypatch):
@@ -84,12 +85,12 @@ def test_states_and_manifest_are_written_atomically(tmp_path, game, states, monk
 def test_a_copied_shard_is_refused_on_load_then_set_aside_and_regenerated(dataset, game, states):
     shutil.copyfile(dataset / "shard_00000.npz", dataset / "shard_00001.npz")
     with pytest.raises(DatasetError, match=r"shard_00001\.npz holds the states 0\.\.0, not 1\.\.1"):
-        load(dataset)
+        Dataset.load(dataset)
     with pytest.warns(RuntimeWarning, match=r"shard_00001\.npz holds the states 0\.\.0.*set_aside"):
         make(game, states, dataset)
     assert len(list((dataset / "set_aside").iterdir())) == 1
-    loaded = load(dataset)
-    assert np.array_equal(loaded["x0"], states) and loaded["index"].tolist() == [0, 1]
+    loaded = Dataset.load(dataset)
+    assert np.array_equal(loaded.x0, states) and loaded.index.tolist() == [0, 1]
 
 
 def test_a_shard_of_other_states_with_the_right_indices_is_refused(dataset):
@@ -101,7 +102,7 @@ def test_a_shard_of_other_states_with_the_right_indices_is_refused(dataset):
     foreign["states_sha256"] = np.array(states_hash(foreign["x0"]))
     np.savez(shard, **foreign)
     with pytest.raises(DatasetError, match=r"shard_00001\.npz holds other initial states"):
-        load(dataset)
+        Dataset.load(dataset)
 
 
 @pytest.mark.parametrize("damage", ["truncated", "garbage"])
@@ -110,17 +111,17 @@ def test_a_damaged_shard_is_named_on_load_and_regenerated_on_resume(dataset, gam
     content = shard.read_bytes()
     shard.write_bytes(content[: len(content) // 2] if damage == "truncated" else b"not a shard " * 50)
     with pytest.raises(DatasetError, match=r"shard_00001\.npz is truncated or corrupt") as refused:
-        load(dataset)
+        Dataset.load(dataset)
     assert "allow_pickle" not in str(refused.value)
     with pytest.warns(RuntimeWarning, match="shard_00001.npz"):
         make(game, states, dataset)
-    assert np.array_equal(load(dataset)["x0"], states)
+    assert np.array_equal(Dataset.load(dataset).x0, states)
 
 
 def test_a_truncated_manifest_gives_a_clear_error(dataset, game, states):
     manifest = dataset / "manifest.json"
     manifest.write_text(manifest.read_text()[:100])
-    for attempt in (lambda: load(dataset), lambda: make(game, states, dataset)):
+    for attempt in (lambda: Dataset.load(dataset), lambda: make(game, states, dataset)):
         with pytest.raises(DatasetError, match=r"manifest\.json is truncated or corrupt.*rerun"):
             attempt()
 
@@ -136,11 +137,11 @@ def test_a_dataset_without_recorded_hashes_loads_and_is_checked_against_its_stat
         with np.load(shard) as arrays:
             kept = {key: arrays[key] for key in arrays.files if key != "states_sha256"}
         np.savez(shard, **kept)
-    assert np.array_equal(load(dataset)["x0"], states)
+    assert np.array_equal(Dataset.load(dataset).x0, states)
     shard = dataset / "shard_00001.npz"
     with np.load(shard) as arrays:
         moved = {key: arrays[key] for key in arrays.files}
     moved["x0"] = moved["x0"] + 1.0
     np.savez(shard, **moved)
     with pytest.raises(DatasetError, match="holds other initial states"):
-        load(dataset)
+        Dataset.load(dataset)

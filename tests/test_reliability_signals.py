@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from training.groundtruth.data import load
+from training.groundtruth.dataset import Dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -45,5 +45,5 @@ def test_sigterm_stops_the_workers_and_keeps_the_finished_shards(tmp_path):
     finally:
         if group_alive(process.pid):
             os.killpg(process.pid, signal.SIGKILL)
-    finished = load(out, allow_partial=True)
-    assert 1 <= len(finished["index"]) < 40
+    finished = Dataset.load(out, allow_partial=True)
+    assert 1 <= len(finished.index) < 40

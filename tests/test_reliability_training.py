@@ -113,7 +113,7 @@ def test_resume_refuses_other_settings_naming_each_difference(tmp_path):
     with pytest.raises(ValueError, match=r"method: 'sl' -> 'hl'"):
         fit(game, "hl", HybridSettings.tiny(), out, data, seed=3, progress=False, resume=True)
     other_data = exact_dataset(game, count=32)
-    other_data["metadata"] = {"count": 32}
+    other_data = dataclasses.replace(other_data, metadata={"count": 32})
     with pytest.raises(ValueError, match="data:"):
         fit(game, "sl", SETTINGS, out, other_data, seed=3, progress=False, resume=True)
     safe = dataclasses.replace(SETTINGS, checkpoint_every=7, log_every=3)  # only what is written when

@@ -99,10 +99,12 @@ def test_settings_flags_override_preset_and_reject_foreign_fields():
 def test_collision_free_only_drops_the_grazing_trajectories():
     import numpy as np
 
-    from training.commands.train import collision_free_trajectories
+    from training.groundtruth.dataset import Dataset
 
-    dataset = {"x": np.arange(12.0).reshape(3, 2, 2), "collision": np.array([False, True, False]),
-               "index": np.arange(3), "t": np.zeros((3, 2)), "metadata": {"count": 3}}
-    kept = collision_free_trajectories(dataset)
-    assert kept["index"].tolist() == [0, 2] and np.array_equal(kept["x"], dataset["x"][[0, 2]])
-    assert kept["t"].shape == (2, 2) and kept["metadata"]["trajectories_dropped_colliding"] == 1
+    x = np.arange(12.0).reshape(3, 2, 2)
+    dataset = Dataset(t=np.zeros((3, 2)), x=x, value=np.zeros((3, 2, 2)), costate=np.zeros((3, 2, 2, 2)),
+                      control=np.zeros((3, 2, 2, 1)), collision=np.array([False, True, False]),
+                      converged=np.ones(3, bool), x0=x[:, 0], metadata={"count": 3}, index=np.arange(3))
+    kept = dataset.collision_free()
+    assert kept.index.tolist() == [0, 2] and np.array_equal(kept.x, dataset.x[[0, 2]])
+    assert kept.t.shape == (2, 2) and kept.metadata["trajectories_dropped_colliding"] == 1

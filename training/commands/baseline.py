@@ -19,6 +19,7 @@ from pathlib import Path
 
 from training.commands.arguments import non_negative_int, positive_float, positive_int
 from training.experiments.baselines import ALGORITHMS, BaselineSettings
+from training.groundtruth.dataset import Dataset
 
 OPPONENTS = ("idle", "random", "scripted", "value")
 
@@ -32,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=non_negative_int, default=defaults.seed,
                         help="seed of training and of drawn states")
     parser.add_argument("--out", type=Path, required=True, help="run folder")
-    parser.add_argument("--test-set", default=None, help="BVP test set (training.groundtruth.data.load); default: X_GT draws")
+    parser.add_argument("--test-set", default=None, help="BVP test set (training.groundtruth.dataset.Dataset.load); default: X_GT draws")
     parser.add_argument("--allow-partial", action="store_true",
                         help="evaluate on the finished shards of a test set still being solved (recorded)")
     parser.add_argument("--states", type=positive_int, default=600, help="drawn initial states when no --test-set")
@@ -114,12 +115,11 @@ def summary_table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def check_test_set_game(dataset, game) -> None:
+def check_test_set_game(dataset: Dataset, game) -> None:
     """ValueError unless the test set was solved for ``game`` (same name and parameters, types included)."""
     from hjgames_env.games import game_from_parameters
 
-    metadata = dataset.get("metadata", {}) if isinstance(dataset, dict) else getattr(dataset, "metadata", {})
-    description = (metadata or {}).get("game")
+    description = dataset.metadata.get("game")
     if description is not None and game_from_parameters(description) != game:
         raise ValueError(f"the test set is for {description}, not for the trained game {game}; "
                          "pass the matching --game/--types")
@@ -138,11 +138,9 @@ def run(args: argparse.Namespace) -> int:
                                 copies=args.copies, learner=args.learner)
     game = GameEnv(settings.game, **settings.game_kwargs()).game
     if args.test_set is not None:
-        from training.groundtruth import data
-
-        dataset = data.load(args.test_set, allow_partial=args.allow_partial)
+        dataset = Dataset.load(args.test_set, allow_partial=args.allow_partial)
         shards = "" if not args.allow_partial else \
-            f" (partial: {len(dataset['x0'])} of {dataset['metadata'].get('count', '?')} states solved)"
+            f" (partial: {len(dataset)} of {dataset.metadata.get('count', '?')} states solved)"
         test_set = f"{args.test_set}{shards}"
     else:
         dataset = states_only_test_set(game, args.states, 1000 + args.seed)

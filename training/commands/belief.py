@@ -67,19 +67,19 @@ def _test_states(args, settings) -> dict:
         if path is None:
             states[kind] = TestStates.drawn((kind, kind), settings.count, settings.seed)
             continue
-        from training.groundtruth import data
+        from training.groundtruth.dataset import Dataset
 
         try:
-            dataset = data.load(path, allow_partial=args.partial)
+            dataset = Dataset.load(path, allow_partial=args.partial)
         except FileNotFoundError as error:
             raise FileNotFoundError(f"{error}; or pass --partial to use its finished shards") from None
-        types = tuple(dataset["metadata"]["game"].get("types", ()))
+        types = tuple(dataset.metadata["game"].get("types", ()))
         if types != (kind, kind):
             raise ValueError(f"test set {path} is for types {types}, not ({kind}, {kind})")
-        total = dataset["metadata"]["count"]
-        partial = f" of {total} (partial: run still going)" if len(dataset["x0"]) < total else ""
-        states[kind] = TestStates.from_dataset(dataset, f"BVP test set `{path}` ({len(dataset['x0'])} states{partial}, "
-                                                        f"{int(dataset['converged'].sum())} converged)")
+        total = dataset.metadata["count"]
+        partial = f" of {total} (partial: run still going)" if len(dataset) < total else ""
+        states[kind] = TestStates.from_dataset(dataset, f"BVP test set `{path}` ({len(dataset)} states{partial}, "
+                                                        f"{int(dataset.converged.sum())} converged)")
     return states
 
 

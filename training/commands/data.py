@@ -93,7 +93,7 @@ def load_states(path: str) -> np.ndarray:
 def run(args: argparse.Namespace) -> int:
     from hjgames_env.games import make_game
     from training.groundtruth.bvp import BVPSettings
-    from training.groundtruth.data import generate, initial_states, load
+    from training.groundtruth.data import initial_states
 
     parameters = {}
     if args.types is not None:
@@ -115,12 +115,28 @@ def run(args: argparse.Namespace) -> int:
     searched = {name: getattr(args, name) for name in ("class_tries", "class_solutions", "colliding_class_solutions")
                 if getattr(args, name) is not None}
     settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=skip_colliding, **searched)
-    metadata = {**origin, "test_set": bool(args.test_set), "validation_set": bool(args.validation_set)}
-    directory = generate(game, states, args.out, settings, shard_size=args.shard_size, workers=args.workers,
-                         backend=args.backend, metadata=metadata, progress=not args.quiet)
-    dataset = load(directory)
-    converged = dataset["converged"]
-    print(f"{directory}: {len(converged)} states, {int(converged.sum())} converged, "
-          f"{int(dataset['collision'][converged].sum())} colliding equilibria, "
-          f"{float(dataset['seconds'].sum()):.1f} s solver time")
-    return 0 if converged.all() else 1
+    dataset = make_dataset(game, states, origin, args.out, settings, held_out, shard_size=args.shard_size,
+                           workers=args.workers, backend=args.backend, progress=not args.quiet)
+    return 0 if dataset.converged.all() else 1
+
+
+def make_dataset(game, states: np.ndarray, origin: dict, out, settings, held_out: HeldOutSet | None = None, *,
+                 shard_size: int = 25, workers: int | None = None, backend: str = "process", progress: bool = True):
+    """Solve ``states (N, n)`` into ``out`` (resuming), recording where they came from; print a line, return it."""
+    from training.groundtruth.data import generate
+    from training.groundtruth.dataset import Dataset
+
+    metadata = {**origin, "test_set": held_out is TEST_SET, "validation_set": held_out is VALIDATION_SET}
+    directory = generate(game, states, out, settings, shard_size=shard_size, workers=workers, backend=backend,
+                         metadata=metadata, progress=progress)
+    dataset = Dataset.load(directory)
+    print(describe(directory, dataset))
+    return dataset
+
+
+def describe(directory, dataset) -> str:
+    """One line on a generated dataset: states, converged, colliding equilibria, solver seconds."""
+    converged = dataset.converged
+    return (f"{directory}: {len(converged)} states, {int(converged.sum())} converged, "
+            f"{int(dataset.collision[converged].sum())} colliding equilibria, "
+            f"{float(dataset.seconds.sum()):.1f} s solver time")

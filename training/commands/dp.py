@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bvp-cache", default=None, help="npz cache of BVP slice values (default data/dp/...)")
     parser.add_argument("--plots", default=None, help="folder for dp_slice_*.png heat maps")
     parser.add_argument("--evaluate", default=None, metavar="GRID", help="closed-loop test of a solved grid")
-    parser.add_argument("--test-set", default=None, help="BVP test set for --evaluate (training.groundtruth.data.load)")
+    parser.add_argument("--test-set", default=None, help="BVP test set for --evaluate (training.groundtruth.dataset.Dataset.load)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -106,13 +106,13 @@ def _compare(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     """Closed-loop metrics (training.experiments.evaluation) of the policy u_i* = argmin H_i(x, dV_i/dx from the grid)."""
     from controllers import ValuePolicy
-    from training.groundtruth.data import load
+    from training.groundtruth.dataset import Dataset
     from training.dp.value import DPValue
     from training.experiments.evaluation import evaluate
 
     if not args.test_set:
         raise ValueError("--evaluate needs --test-set")
     solution = DPValue.load(args.evaluate)
-    result = evaluate(ValuePolicy(solution), load(args.test_set, allow_partial=True))
+    result = evaluate(ValuePolicy(solution), Dataset.load(args.test_set, allow_partial=True))
     print(json.dumps({"grid": args.evaluate, "test_set": args.test_set, **result.metrics}))
     return 0

@@ -18,7 +18,7 @@ from training.experiments.evaluation import EvaluationSettings, evaluate, markdo
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = EvaluationSettings()
     parser.add_argument("--checkpoint", required=True, help="value-network checkpoint (controllers.checkpoint)")
-    parser.add_argument("--test-set", required=True, help="BVP test set (training.groundtruth.data.load)")
+    parser.add_argument("--test-set", required=True, help="BVP test set (training.groundtruth.dataset.Dataset.load)")
     parser.add_argument("--out", required=True, help="output directory for metrics.json, metrics.md, figures")
     parser.add_argument("--dt", type=positive_float, default=defaults.dt, help="control period in seconds")
     parser.add_argument("--samples", type=positive_int, default=defaults.samples,
@@ -39,10 +39,10 @@ def write_json(path: Path, payload: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     from controllers import ValuePolicy
     from hjgames_env.games import game_from_parameters
-    from training.groundtruth import data
+    from training.groundtruth.dataset import Dataset
 
-    dataset = data.load(args.test_set, allow_partial=True) if args.allow_partial else data.load(args.test_set)
-    metadata = dataset["metadata"] if isinstance(dataset, dict) else dataset.metadata
+    dataset = Dataset.load(args.test_set, allow_partial=True) if args.allow_partial else Dataset.load(args.test_set)
+    metadata = dataset.metadata
     game = game_from_parameters(metadata["game"])
     policy = ValuePolicy.load(args.checkpoint, game=game, fast=not args.autograd)
     result = evaluate(policy, dataset, EvaluationSettings(dt=args.dt, samples=args.samples))

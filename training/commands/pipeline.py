@@ -12,18 +12,20 @@ from its saved state, and the report is rewritten at the end. The report states 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 import shlex
 import time
 
 from training.commands.arguments import non_negative_float, non_negative_int, positive_float, positive_int
+from training.learning.methods import METHODS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--game", default="intersection")
     parser.add_argument("--types", default=None, help="intersection types (default a,a)")
-    parser.add_argument("--method", default="hl", choices=("sl", "hl", "pinn", "vh", "el"))
+    parser.add_argument("--method", default="hl", choices=list(METHODS))
     parser.add_argument("--train-states", type=positive_int, default=1000, help="BVP training trajectories")
     parser.add_argument("--test-states", type=positive_int, default=100, help="BVP test states from X_GT")
     parser.add_argument("--minutes", type=positive_float, default=15.0,
@@ -42,17 +44,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="runs/pipeline", help="folder for data, checkpoint and report")
     parser.add_argument("--threads", type=positive_int, default=1, help="torch threads for training")
     parser.add_argument("--quiet-training", action="store_true", help="no training progress bars")
-
-
-def _cli(argv: list[str]) -> float:
-    """Run one ``hjgames`` subcommand; return its wall seconds."""
-    from training.cli import main
-
-    start = time.perf_counter()
-    code = main(argv)
-    if code:
-        raise SystemExit(f"hjgames {' '.join(argv)} failed with exit code {code}")
-    return time.perf_counter() - start
 
 
 def _loss_plot(log: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
@@ -81,13 +72,76 @@ def _loss_plot(log: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
     return out
 
 
+def _stages(args: argparse.Namespace, train_dir: pathlib.Path, checkpoint: pathlib.Path, label: str) -> list[dict]:
+    """The training stages: method, checkpoint, data folder (or None), initial weights and settings flags changed."""
+    out = checkpoint.parent
+    if args.method == "hl":  # the shipped recipe: SL first, then HL from its weights
+        supervised = out / f"{label}_sl_stage.pt"
+        hybrid = {"pretrain_iterations": 0, "iterations": args.iterations,
+                  "learning_rate": args.learning_rate if args.learning_rate is not None else 5e-4}
+        if args.residual_weight is not None:
+            hybrid["residual_weight"] = args.residual_weight
+        return [{"method": "sl", "out": supervised, "data": train_dir, "init": None,
+                 "changes": {"iterations": args.pretrain_iterations if args.pretrain_iterations is not None else 10000,
+                             "learning_rate": args.pretrain_learning_rate}},
+                {"method": "hl", "out": checkpoint, "data": train_dir, "init": supervised, "changes": hybrid}]
+    changes = {"iterations": args.iterations}
+    if args.learning_rate is not None:
+        changes["learning_rate"] = args.learning_rate
+    if args.method != "sl" and args.pretrain_iterations is not None:
+        changes["pretrain_iterations"] = args.pretrain_iterations
+    if args.residual_weight is not None and args.method != "sl":
+        changes["residual_weight"] = args.residual_weight
+    return [{"method": args.method, "out": checkpoint, "data": train_dir if args.method == "sl" else None,
+             "init": None, "changes": changes}]
+
+
+def _command(stage: dict, args: argparse.Namespace, type_flags: list[str], resume: bool) -> str:
+    """The ``hjgames train`` command line equivalent to a stage (for the report)."""
+    argv = ["train", "--game", args.game, *type_flags, "--seed", str(args.seed), "--minutes", str(args.minutes),
+            "--threads", str(args.threads), "--activation", args.activation, "--method", stage["method"]]
+    if stage["data"] is not None:
+        argv += ["--data", str(stage["data"])]
+    argv += ["--out", str(stage["out"])]
+    if stage["init"] is not None:
+        argv += ["--init", str(stage["init"])]
+    for name, value in stage["changes"].items():
+        argv += ["--" + name.replace("_", "-"), str(value)]
+    return "hjgames " + shlex.join(argv + (["--resume"] if resume else []))
+
+
+def _train(game, stage: dict, args: argparse.Namespace) -> float:
+    """Run one training stage (resuming its saved state if any), as ``hjgames train`` does; its wall seconds."""
+    from training.commands.train import data_seconds, summary, training_data
+    from training.learning.methods import fit
+    from training.learning.settings import settings_for
+    from training.learning.trainer import check_fresh_output, state_path
+
+    start = time.perf_counter()
+    resume = state_path(stage["out"]).exists()
+    if not resume:
+        check_fresh_output(stage["out"], overwrite=False)
+    settings = dataclasses.replace(settings_for(stage["method"], args.game), activation=args.activation,
+                                   **stage["changes"])
+    dataset = None if stage["data"] is None else training_data([str(stage["data"])], game)
+    trainer = fit(game, stage["method"], settings, stage["out"], dataset, seed=args.seed, minutes=args.minutes,
+                  resume=resume, progress=not args.quiet_training,
+                  data_seconds=data_seconds(dataset) if dataset is not None else None,
+                  data_path=None if stage["data"] is None else str(stage["data"]),
+                  init=None if stage["init"] is None else str(stage["init"]))
+    print(json.dumps(summary(trainer, settings, stage["out"]), indent=1, default=str))
+    return time.perf_counter() - start
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
     from controllers.policy import ValuePolicy
-    from training.groundtruth import data
+    from training.commands.data import DEFAULT_TIME_STEP, make_dataset
     from training.commands.train import make_game_for
     from training.experiments.evaluation import evaluate, markdown_table
+    from training.groundtruth.bvp import BVPSettings
+    from training.groundtruth.data import initial_states
     from training.learning.trainer import state_path
 
     out = pathlib.Path(args.out)
@@ -97,61 +151,36 @@ def run(args: argparse.Namespace) -> int:
     game = make_game_for(args.game, types)
     label = f"{args.game}" + (f"_{types.replace(',', '_')}" if types else "")
     train_dir, test_dir = out / f"{label}_train", out / f"{label}_test"
-    commands = []
-
-    data_commands = [
-        ["data", "--game", args.game, *type_flags, "--n", str(args.train_states), "--domain", "gt",
-         "--seed", str(args.seed), "--out", str(train_dir)],
-        ["data", "--game", args.game, *type_flags, "--n", str(args.test_states), "--domain", "gt",
-         "--seed", str(args.seed + 1000), "--out", str(test_dir)],
-    ]
-    data_seconds = []
-    for argv in data_commands:
+    commands, data_seconds, datasets = [], [], []
+    for directory, count, seed in ((train_dir, args.train_states, args.seed),
+                                   (test_dir, args.test_states, args.seed + 1000)):
+        argv = ["data", "--game", args.game, *type_flags, "--n", str(count), "--domain", "gt", "--seed", str(seed),
+                "--out", str(directory)]
         commands.append("hjgames " + shlex.join(argv))
-        data_seconds.append(_cli(argv))
+        start = time.perf_counter()
+        dataset = make_dataset(game, initial_states(game, count, "gt", seed), {"domain": "gt", "method": "uniform",
+                                                                                "seed": seed},
+                               directory, BVPSettings(time_step=DEFAULT_TIME_STEP))
+        if not dataset.converged.all():
+            raise SystemExit(f"{commands[-1]} failed: {int((~dataset.converged).sum())} states did not converge")
+        data_seconds.append(time.perf_counter() - start)
+        datasets.append(dataset)
 
     checkpoint = out / f"{label}_{args.method}.pt"
-    common = ["--game", args.game, *type_flags, "--seed", str(args.seed), "--minutes", str(args.minutes),
-              "--threads", str(args.threads), "--activation", args.activation]
-    stages = []
-    if args.method == "hl":  # the shipped recipe: SL first, then HL from its weights
-        supervised = out / f"{label}_sl_stage.pt"
-        stages.append(["train", *common, "--method", "sl", "--data", str(train_dir), "--out", str(supervised),
-                       "--iterations", str(args.pretrain_iterations if args.pretrain_iterations is not None else 10000),
-                       "--learning-rate", str(args.pretrain_learning_rate)])
-        stages.append(["train", *common, "--method", "hl", "--data", str(train_dir), "--out", str(checkpoint),
-                       "--init", str(supervised), "--pretrain-iterations", "0",
-                       "--iterations", str(args.iterations),
-                       "--learning-rate", str(args.learning_rate if args.learning_rate is not None else 5e-4)])
-        if args.residual_weight is not None:
-            stages[-1] += ["--residual-weight", str(args.residual_weight)]
-    else:
-        argv = ["train", *common, "--method", args.method, "--out", str(checkpoint),
-                "--iterations", str(args.iterations)]
-        if args.learning_rate is not None:
-            argv += ["--learning-rate", str(args.learning_rate)]
-        if args.method == "sl":
-            argv += ["--data", str(train_dir)]
-        elif args.pretrain_iterations is not None:
-            argv += ["--pretrain-iterations", str(args.pretrain_iterations)]
-        if args.residual_weight is not None and args.method != "sl":
-            argv += ["--residual-weight", str(args.residual_weight)]
-        stages.append(argv)
-    train_seconds = 0.0
-    for argv in stages:
-        if state_path(argv[argv.index("--out") + 1]).exists():
-            argv.append("--resume")
-        commands.append("hjgames " + shlex.join(argv))
-        train_seconds += _cli(argv + (["--quiet"] if args.quiet_training else []))
-
+    stages = _stages(args, train_dir, checkpoint, label)
     torch.set_num_threads(args.threads)
+    train_seconds = 0.0
+    for stage in stages:
+        commands.append(_command(stage, args, type_flags, state_path(stage["out"]).exists()))
+        train_seconds += _train(game, stage, args)
+
     if args.method == "el":
         from controllers.epigraph import load as load_epigraph
 
         policy = ValuePolicy(load_epigraph(checkpoint, game))
     else:
         policy = ValuePolicy.load(checkpoint, game=game)
-    result = evaluate(policy, data.load(test_dir))
+    result = evaluate(policy, datasets[1])
     metrics = {**result.metrics, "checkpoint": str(checkpoint), "data_seconds": sum(data_seconds),
                "train_data_seconds": data_seconds[0], "training_command_seconds": train_seconds}
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))

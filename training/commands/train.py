@@ -16,15 +16,17 @@ import json
 import numpy as np
 
 from training.commands.arguments import non_negative_int, positive_float, positive_int
-from training.learning.settings import METHODS, add_settings_arguments, settings_from_arguments
+from training.groundtruth.dataset import Dataset
+from training.learning.methods import METHODS
+from training.learning.settings import add_settings_arguments, settings_from_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--game", required=True, help="intersection, narrow_road, lane_change or two_drones")
     parser.add_argument("--types", default=None, help="player types for the intersection, e.g. a,na")
-    parser.add_argument("--method", required=True, choices=sorted(METHODS))
+    parser.add_argument("--method", required=True, choices=list(METHODS))
     parser.add_argument("--data", nargs="+", default=None,
-                        help="BVP training dataset directories (training.groundtruth.data.load; several are concatenated in "
+                        help="BVP training dataset directories (training.groundtruth.dataset.Dataset.load; several are concatenated in "
                              "order); sl/hl need it")
     parser.add_argument("--trajectories", type=positive_int, default=None,
                         help="use only the first K trajectories of --data (those shards must exist)")
@@ -53,51 +55,49 @@ def make_game_for(name: str, types: str | None):
     return make_game(name, types=tuple(types.split(","))) if types else make_game(name)
 
 
-def data_seconds(dataset) -> float | None:
+def data_seconds(dataset: Dataset) -> float | None:
     """Seconds the dataset took to generate: the sum of per-state solver seconds, else a metadata wall time."""
-    seconds = dataset.get("seconds") if isinstance(dataset, dict) else getattr(dataset, "seconds", None)
-    if seconds is not None:
-        return float(np.nansum(np.asarray(seconds, dtype=float)))
-    meta = dataset["metadata"] if isinstance(dataset, dict) else getattr(dataset, "metadata", {}) or {}
+    if dataset.seconds is not None:
+        return float(np.nansum(np.asarray(dataset.seconds, dtype=float)))
     for key in ("wall_seconds", "wall_time_s", "wall_s", "seconds", "solve_seconds", "elapsed_s"):
-        if isinstance(meta.get(key), (int, float)):
-            return float(meta[key])
+        if isinstance(dataset.metadata.get(key), (int, float)):
+            return float(dataset.metadata[key])
     return None
 
 
-def first_trajectories(dataset: dict, count: int) -> dict:
-    """The first ``count`` trajectories (in dataset order) of a possibly partial dataset."""
-    index = np.asarray(dataset.get("index", np.arange(len(dataset["x0"]))))
-    if not np.array_equal(index[:count], np.arange(min(count, len(index)))) or len(index) < count:
-        raise ValueError(f"the dataset does not yet hold its first {count} trajectories ({len(index)} present)")
-    return take_rows(dataset, slice(0, count), trajectories_used=count)
-
-
-def take_rows(dataset: dict, rows, **metadata) -> dict:
-    """The trajectories ``rows`` (a slice or a boolean mask) of every per-trajectory array; ``metadata`` added."""
-    count = len(dataset["collision"])
-    keep = {key: (value[rows] if isinstance(value, np.ndarray) and len(value) == count else value)
-            for key, value in dataset.items()}
-    keep["metadata"] = {**dataset["metadata"], **metadata}
-    return keep
-
-
-def collision_free_trajectories(dataset: dict) -> dict:
-    """Only the trajectories whose equilibrium stays outside the collision set (``collision`` False)."""
-    colliding = np.asarray(dataset["collision"], dtype=bool)
-    return take_rows(dataset, ~colliding, collision_free_only=True, trajectories_dropped_colliding=int(colliding.sum()))
-
-
-def check_dataset_game(dataset, game) -> None:
+def check_dataset_game(dataset: Dataset, game) -> None:
     """Refuse a dataset whose recorded game differs from the one being trained."""
     from hjgames_env.games import canonical_parameters, game_parameters
 
-    meta = dataset["metadata"] if isinstance(dataset, dict) else getattr(dataset, "metadata", {}) or {}
-    stored = meta.get("game")
+    stored = dataset.metadata.get("game")
     # canonical: parameters added after the dataset was made take their defaults
     if stored is not None and canonical_parameters(stored) != game_parameters(game):
         raise ValueError(f"the dataset is for {stored}, not {game_parameters(game)} (use --swap-players for the "
                          f"swapped types)")
+
+
+def training_data(paths: list[str], game, trajectories: int | None = None, collision_free_only: bool = False,
+                  swap_players: bool = False) -> Dataset:
+    """The datasets at ``paths`` concatenated, cut to their first ``trajectories`` (the last may be partial then),
+    optionally without colliding equilibria and with the players swapped; refused unless they are ``game``'s."""
+    partial = trajectories is not None
+    dataset = Dataset.concatenate([Dataset.load(path, allow_partial=partial and position == len(paths) - 1)
+                                   for position, path in enumerate(paths)])
+    if trajectories is not None:
+        dataset = dataset.first(trajectories)
+    if collision_free_only:
+        dataset = dataset.collision_free()
+    if swap_players:
+        dataset = dataset.swapped()
+    check_dataset_game(dataset, game)
+    return dataset
+
+
+def summary(trainer, settings, out) -> dict:
+    """What a finished (or stopped) training run prints: iterations, seconds, last loss terms, settings."""
+    return {"out": str(out), "iteration": trainer.iteration, "total": trainer.total,
+            "training_seconds": round(trainer.elapsed, 1), "stopped_early": trainer.stopped_early,
+            "final_terms": trainer.last_terms, "settings": dataclasses.asdict(settings)}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -113,25 +113,9 @@ def run(args: argparse.Namespace) -> int:
     settings = settings_from_arguments(args.method, args.game, args)
     dataset = None
     if args.data:
-        from training.groundtruth.data import concatenate, load
-
-        partial = args.trajectories is not None
-        dataset = concatenate([load(path, allow_partial=partial and position == len(args.data) - 1)
-                               for position, path in enumerate(args.data)])
-        if args.trajectories is not None:
-            dataset = first_trajectories(dataset, args.trajectories)
-        if args.collision_free_only:
-            dataset = collision_free_trajectories(dataset)
-        if args.swap_players:
-            from training.learning.methods.common import swap_dataset
-
-            dataset = swap_dataset(dataset)
-        check_dataset_game(dataset, game)
+        dataset = training_data(args.data, game, args.trajectories, args.collision_free_only, args.swap_players)
     trainer = fit(game, args.method, settings, args.out, dataset, seed=args.seed, minutes=args.minutes,
-                  resume=args.resume, progress=not args.quiet, data_seconds=data_seconds(dataset) if dataset else None,
+                  resume=args.resume, progress=not args.quiet, data_seconds=data_seconds(dataset) if dataset is not None else None,
                   data_path=" ".join(args.data) if args.data else None, init=args.init)
-    summary = {"out": str(args.out), "iteration": trainer.iteration, "total": trainer.total,
-               "training_seconds": round(trainer.elapsed, 1), "stopped_early": trainer.stopped_early,
-               "final_terms": trainer.last_terms, "settings": dataclasses.asdict(settings)}
-    print(json.dumps(summary, indent=1, default=str))
+    print(json.dumps(summary(trainer, settings, args.out), indent=1, default=str))
     return 0

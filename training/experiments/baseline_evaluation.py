@@ -20,7 +20,8 @@ import numpy as np
 from hjgames_env.env import AGENTS, ego_permutation
 from hjgames_env.games import Game, sample_states, state_dim
 from hjgames_env.scaling import Scaling
-from training.experiments.evaluation import Evaluation, EvaluationSettings, dataset_field, evaluate
+from training.experiments.evaluation import Evaluation, EvaluationSettings, evaluate
+from training.groundtruth.dataset import Dataset
 
 
 def ego_observations(game: Game, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -107,12 +108,12 @@ class Match:
         return np.full((batch, 2), np.nan), np.full((batch, 2, np.shape(state)[1]), np.nan)
 
 
-def evaluate_match(match: Match, dataset, settings: EvaluationSettings = EvaluationSettings()) -> Evaluation:
+def evaluate_match(match: Match, dataset: Dataset, settings: EvaluationSettings = EvaluationSettings()) -> Evaluation:
     """:func:`training.experiments.evaluation.evaluate` on a match; value metrics None, control MAE of the match's controls."""
     result = evaluate(match, dataset, settings)
     used = result.used
-    t, x = dataset_field(dataset, "t")[used], dataset_field(dataset, "x")[used]
-    reference = dataset_field(dataset, "control")[used].reshape(-1, 2, len(match.game.control_names))
+    t, x = np.asarray(dataset.t)[used], np.asarray(dataset.x)[used]
+    reference = np.asarray(dataset.control)[used].reshape(-1, 2, len(match.game.control_names))
     points, time_to_go = x.reshape(-1, x.shape[-1]), (match.game.horizon - t).reshape(-1)
     finite = np.isfinite(reference).all(axis=(1, 2)) & np.isfinite(points).all(axis=1)
     metrics = dict(result.metrics)
@@ -131,17 +132,17 @@ def evaluate_match(match: Match, dataset, settings: EvaluationSettings = Evaluat
     return dataclasses.replace(result, metrics=metrics)
 
 
-def states_only_test_set(game: Game, count: int, seed: int, domain: str = "gt") -> dict:
+def states_only_test_set(game: Game, count: int, seed: int, domain: str = "gt") -> Dataset:
     """Initial states drawn from ``domain`` without a BVP solution (no equilibrium: cost gaps are None).
 
     Every state counts as converged and collision-free, so ``collision_rate`` is the raw collision fraction.
     """
     x0 = sample_states(game, domain, count, seed)
     n, m = state_dim(game), len(game.control_names)
-    return {"t": np.zeros((count, 1)), "x": x0[:, None], "value": np.full((count, 1, 2), np.nan),
-            "costate": np.full((count, 1, 2, n), np.nan), "control": np.full((count, 1, 2, m), np.nan),
-            "collision": np.zeros(count, dtype=bool), "converged": np.ones(count, dtype=bool), "x0": x0,
-            "metadata": {"kind": "states_only", "domain": domain, "seed": seed, "count": count}}
+    return Dataset(t=np.zeros((count, 1)), x=x0[:, None], value=np.full((count, 1, 2), np.nan),
+                   costate=np.full((count, 1, 2, n), np.nan), control=np.full((count, 1, 2, m), np.nan),
+                   collision=np.zeros(count, dtype=bool), converged=np.ones(count, dtype=bool), x0=x0,
+                   metadata={"kind": "states_only", "domain": domain, "seed": seed, "count": count})
 
 
 __all__ = ["IdleController", "Match", "ObservationController", "RLController", "as_controller", "ego_observations",

@@ -19,6 +19,7 @@ import numpy as np
 from controllers.belief import BeliefAgents, BeliefSettings
 from hjgames_env.games import make_game, sample_states
 from hjgames_env.simulator import rollout
+from training.groundtruth.dataset import Dataset
 
 #: (empathetic, initial belief, true type) in the order of the paper's Table 4
 ROWS = ((True, "a", "a"), (False, "a", "a"), (True, "na", "na"), (False, "na", "na"),
@@ -50,12 +51,11 @@ class TestStates:
     source: str  # where they came from
 
     @classmethod
-    def from_dataset(cls, dataset, source: str) -> "TestStates":
-        """The converged states of a BVP test set (training.groundtruth.data.load)."""
-        field = (lambda name: dataset[name]) if isinstance(dataset, dict) else (lambda name: getattr(dataset, name))
-        converged = np.asarray(field("converged"), dtype=bool)
-        collision = np.asarray(field("collision"), dtype=bool)
-        return cls(np.asarray(field("x0"))[converged], ~collision[converged], source)
+    def from_dataset(cls, dataset: Dataset, source: str) -> "TestStates":
+        """The converged states of a BVP test set (training.groundtruth.dataset.Dataset)."""
+        converged = np.asarray(dataset.converged, dtype=bool)
+        collision = np.asarray(dataset.collision, dtype=bool)
+        return cls(np.asarray(dataset.x0)[converged], ~collision[converged], source)
 
     @classmethod
     def drawn(cls, types: tuple[str, str], count: int, seed: int) -> "TestStates":

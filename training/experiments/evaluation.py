@@ -18,9 +18,7 @@ import time
 import numpy as np
 
 from hjgames_env.simulator import Rollout, rollout
-
-FIELDS = ("t", "x", "value", "costate", "control", "collision", "converged", "x0")
-
+from training.groundtruth.dataset import REQUIRED, Dataset
 
 @dataclasses.dataclass(frozen=True)
 class EvaluationSettings:
@@ -41,14 +39,6 @@ class Evaluation:
     bvp_collision: np.ndarray  # (M,) bool over the used states
 
 
-def dataset_field(dataset, name: str) -> np.ndarray:
-    """An array of a training.groundtruth.data Dataset (attribute or key)."""
-    value = dataset.get(name) if isinstance(dataset, dict) else getattr(dataset, name, None)
-    if value is None:
-        raise ValueError(f"test set lacks the field {name!r} (needs {FIELDS})")
-    return np.asarray(value)
-
-
 def _chunked(policy, time_to_go: np.ndarray, state: np.ndarray, chunk: int) -> tuple[np.ndarray, np.ndarray]:
     parts = [policy.value_and_costate(time_to_go[i:i + chunk], state[i:i + chunk])
              for i in range(0, len(state), chunk)]
@@ -59,11 +49,11 @@ def _mean(values: np.ndarray) -> float | None:
     return float(np.mean(values)) if values.size else None
 
 
-def evaluate(policy, dataset, settings: EvaluationSettings = EvaluationSettings()) -> Evaluation:
+def evaluate(policy, dataset: Dataset, settings: EvaluationSettings = EvaluationSettings()) -> Evaluation:
     """Roll ``policy`` (a ValuePolicy) out from every converged test state and score it against the BVP."""
     start = time.perf_counter()
     game = policy.game
-    arrays = {name: dataset_field(dataset, name) for name in FIELDS}
+    arrays = {name: np.asarray(getattr(dataset, name)) for name in REQUIRED}
     used = arrays["converged"].astype(bool)
     if not used.any():
         raise ValueError("the test set has no converged BVP state to evaluate")

@@ -34,7 +34,6 @@ PAPER_GRID: dict[str, dict[str, dict[str, float]]] = {
 #: Paper HL figures for the intersection type pairs (Table 2): collision GT / XP, value MAE on X_GT.
 PAPER_INTERSECTION = {("a", "a"): "0.00% / 0.20%, MAE 0.46", ("a", "na"): "3.50% / 0.10%, MAE 9.43",
                       ("na", "na"): "1.33% / 0.00%, MAE 1.00"}
-METHOD_ORDER = ("hl", "vh", "el", "sl", "pinn")
 SELECTION_RULES = ("best", "median")
 ACTIVATIONS = ("tanh", "relu", "sin", "gelu")
 METRIC_KEYS = ("collision_rate", "value_mae", "control_mae", "n_states", "n_collision_free_equilibria",
@@ -84,12 +83,6 @@ def policy_for(path: str, game):
     return ValuePolicy.load(path, game=game)
 
 
-def _slice(dataset: dict, start: int = 0, stop: int | None = None) -> dict:
-    count = len(dataset["x0"])
-    return {key: (value[start:stop] if isinstance(value, np.ndarray) and len(value) == count else value)
-            for key, value in dataset.items()}
-
-
 def _parse_spec(spec: str, flag: str) -> tuple[str, str]:
     if "=" not in spec:
         raise SystemExit(f"{flag} takes NAME=PATH (e.g. gt=data/lane_change_test_gt), got {spec!r}")
@@ -100,25 +93,22 @@ def _parse_spec(spec: str, flag: str) -> tuple[str, str]:
 def evaluate_sets(args, checkpoint: str, specs: list[str], flag: str, figures: bool = False) -> tuple[dict, object]:
     """Metrics of ``checkpoint`` on each NAME=PATH set of ``specs``; also the game's policy (for its metadata)."""
     from hjgames_env.games import game_from_parameters
-    from training.groundtruth import data
     from training.experiments.evaluation import evaluate
+    from training.groundtruth.dataset import Dataset
 
     metrics, policy = {}, None
     for spec in specs:
         name, path = _parse_spec(spec, flag)
-        dataset = data.load(path, allow_partial=args.allow_partial)
-        dataset = _slice(dataset, args.skip_states)
+        dataset = Dataset.load(path, allow_partial=args.allow_partial).take(slice(args.skip_states, None))
         if args.swap_players:
-            from training.learning.methods.common import swap_dataset
-
-            dataset = swap_dataset(dataset)
+            dataset = dataset.swapped()
         if args.max_states:
-            dataset = _slice(dataset, 0, args.max_states)
-        game = game_from_parameters(dataset["metadata"]["game"])
+            dataset = dataset.take(slice(0, args.max_states))
+        game = game_from_parameters(dataset.metadata["game"])
         policy = policy_for(checkpoint, game)
         result = evaluate(policy, dataset)
         metrics[name] = {"path": path, "skip_states": args.skip_states, "swap_players": args.swap_players,
-                         "seed": dataset["metadata"].get("seed"), **{key: result.metrics[key] for key in METRIC_KEYS}}
+                         "seed": dataset.metadata.get("seed"), **{key: result.metrics[key] for key in METRIC_KEYS}}
         if figures:
             from training.experiments.evaluation_plots import separation_against_time
 
@@ -245,7 +235,9 @@ def cell_row(rows: list[dict]) -> tuple[dict | None, bool]:
 def grid_table(game: str, rows: list[dict]) -> list[str]:
     """The paper-style grid: X_GT collision rate per activation (and first-layer w0) x method, ours (paper's)."""
     paper = PAPER_GRID.get(game, {})
-    methods = [m for m in METHOD_ORDER if any(r.get("method") == m for r in rows) or any(m in p for p in paper.values())]
+    from training.learning.methods import METHODS
+
+    methods = [m for m in METHODS if any(r.get("method") == m for r in rows) or any(m in p for p in paper.values())]
     variants = sorted({(r.get("activation"), _frequency(r)) for r in rows if r.get("activation")}
                       | {(a, 1.0) for a in paper}, key=lambda v: (ACTIVATIONS.index(v[0]) if v[0] in ACTIVATIONS
                                                                     else len(ACTIVATIONS), v[1]))
@@ -269,7 +261,9 @@ def cost_table(rows: list[dict]) -> list[str]:
     lines = ["| method | best row | data min (summed per-state BVP time) | training min, wall (CPU) | total min | "
              "X_GT col. |",
              "|---|---|---|---|---|---|"]
-    for method in METHOD_ORDER:
+    from training.learning.methods import METHODS
+
+    for method in METHODS:
         found = [r for r in rows if r.get("method") == method and r["tests"].get("gt", {}).get("collision_rate")
                  is not None]
         if not found:

@@ -16,9 +16,9 @@ File format (one directory per dataset):
 Every file is written to a temporary name, flushed and moved into place with ``os.replace``, so it is either
 complete or absent. Rerunning the same command verifies the existing shards (readable, the expected indices, the
 hash of the expected states), moves a bad one into ``set_aside/`` with a warning and computes it again with the
-missing ones. :func:`load` verifies every shard the same way, refuses a bad one by name, and concatenates them into
-arrays shaped as in COMMON.md (``t`` repeated to ``(N, K)``). Manifests without hashes (older datasets) are checked
-against ``states.npy``.
+missing ones. :func:`read_shards` verifies every shard the same way, refuses a bad one by name, and concatenates
+them into the arrays of a :class:`training.groundtruth.dataset.Dataset` (``t`` repeated to ``(N, K)``).
+Manifests without hashes (older datasets) are checked against ``states.npy``.
 """
 
 from __future__ import annotations
@@ -334,10 +334,10 @@ def initial_states(game, count: int, domain: str = "gt", seed: int = 0, method: 
     return sample_states(game, domain, count, np.random.default_rng(seed), method)
 
 
-def load(path: str | os.PathLike, allow_partial: bool = False) -> dict:
-    """Concatenate a dataset's verified shards: arrays t (N,K), x (N,K,n), value (N,K,2), costate (N,K,2,n),
-    control (N,K,2,m), collision (N,), converged (N,), x0 (N,n), plus reason, guesses_tried, seconds, index
-    and ``metadata``; a bad shard raises :class:`DatasetError`, missing ones too unless ``allow_partial``."""
+def read_shards(path: str | os.PathLike, allow_partial: bool = False) -> tuple[dict[str, np.ndarray], dict]:
+    """A dataset's verified shards concatenated: (arrays by name, the manifest's metadata); ``t`` repeated to
+    ``(N, K)``, every other shard array (``states_sha256`` aside) stacked along the states. A bad shard raises
+    :class:`DatasetError`, missing ones too unless ``allow_partial``. :meth:`Dataset.load` wraps it."""
     directory = Path(path)
     metadata = read_manifest(directory)
     ranges = _shard_ranges(metadata["count"], metadata["shard_size"])
@@ -357,35 +357,6 @@ def load(path: str | os.PathLike, allow_partial: bool = False) -> dict:
     if not parts:
         raise FileNotFoundError(f"no shards in {directory}")
     keys = [key for key in parts[0] if key not in ("t", "states_sha256")]
-    dataset = {key: np.concatenate([part[key] for part in parts]) for key in keys}
-    dataset["t"] = np.repeat(parts[0]["t"][None], len(dataset["x0"]), axis=0)
-    dataset["metadata"] = metadata
-    return dataset
-
-
-def concatenate(datasets: list[dict]) -> dict:
-    """One dataset from several :func:`load` results of the same game and time grid (trajectories in order).
-
-    ``index`` is offset by the earlier parts' counts (so a partial last part keeps its gaps); ``metadata`` is the
-    first's, with the total count and every part's metadata under ``parts``. Raises if the games or time grids
-    differ. A single dataset is returned as it is.
-    """
-    if not datasets:
-        raise ValueError("no datasets to concatenate")
-    if len(datasets) == 1:
-        return datasets[0]
-    first = datasets[0]
-    for other in datasets[1:]:
-        games = [dataset["metadata"].get("game") for dataset in (first, other)]
-        if None not in games and canonical_parameters(games[0]) != canonical_parameters(games[1]):
-            raise ValueError(f"cannot concatenate datasets of different games: {first['metadata'].get('game')} "
-                             f"and {other['metadata'].get('game')}")
-        if other["t"].shape[1:] != first["t"].shape[1:] or not np.allclose(other["t"][0], first["t"][0]):
-            raise ValueError("cannot concatenate datasets on different time grids (time_step or horizon differ)")
-    keys = [key for key in first if key not in ("metadata", "index")]
-    combined = {key: np.concatenate([dataset[key] for dataset in datasets]) for key in keys}
-    offsets = np.cumsum([0] + [dataset["metadata"]["count"] for dataset in datasets[:-1]])
-    combined["index"] = np.concatenate([dataset["index"] + offset for dataset, offset in zip(datasets, offsets)])
-    combined["metadata"] = {**first["metadata"], "count": int(offsets[-1] + datasets[-1]["metadata"]["count"]),
-                            "parts": [dataset["metadata"] for dataset in datasets]}
-    return combined
+    arrays = {key: np.concatenate([part[key] for part in parts]) for key in keys}
+    arrays["t"] = np.repeat(parts[0]["t"][None], len(arrays["x0"]), axis=0)
+    return arrays, metadata

@@ -184,15 +184,11 @@ class EpigraphSettings(Common):
     }
 
 
-METHODS: dict[str, type] = {"sl": SupervisedSettings, "pinn": PinnSettings, "hl": HybridSettings,
-                            "vh": HardeningSettings, "el": EpigraphSettings}
-
-
 def settings_for(method: str, game: str):
-    """The preset settings of ``method`` for ``game``."""
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose one of {sorted(METHODS)}")
-    return METHODS[method].preset(game)
+    """The preset settings of ``method`` for ``game`` (its ``SETTINGS``, :data:`training.learning.methods.METHODS`)."""
+    from training.learning.methods import method_module
+
+    return method_module(method).SETTINGS.preset(game)
 
 
 # --- command-line flags generated from the fields ------------------------------------------------------------------
@@ -213,9 +209,11 @@ def _parser_for(annotation):
 
 def add_settings_arguments(parser: argparse.ArgumentParser) -> None:
     """``--field-name`` flags for every field of every method's settings (default: keep the preset)."""
+    from training.learning.methods import METHODS
+
     seen = {}
-    for cls in METHODS.values():
-        for field in dataclasses.fields(cls):
+    for module in METHODS.values():
+        for field in dataclasses.fields(module.SETTINGS):
             seen.setdefault(field.name, field)
     group = parser.add_argument_group("settings (override the method's preset for the game)")
     for name, field in seen.items():

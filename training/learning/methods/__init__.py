@@ -1,27 +1,30 @@
 """The paper's five training methods, one readable loop each, and :func:`fit` that runs any of them.
 
 Each method module exposes ``networks(game, settings) -> dict[str, Module]``, ``train(game, settings, trainer,
-dataset)`` and ``NEEDS_DATA``.
+dataset)``, ``NEEDS_DATA`` and ``SETTINGS`` (its settings dataclass, :mod:`training.learning.settings`).
 """
 
 from __future__ import annotations
 
-import importlib
 import os
 import pathlib
 import time
+from types import ModuleType
 
 from hjgames_env.games import Game, game_parameters
+from training.groundtruth.dataset import Dataset
+from training.learning.methods import el, hl, pinn, sl, vh
 from training.learning.trainer import Trainer
 
-METHOD_NAMES = ("pinn", "sl", "hl", "vh", "el")
+#: method name -> its module, in the order of the paper's tables
+METHODS: dict[str, ModuleType] = {"hl": hl, "vh": vh, "el": el, "sl": sl, "pinn": pinn}
 
 
-def method_module(name: str):
+def method_module(name: str) -> ModuleType:
     """The module of method ``name``."""
-    if name not in METHOD_NAMES:
-        raise ValueError(f"unknown method {name!r}; choose one of {METHOD_NAMES}")
-    return importlib.import_module(f"training.learning.methods.{name}")
+    if name not in METHODS:
+        raise ValueError(f"unknown method {name!r}; choose one of {list(METHODS)}")
+    return METHODS[name]
 
 
 def exporter(method: str, modules: dict):
@@ -35,7 +38,7 @@ def exporter(method: str, modules: dict):
     return lambda path, metadata: save(path, modules["value"], metadata)
 
 
-def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None, *, seed: int = 0,
+def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset: Dataset | None = None, *, seed: int = 0,
         minutes: float | None = None, resume: bool = False, progress: bool = True,
         data_seconds: float | None = None, data_path: str | None = None, init: str | None = None) -> Trainer:
     """Train ``method`` on ``game`` (BVP ``dataset``: needed by sl/hl, optional for el), writing ``out``.
@@ -83,10 +86,9 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset=None,
     return trainer
 
 
-def _data_summary(dataset) -> dict:
-    meta = dataset["metadata"] if isinstance(dataset, dict) else getattr(dataset, "metadata", {})
+def _data_summary(dataset: Dataset) -> dict:
     keep = {}
-    for key, value in dict(meta or {}).items():
+    for key, value in dict(dataset.metadata).items():
         if isinstance(value, (str, int, float, bool)) or value is None:
             keep[key] = value
     return keep

@@ -7,6 +7,7 @@ import torch
 
 from controllers.network import ValueNetwork
 from hjgames_env.games import Game
+from training.groundtruth.dataset import Dataset
 
 
 def value_network(game: Game, settings) -> ValueNetwork:
@@ -56,11 +57,6 @@ def window(iteration: int, start: int, length: int, growth_fraction: float, hori
     return horizon * min(1.0, max(0.0, (iteration - start + 1) / growth))
 
 
-def field(dataset, name: str):
-    """An array (or the metadata) of a training.groundtruth.data dataset: a dict key or an attribute."""
-    return dataset[name] if isinstance(dataset, dict) else getattr(dataset, name)
-
-
 #: "none": the paper's plain norm; "std": each component over its spread; "relative": beyond a reference norm, the
 #: error relative to ||lambda|| (see training.learning.losses.supervised_losses).
 COSTATE_NORMALISATIONS = ("none", "std", "relative")
@@ -78,21 +74,21 @@ class SupervisedPoints:
     ``constraint_labels``: also the worst future constraint value max_{s >= t} c(x(s)) of each point (EL's A target).
     """
 
-    def __init__(self, dataset, game: Game, constraint_labels: bool = False) -> None:
-        converged = np.asarray(field(dataset, "converged"), dtype=bool)
+    def __init__(self, dataset: Dataset, game: Game, constraint_labels: bool = False) -> None:
+        converged = np.asarray(dataset.converged, dtype=bool)
         if not converged.any():
             raise ValueError("the dataset has no converged trajectory to learn from")
-        t = np.asarray(field(dataset, "t"))[converged]
-        n = np.asarray(field(dataset, "x")).shape[-1]
+        t = np.asarray(dataset.t)[converged]
+        n = np.asarray(dataset.x).shape[-1]
         as_tensor = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
         self.time_to_go = as_tensor(game.horizon - t).reshape(-1)
-        self.state = as_tensor(np.asarray(field(dataset, "x"))[converged]).reshape(-1, n)
-        self.value = as_tensor(np.asarray(field(dataset, "value"))[converged]).reshape(-1, 2)
-        self.costate = as_tensor(np.asarray(field(dataset, "costate"))[converged]).reshape(-1, 2, n)
+        self.state = as_tensor(np.asarray(dataset.x)[converged]).reshape(-1, n)
+        self.value = as_tensor(np.asarray(dataset.value)[converged]).reshape(-1, 2)
+        self.costate = as_tensor(np.asarray(dataset.costate)[converged]).reshape(-1, 2, n)
         self.trajectories = int(converged.sum())
         self.future_constraint = None
         if constraint_labels:
-            trajectories = np.asarray(field(dataset, "x"))[converged]
+            trajectories = np.asarray(dataset.x)[converged]
             self.future_constraint = as_tensor(future_constraint(game, trajectories)).reshape(-1, 2)
 
     def costate_scale(self, normalisation: str) -> torch.Tensor | None:
@@ -134,26 +130,3 @@ def supervised_weights(settings) -> dict[str, float]:
     if settings.costate_loss:
         weights["costate"] = settings.costate_weight
     return weights
-
-
-def swap_dataset(dataset) -> dict:
-    """The same equilibria seen from the swapped game (players exchanged), exact since V'_i(x') = V_{1-i}(x).
-
-    x' = swap(x); V'_i = V_{1-i}; lambda'_i = swap(lambda_{1-i}); u'_i = u_{1-i}. Metadata's game gets swapped.
-    """
-    from hjgames_env.games import game_from_parameters, game_parameters, swap_players
-
-    swapped = {name: np.asarray(field(dataset, name)) for name in
-               ("t", "x", "value", "costate", "control", "collision", "converged", "x0")}
-    swapped["x"], swapped["x0"] = swap_players(swapped["x"]), swap_players(swapped["x0"])
-    swapped["value"] = swapped["value"][..., ::-1].copy()
-    swapped["costate"] = swap_players(swapped["costate"][..., ::-1, :])
-    swapped["control"] = swapped["control"][..., ::-1, :].copy()
-    metadata = dict(field(dataset, "metadata") or {})
-    if "game" in metadata:
-        metadata["game"] = game_parameters(game_from_parameters(metadata["game"]).swapped())
-    metadata["swapped_players"] = True
-    swapped["metadata"] = metadata
-    if isinstance(dataset, dict) and "seconds" in dataset:
-        swapped["seconds"] = np.asarray(dataset["seconds"])
-    return swapped

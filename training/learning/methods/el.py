@@ -9,6 +9,7 @@ boundary pins), then beside the residual.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -16,14 +17,16 @@ import torch
 
 from controllers.network import ValueNetwork
 from hjgames_env.games import Game
+from training.groundtruth.dataset import Dataset
 from training.learning.losses import (constraint_supervision_loss, epigraph_boundary_loss, epigraph_residual, reduce,
-                             supervised_losses)
-from training.learning.methods.common import (SupervisedPoints, field, future_constraint, sample_collocation, sample_states,
-                                     value_network, window)
+                                      supervised_losses)
+from training.learning.methods.common import (SupervisedPoints, future_constraint, sample_collocation, sample_states,
+                                              value_network, window)
 from training.learning.settings import EpigraphSettings
 from training.learning.trainer import Trainer
 
 NEEDS_DATA = False
+SETTINGS = EpigraphSettings
 
 #: A predicts the worst future constraint value c (metres), so it gets a smaller output scale than B.
 CONSTRAINT_SCALE = 10.0
@@ -42,7 +45,7 @@ def sample_levels(count: int, settings: EpigraphSettings, generator: torch.Gener
     return settings.level_low + torch.rand(count, 2, generator=generator) * (settings.level_high - settings.level_low)
 
 
-def supervised_points(game: Game, dataset) -> tuple[SupervisedPoints, dict]:
+def supervised_points(game: Game, dataset: Dataset) -> tuple[SupervisedPoints, dict]:
     """The dataset's points with constraint labels, keeping only trajectories feasible for EL's hard constraint.
 
     B is the cost-to-go without the soft penalty, so a trajectory is kept only if its equilibrium is collision-free
@@ -50,9 +53,9 @@ def supervised_points(game: Game, dataset) -> tuple[SupervisedPoints, dict]:
     the player's own type box, larger than the collision box for a non-aggressive player, whose equilibria often
     graze it and pay the penalty; a graze between grid points is not seen). Returns the points and the counts.
     """
-    converged = np.asarray(field(dataset, "converged"), dtype=bool)
-    colliding = np.asarray(field(dataset, "collision"), dtype=bool) & converged
-    violating = (future_constraint(game, np.asarray(field(dataset, "x")))[:, 0].max(-1) > 0) & converged
+    converged = np.asarray(dataset.converged, dtype=bool)
+    colliding = np.asarray(dataset.collision, dtype=bool) & converged
+    violating = (future_constraint(game, np.asarray(dataset.x))[:, 0].max(-1) > 0) & converged
     keep = converged & ~colliding & ~violating
     counts = {"trajectories": int(converged.sum()), "kept": int(keep.sum()), "colliding": int(colliding.sum()),
               "violating_constraint": int((violating & ~colliding).sum())}
@@ -65,12 +68,10 @@ def supervised_points(game: Game, dataset) -> tuple[SupervisedPoints, dict]:
         warnings.warn(f"EL supervision keeps {counts['kept']} of {counts['trajectories']} trajectories: "
                       f"{counts['colliding']} collide and {counts['violating_constraint']} more violate EL's "
                       "constraint c (a player's own type box) on the data's time grid", RuntimeWarning, stacklevel=3)
-    subset = {name: np.asarray(field(dataset, name)) for name in ("t", "x", "value", "costate")}
-    subset["converged"] = keep
-    return SupervisedPoints(subset, game, constraint_labels=True), counts
+    return SupervisedPoints(dataclasses.replace(dataset, converged=keep), game, constraint_labels=True), counts
 
 
-def train(game: Game, settings: EpigraphSettings, trainer: Trainer, dataset=None) -> None:
+def train(game: Game, settings: EpigraphSettings, trainer: Trainer, dataset: Dataset | None = None) -> None:
     """Pretraining (boundary pins, plus the supervised terms given data), then L1 augmented residual + C3 boundary
     (+ supervised terms) with the growing tau-window."""
     if settings.costate_loss and dataset is None:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from hjgames_env.games import Game
+from training.groundtruth.dataset import Dataset
 from training.learning.losses import boundary_loss, hji_residual, reduce, supervised_losses
 from training.learning.methods.common import SupervisedPoints, sample_collocation, supervised_weights, value_network, window
 from training.learning.settings import HybridSettings
 from training.learning.trainer import Trainer
 
 NEEDS_DATA = True
+SETTINGS = HybridSettings
 
 
 def networks(game: Game, settings: HybridSettings) -> dict:
@@ -16,7 +18,7 @@ def networks(game: Game, settings: HybridSettings) -> dict:
     return {"value": value_network(game, settings)}
 
 
-def train(game: Game, settings: HybridSettings, trainer: Trainer, dataset) -> None:
+def train(game: Game, settings: HybridSettings, trainer: Trainer, dataset: Dataset) -> None:
     """L_2 (supervised) alone for ``pretrain_iterations``, then L_1 + L_2 (paper: 'the hybrid method minimizes')."""
     network = trainer.modules["value"]
     points = SupervisedPoints(dataset, game)

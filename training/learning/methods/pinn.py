@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from hjgames_env.games import Game
+from training.groundtruth.dataset import Dataset
 from training.learning.losses import boundary_loss, hji_residual, reduce
 from training.learning.methods.common import sample_collocation, sample_states, value_network, window
 from training.learning.settings import PinnSettings
 from training.learning.trainer import Trainer
 
 NEEDS_DATA = False
+SETTINGS = PinnSettings
 
 
 def networks(game: Game, settings: PinnSettings) -> dict:
@@ -16,7 +18,7 @@ def networks(game: Game, settings: PinnSettings) -> dict:
     return {"value": value_network(game, settings)}
 
 
-def train(game: Game, settings: PinnSettings, trainer: Trainer, dataset=None) -> None:
+def train(game: Game, settings: PinnSettings, trainer: Trainer, dataset: Dataset | None = None) -> None:
     """Boundary loss alone, then L1 HJI residual + C1 boundary loss on uniform samples of X_HJ x [0, window]."""
     network = trainer.modules["value"]
     start = settings.pretrain_iterations

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from hjgames_env.games import Game
+from training.groundtruth.dataset import Dataset
 from training.learning.losses import supervised_losses
 from training.learning.methods.common import SupervisedPoints, supervised_weights, value_network
 from training.learning.settings import SupervisedSettings
 from training.learning.trainer import Trainer
 
 NEEDS_DATA = True
+SETTINGS = SupervisedSettings
 
 
 def networks(game: Game, settings: SupervisedSettings) -> dict:
@@ -16,7 +18,7 @@ def networks(game: Game, settings: SupervisedSettings) -> dict:
     return {"value": value_network(game, settings)}
 
 
-def train(game: Game, settings: SupervisedSettings, trainer: Trainer, dataset) -> None:
+def train(game: Game, settings: SupervisedSettings, trainer: Trainer, dataset: Dataset) -> None:
     """Minibatch Adam on the supervised loss for ``settings.iterations`` steps."""
     network = trainer.modules["value"]
     points = SupervisedPoints(dataset, game)

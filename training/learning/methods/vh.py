@@ -5,12 +5,14 @@ from __future__ import annotations
 import dataclasses
 
 from hjgames_env.games import Game
+from training.groundtruth.dataset import Dataset
 from training.learning.losses import boundary_loss, hji_residual, reduce
 from training.learning.methods.common import sample_collocation, sample_states, value_network, window
 from training.learning.settings import HardeningSettings
 from training.learning.trainer import Trainer
 
 NEEDS_DATA = False
+SETTINGS = HardeningSettings
 
 
 def networks(game: Game, settings: HardeningSettings) -> dict:
@@ -25,7 +27,7 @@ def slope(stage: int, settings: HardeningSettings, final: float) -> float:
     return settings.initial_slope * (final / settings.initial_slope) ** (stage / (settings.stages - 1))
 
 
-def train(game: Game, settings: HardeningSettings, trainer: Trainer, dataset=None) -> None:
+def train(game: Game, settings: HardeningSettings, trainer: Trainer, dataset: Dataset | None = None) -> None:
     """Boundary pretraining, then ``stages`` equal stages of PINN training on dataclasses.replace(game, gamma_k).
 
     The tau-window grows to T during the first stage only; later stages refine the whole horizon.
