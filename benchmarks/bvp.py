@@ -10,10 +10,10 @@ more than 0.1 %), with the time ratio. ``--against-four`` counts the states wher
 constant controls at the bounds, every guess solved: a stand-in for the authors' four) miss the default's
 lowest cost. ``--types`` sets the intersection's player types (default a,a).
 
-The anchor, run on the same intersection states in the same process: SciPy's stock ``solve_bvp`` (this
-project's patches to its module undone, default tolerance and mesh limit, its own finite-difference Jacobians)
-of the same Pontryagin system from the four constant-control guesses at the control bounds (each player braking
-or accelerating fully), the cheapest converged one kept, as the authors solve it.
+The anchor, run on the same intersection states in the same process: SciPy's stock ``solve_bvp`` (not the
+adapted copy of :mod:`training.groundtruth.scipy_adapter`; default tolerance and mesh limit, its own
+finite-difference Jacobians) of the same Pontryagin system from the four constant-control guesses at the control
+bounds (each player braking or accelerating fully), the cheapest converged one kept, as the authors solve it.
 
 Single process, one torch thread and one BLAS thread (as in ``hjgames data``'s workers). Both wall-clock and
 process CPU seconds are printed; the last line reports CPU seconds per state (= seconds per state per core,
@@ -26,7 +26,6 @@ narrow_road_s_per_state=... lane_change_s_per_state=... two_drones_s_per_state=.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import time
 import warnings
 
@@ -35,11 +34,8 @@ from training.runtime import worker_environment
 worker_environment.apply()  # one BLAS thread, before numpy loads
 
 import numpy as np  # noqa: E402
-import scipy.integrate._bvp as scipy_bvp  # noqa: E402
 import torch  # noqa: E402
 from scipy.integrate import solve_bvp  # noqa: E402
-
-STOCK_HELPERS = {name: getattr(scipy_bvp, name) for name in ("stacked_matmul", "splu")}  # before training.groundtruth.bvp
 
 from hjgames_env.games import GAMES, control_dim, make_game, sample_states  # noqa: E402
 from training.groundtruth.bvp import _initial_guess, guess_controls, rollouts, solve_equilibrium  # noqa: E402
@@ -66,19 +62,6 @@ def benchmark(game, count: int, seed: int, **settings) -> dict:
             "totals": np.array(totals)}
 
 
-@contextlib.contextmanager
-def stock_scipy():
-    """SciPy's own solve_bvp helpers in place of the ones training.groundtruth.bvp routes to faster code."""
-    patched = {name: getattr(scipy_bvp, name) for name in STOCK_HELPERS}
-    for name, helper in STOCK_HELPERS.items():
-        setattr(scipy_bvp, name, helper)
-    try:
-        yield
-    finally:
-        for name, helper in patched.items():
-            setattr(scipy_bvp, name, helper)
-
-
 def four_guess(game, count: int, seed: int) -> dict:
     """The anchor on the same ``count`` seeded X_GT states: stock ``solve_bvp`` (default settings) from the four
     bound-control guesses, the cheapest converged kept; CPU and wall seconds per state, success, total costs."""
@@ -86,7 +69,7 @@ def four_guess(game, count: int, seed: int) -> dict:
     controls = guess_controls(game, (2,) * control_dim(game))  # both players at each control bound
     totals = []
     start, cpu = time.perf_counter(), time.process_time()
-    with stock_scipy(), warnings.catch_warnings():
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         for x0 in states:
             system = PontryaginSystem(game, x0)

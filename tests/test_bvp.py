@@ -345,16 +345,52 @@ def test_equal_coarse_equilibria_are_refined_once():
 
 
 def test_solve_bvp_block_products_are_batched_and_unchanged():
-    """solve_bvp's stacked Jacobian-block products go to np.matmul (8x faster than its einsum) with equal results."""
+    """The adapted solve_bvp's stacked Jacobian-block products go to np.matmul with equal results."""
     import scipy.integrate._bvp as scipy_bvp
 
-    from training.groundtruth.bvp import BATCHED_BLOCK_PRODUCTS
+    from training.groundtruth.scipy_adapter import adapted_module
 
-    assert BATCHED_BLOCK_PRODUCTS and scipy_bvp.stacked_matmul is np.matmul
+    assert adapted_module().stacked_matmul is np.matmul
     rng = np.random.default_rng(0)
     first, second = rng.normal(size=(2, 9, 38, 38))
-    np.testing.assert_allclose(scipy_bvp.stacked_matmul(first, second),
-                               np.einsum("...ij,...jk->...ik", first, second), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(adapted_module().stacked_matmul(first, second),
+                               scipy_bvp.stacked_matmul(first, second), rtol=1e-12, atol=1e-12)
+
+
+def test_importing_and_solving_leave_scipy_unpatched():
+    """SciPy's own module keeps its helpers after the solver is imported and has solved."""
+    import scipy.integrate._bvp as scipy_bvp
+    from scipy.sparse.linalg import splu
+
+    from training.groundtruth.banded_lu import banded_lu
+    from training.groundtruth.scipy_adapter import adaptations
+
+    before = (scipy_bvp.stacked_matmul, scipy_bvp.splu)
+    assert before[0] is not np.matmul and before[1] is splu
+    game = make_game("intersection")
+    assert solve_equilibrium(game, [18.0, 20.0, 17.0, 22.0], guess_levels=(2,)).converged
+    assert (scipy_bvp.stacked_matmul, scipy_bvp.splu) == before and scipy_bvp.splu is not banded_lu
+    assert adaptations() == ("stacked_matmul", "splu")
+
+
+def test_adapted_solve_equals_the_stock_solve_to_rounding():
+    """One Pontryagin BVP from a rollout guess: the same mesh, and solutions equal to rounding."""
+    from scipy.integrate import solve_bvp as stock_solve
+
+    from training.groundtruth.bvp import _initial_guess, rollouts
+    from training.groundtruth.scipy_adapter import solve_bvp as adapted_solve
+
+    game = make_game("intersection")
+    system = PontryaginSystem(game, np.array([18.0, 20.0, 17.0, 22.0]))
+    controls = guess_controls(game, (2,))
+    rolled = rollouts(game, system.x0, controls, 32)
+    guess = _initial_guess(system, rolled, controls, int(np.argmin(rolled["total"])))
+    options = {"fun_jac": system.fun_jac_differences, "bc_jac": system.bc_jac, "tol": 1e-4, "bc_tol": 1e-4}
+    stock = stock_solve(system.fun, system.bc, rolled["times"], guess, **options)
+    adapted = adapted_solve(system.fun, system.bc, rolled["times"], guess, **options)
+    assert stock.status == adapted.status == 0 and stock.niter == adapted.niter
+    np.testing.assert_array_equal(adapted.x, stock.x)
+    np.testing.assert_allclose(adapted.y, stock.y, rtol=1e-8, atol=1e-8 * np.abs(stock.y).max())
 
 
 def _collocation_like(rng, nodes: int = 12, width: int = 5, start_rows: int = 3) -> "scipy.sparse.csc_matrix":
@@ -398,12 +434,10 @@ def test_banded_lu_solves_like_superlu_and_reports_singular_factors():
 
 
 def test_solve_bvp_factorises_with_the_banded_lu():
-    import scipy.integrate._bvp as scipy_bvp
-
     from training.groundtruth.banded_lu import banded_lu
-    from training.groundtruth.bvp import BANDED_FACTORISATION
+    from training.groundtruth.scipy_adapter import adapted_module
 
-    assert BANDED_FACTORISATION and scipy_bvp.splu is banded_lu
+    assert adapted_module().splu is banded_lu
 
 
 def test_resolved_settings_fill_each_games_defaults_and_keep_explicit_values():

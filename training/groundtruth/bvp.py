@@ -31,12 +31,11 @@ import time
 from typing import Any
 
 import numpy as np
-import scipy.integrate._bvp as _scipy_bvp
 import torch
-from scipy.integrate import solve_bvp
 
 from hjgames_env.games import control_dim, state_dim, step
 from training.groundtruth.bvp_system import PontryaginSystem
+from training.groundtruth.scipy_adapter import solve_bvp
 
 #: Guess levels per control dimension for each game (evenly spaced over the control bounds; 1 = midpoint).
 DEFAULT_GUESS_LEVELS: dict[str, tuple[int, ...]] = {
@@ -299,42 +298,6 @@ def _record(system, index, control, stage, result) -> GuessRecord:
     residual = float(np.max(result.rms_residuals)) if result.rms_residuals.size else float("nan")
     return GuessRecord(index, tuple(map(tuple, np.asarray(control).tolist())), stage, int(result.status),
                        str(result.message), int(result.niter), int(result.x.size), residual, total)
-
-
-def _batched_block_products() -> bool:
-    """Route solve_bvp's stacked (m, d, d) Jacobian-block products to ``np.matmul``; True if it was patched.
-
-    SciPy multiplies the blocks with ``np.einsum`` below d = 50 (every game here: d = 14 to 38), about 8x
-    slower than the batched BLAS of ``np.matmul`` and 12 % of a drones solve; the products are the same up to
-    rounding (tested). SciPy's private helper is replaced only where it exists with its known signature.
-    """
-    if not hasattr(_scipy_bvp, "stacked_matmul"):
-        return False
-    _scipy_bvp.stacked_matmul = np.matmul
-    return True
-
-
-BATCHED_BLOCK_PRODUCTS = _batched_block_products()
-
-
-def _banded_factorisation() -> bool:
-    """Route solve_bvp's sparse LU (``splu`` in its module) to :func:`training.groundtruth.banded_lu.banded_lu`; True if patched.
-
-    The collocation Jacobian of a BVP with separated boundary conditions is banded once its rows are reordered:
-    LAPACK's banded LU is 2-3x faster than SuperLU there, 25 % of an intersection state's CPU time (same solutions
-    to rounding, tested). Replaced only where SciPy's module exposes ``splu`` as its factorisation.
-    """
-    from scipy.sparse.linalg import splu
-
-    if getattr(_scipy_bvp, "splu", None) is not splu:
-        return False
-    from training.groundtruth.banded_lu import banded_lu
-
-    _scipy_bvp.splu = banded_lu
-    return True
-
-
-BANDED_FACTORISATION = _banded_factorisation()
 
 
 def resolved(game, settings: BVPSettings) -> BVPSettings:

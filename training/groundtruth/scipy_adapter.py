@@ -1,0 +1,59 @@
+"""``scipy.integrate.solve_bvp`` with two of its module's helpers routed to faster code, SciPy itself untouched.
+
+>>> result = solve_bvp(fun, bc, times, guess, tol=1e-4)     # as scipy.integrate.solve_bvp
+
+:func:`solve_bvp` runs SciPy's own ``solve_bvp`` from a private copy of its module (``scipy.integrate._bvp``,
+loaded once, never registered in ``sys.modules``) whose globals are adapted; importing this module, or solving,
+changes nothing in SciPy:
+
+- ``stacked_matmul`` -> ``np.matmul``: SciPy multiplies the stacked ``(m, d, d)`` Jacobian blocks with
+  ``np.einsum`` below d = 50 (every game here: d = 14 to 38), slower than the batched BLAS of ``np.matmul``;
+  the products are the same up to rounding.
+- ``splu`` -> :func:`training.groundtruth.banded_lu.banded_lu`: the collocation Jacobian of a BVP with separated
+  boundary conditions is banded once its rows are reordered, and LAPACK's banded LU factorises it faster than
+  SuperLU, with the same solutions to rounding.
+
+A helper is replaced only where the copy has it with the expected form (:func:`adaptations` lists those in use).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+from types import ModuleType
+
+import numpy as np
+
+#: the SciPy module whose copy is adapted
+MODULE = "scipy.integrate._bvp"
+
+
+@functools.cache
+def adapted_module() -> ModuleType:
+    """A private copy of ``scipy.integrate._bvp`` with its block products and factorisation adapted."""
+    from scipy.sparse.linalg import splu
+
+    from training.groundtruth.banded_lu import banded_lu
+
+    spec = importlib.util.find_spec(MODULE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    if callable(getattr(module, "stacked_matmul", None)):
+        module.stacked_matmul = np.matmul
+    if getattr(module, "splu", None) is splu:
+        module.splu = banded_lu
+    return module
+
+
+def adaptations() -> tuple[str, ...]:
+    """The helpers of the adapted copy that differ from SciPy's: ``stacked_matmul``, ``splu`` (or fewer)."""
+    import scipy.integrate._bvp as stock
+
+    module = adapted_module()
+    return tuple(name for name in ("stacked_matmul", "splu")
+                 if getattr(module, name, None) is not getattr(stock, name, None))
+
+
+def solve_bvp(fun, bc, x, y, **options):
+    """``scipy.integrate.solve_bvp(fun, bc, x (m,), y (d, m), **options)`` run by the adapted module copy."""
+    return adapted_module().solve_bvp(fun, bc, x, y, **options)
