@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import re
 import runpy
 import subprocess
@@ -84,7 +85,7 @@ def test_pipeline_runs_the_two_stage_hl_recipe_and_resumes(tmp_path, capsys):
 
 def test_near_tie_states_have_the_arrival_gap_by_hand():
     """near_ties.arrival_gap = |t_1 - t_2| with t_i = (box entry - d_i) / v_i; the sampled states stay under the gap."""
-    near_ties = runpy.run_path(str(ROOT / "results" / "intersection" / "near_ties.py"))
+    near_ties = vars(importlib.import_module("training.experiments.near_ties"))
     from hjgames_env.games import make_game
 
     game = make_game("intersection", types=("na", "na"))
@@ -100,7 +101,7 @@ def test_near_tie_states_have_the_arrival_gap_by_hand():
 def test_passing_order_counts_who_leaves_the_box_first_and_reversals_by_hand():
     """Two constant-speed trajectories: in the first player 1 arrives and leaves first; in the second player 2
     arrives first (closer) but leaves last (it stops short of the box's exit): a reversal of the arrival order."""
-    mechanism = runpy.run_path(str(ROOT / "results" / "intersection" / "belief_mechanism.py"))
+    mechanism = vars(importlib.import_module("training.experiments.belief_mechanism"))
     from hjgames_env.games import make_game
 
     game = make_game("intersection", types=("a", "na"))

@@ -17,10 +17,10 @@ stamp() { echo "$1 $(( $(date +%s) - T0 )) s"; }
 
 $H data --game intersection --types na,na --n 1000 --domain gt --seed 0 --out $D/nana_gt --workers 2 --quiet
 stamp data_gt
-$P results/intersection/near_ties.py --states $D/nana_near1.npy --types na,na --count 1000 --gap 0.05 --seed 2
+$P -m training.experiments.near_ties --states $D/nana_near1.npy --types na,na --count 1000 --gap 0.05 --seed 2
 $H data --game intersection --types na,na --states $D/nana_near1.npy --out $D/nana_near1 --workers 2 --quiet
 stamp data_near1
-$P results/intersection/near_ties.py --states $D/nana_near2.npy --types na,na --count 1000 --gap 0.02 --seed 3
+$P -m training.experiments.near_ties --states $D/nana_near2.npy --types na,na --count 1000 --gap 0.02 --seed 3
 $H data --game intersection --types na,na --states $D/nana_near2.npy --out $D/nana_near2 --workers 2 --quiet
 stamp data_near2
 $H train --game intersection --types na,na --method sl --data $DATASETS --collision-free-only --out $R/sl_nana.pt \

@@ -1,7 +1,7 @@
 """Where a policy's closed-loop intersection collisions are: by the players' arrival-time gap at the collision box.
 
-    python results/intersection/near_ties.py CHECKPOINT TEST_SET [CHECKPOINT ...]
-    python results/intersection/near_ties.py --states OUT.npy [--types na,na --count 1000 --gap 0.05 --seed 2]
+    python -m training.experiments.near_ties CHECKPOINT TEST_SET [CHECKPOINT ...]
+    python -m training.experiments.near_ties --states OUT.npy [--types na,na --count 1000 --gap 0.05 --seed 2]
 
 For each collision-free BVP test state, gap = |t_1 - t_2| with t_i = (box entry - d_i) / v_i the constant-speed
 time to the aggressive box. Near gap 0 the two mirror equilibria (who passes first) cost nearly the same and the
@@ -19,8 +19,8 @@ import sys
 import numpy as np
 
 from controllers import ValuePolicy
-from training.groundtruth.data import load
 from training.experiments.evaluation import evaluate
+from training.groundtruth.dataset import Dataset
 
 BANDS = (0.0, 0.005, 0.01, 0.02, 0.05, np.inf)
 
@@ -54,14 +54,15 @@ def near_tie_states(game, count: int, gap: float, seed: int) -> np.ndarray:
     return near
 
 
-def report(checkpoint: str, test) -> str:
+def report(checkpoint: str, test: Dataset) -> str:
+    """Collision rate of ``checkpoint`` on ``test``, orders of passage against the BVP's, collisions per gap band."""
     policy = ValuePolicy.load(checkpoint)
     evaluation = evaluate(policy, test)
     game = policy.game
-    x0 = np.asarray(test["x0"])[evaluation.used]
+    x0 = np.asarray(test.x0)[evaluation.used]
     free = ~evaluation.bvp_collision
     hit = evaluation.rollout.collision & free
-    differs = exit_order(game, np.asarray(test["x"])[evaluation.used]) != exit_order(game, evaluation.rollout.states)
+    differs = exit_order(game, np.asarray(test.x)[evaluation.used]) != exit_order(game, evaluation.rollout.states)
     gap = arrival_gap(game, x0)
     lines = [f"{checkpoint}: collision rate {100 * hit.sum() / free.sum():.2f} % ({hit.sum()} of {free.sum()}); "
              f"order of passage differs from the BVP's on {100 * differs[hit].mean() if hit.any() else 0:.0f} % "
@@ -73,6 +74,7 @@ def report(checkpoint: str, test) -> str:
 
 
 def main() -> None:
+    """The command line of the module docstring."""
     if len(sys.argv) > 1 and sys.argv[1] == "--states":
         import argparse
 
@@ -93,7 +95,7 @@ def main() -> None:
         return
     if len(sys.argv) < 3:
         raise SystemExit(__doc__)
-    test = load(sys.argv[2])
+    test = Dataset.load(sys.argv[2])
     for checkpoint in [sys.argv[1], *sys.argv[3:]]:
         print(report(checkpoint, test))
 

@@ -1,9 +1,9 @@
 """Why wrong priors collide at the intersection: who passes first in each game, and where the belief runs collide.
 
-    python results/intersection/belief_mechanism.py passing TEST_SET [TEST_SET ...]
-    python results/intersection/belief_mechanism.py beliefs TEST_SET --true na,na --prior a [--method hl] [--non-empathetic]
-        [--recover N]
-    python results/intersection/belief_mechanism.py solve --types a,na --count 100 --seed 21 --penalty-boxes shared
+    python -m training.experiments.belief_mechanism passing TEST_SET [TEST_SET ...]
+    python -m training.experiments.belief_mechanism beliefs TEST_SET --true na,na --prior a [--method hl]
+        [--non-empathetic] [--recover N]
+    python -m training.experiments.belief_mechanism solve --types a,na --count 100 --seed 21 --penalty-boxes shared
 
 ``passing``: for each BVP test set, the share of equilibria in which player 2 leaves the aggressive box first, and
 the share in which the order of passage reverses the constant-speed arrival order (one player overtakes the other's
@@ -20,18 +20,14 @@ authors' single term).
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from near_ties import arrival_gap, arrival_times, exit_order  # noqa: E402
+from hjgames_env.games import game_from_parameters
+from training.experiments.near_ties import arrival_gap, arrival_times, exit_order
+from training.groundtruth.dataset import Dataset
 
-from hjgames_env.games import game_from_parameters  # noqa: E402
-from training.groundtruth.data import load  # noqa: E402
-
-GAP = 0.05  # s: the near-tie band of near_ties.py
+GAP = 0.05  # s: the near-tie band of training.experiments.near_ties
 
 
 def passing_order(game, x: np.ndarray) -> tuple[float, float]:
@@ -116,14 +112,15 @@ def physically_avoidable(game, state: np.ndarray, dt: float) -> bool:
 
 def beliefs(test_set: str, true_types: tuple[str, str], prior: str, method: str, empathetic: bool,
             recover: int = 0) -> None:
+    """Roll the belief agents from ``test_set``'s states and print where (arrival gap, switch step) they collide."""
     from controllers import ValuePolicy, pretrained
     from controllers.belief import TYPE_PAIRS, BeliefAgents, BeliefSettings
     from hjgames_env.simulator import rollout
 
-    dataset = load(test_set)
-    used = dataset["converged"].astype(bool)
-    x0 = dataset["x"][used][:, 0]
-    counted = ~dataset["collision"][used].astype(bool)
+    dataset = Dataset.load(test_set)
+    used = dataset.converged.astype(bool)
+    x0 = dataset.x[used][:, 0]
+    counted = ~dataset.collision[used].astype(bool)
     agents = BeliefAgents({pair: ValuePolicy.load(pretrained.path("intersection", pair, method)) for pair in TYPE_PAIRS},
                           BeliefSettings(empathetic=empathetic))
     confident = 0.8 if prior == "a" else 0.2
@@ -146,6 +143,7 @@ def beliefs(test_set: str, true_types: tuple[str, str], prior: str, method: str,
 
 
 def solve(types: tuple[str, str], count: int, seed: int, penalty_boxes: str) -> None:
+    """Print the passing order of fresh BVP equilibria from ``count`` seeded X_GT states of one penalty form."""
     from hjgames_env.games import Intersection, sample_states
     from training.groundtruth.bvp import solve_equilibrium
 
@@ -160,6 +158,7 @@ def solve(types: tuple[str, str], count: int, seed: int, penalty_boxes: str) -> 
 
 
 def main() -> None:
+    """The command line of the module docstring."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("mode", choices=("passing", "beliefs", "solve"))
     parser.add_argument("test_sets", nargs="*")
@@ -177,9 +176,9 @@ def main() -> None:
         solve(tuple(args.types.split(",")), args.count, args.seed, args.penalty_boxes)
     elif args.mode == "passing":
         for path in args.test_sets:
-            dataset = load(path)
-            game = game_from_parameters(dataset["metadata"]["game"])
-            first, reversed_share = passing_order(game, dataset["x"][dataset["converged"].astype(bool)])
+            dataset = Dataset.load(path)
+            game = game_from_parameters(dataset.metadata["game"])
+            first, reversed_share = passing_order(game, dataset.x[dataset.converged.astype(bool)])
             print(f"{path} {tuple(game.types)}: player 2 passes first in {100 * first:.1f} %, order of passage "
                   f"reverses the constant-speed arrival order in {100 * reversed_share:.1f} %")
     else:
