@@ -24,7 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("training.commands.demo", "roll out the intersection with a scripted policy; save a GIF"),
     "data": ("training.commands.data", "generate BVP ground-truth datasets"),
     "evaluate": ("training.commands.evaluate", "closed-loop evaluation of a checkpoint on a test set"),
-    "train": ("training.commands.train", "train a value network (pinn, sl, hl, vh, el)"),
+    "train": ("training.commands.train", "train a value network with one of the five methods"),
     "pipeline": ("training.commands.pipeline", "data -> training -> evaluation -> report"),
     "dp": ("training.commands.dp", "grid dynamic programming for the intersection"),
     "belief": ("training.commands.belief", "incomplete-information belief-update experiment"),
