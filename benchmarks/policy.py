@@ -30,6 +30,7 @@ from controllers.fast import FastValueFunction
 from hjgames_env.games import make_game, sample_states
 from hjgames_env.simulator import rollout
 from training.experiments.evaluation import EvaluationSettings, evaluate
+from training.groundtruth.dataset import Dataset
 
 
 def timed(function, repeats: int = 3) -> float:
@@ -88,18 +89,18 @@ def scripted_costate(inputs: torch.Tensor, first: torch.Tensor, first_bias: torc
     return torch.matmul(seed.unsqueeze(1), first).squeeze(1)
 
 
-def synthetic_test_set(game, policy, x0: np.ndarray, dt: float) -> dict:
+def synthetic_test_set(game, policy, x0: np.ndarray, dt: float) -> Dataset:
     """A 600-state test set shaped like a BVP one (trajectories of the policy itself, 0.01 s grid)."""
     result = rollout(game, policy.controls, x0, dt=dt)
     times = np.broadcast_to(result.times, result.states.shape[:2])
     values, costate = policy.value_and_costate((game.horizon - times).reshape(-1),
                                                result.states.reshape(-1, x0.shape[1]))
     count, steps = result.states.shape[:2]
-    return {"t": times.copy(), "x": result.states, "value": values.reshape(count, steps, 2),
-            "costate": costate.reshape(count, steps, 2, -1),
-            "control": game.optimal_control(result.states.reshape(-1, x0.shape[1]), costate).reshape(
-                count, steps, 2, -1),
-            "collision": result.collision, "converged": np.ones(count, bool), "x0": x0}
+    return Dataset(t=times.copy(), x=result.states, value=values.reshape(count, steps, 2),
+                   costate=costate.reshape(count, steps, 2, -1),
+                   control=game.optimal_control(result.states.reshape(-1, x0.shape[1]), costate).reshape(
+                       count, steps, 2, -1),
+                   collision=result.collision, converged=np.ones(count, bool), x0=x0)
 
 
 def main() -> None:
@@ -172,7 +173,7 @@ def main() -> None:
     test_set = synthetic_test_set(game, policy, x0, dt=0.01)
     full = timed(lambda: evaluate(policy, test_set, settings), 1)
     print(f"600 closed-loop rollouts (dt {settings.dt}, {settings.samples} samples/step): {rollouts:.3f} s; "
-          f"full evaluation incl. MAEs on {test_set['x'].shape[1]}-point trajectories: {full:.3f} s")
+          f"full evaluation incl. MAEs on {test_set.x.shape[1]}-point trajectories: {full:.3f} s")
     print(f"decisions_per_s_batch1={args.decisions / single:.1f} states_per_s_batched={args.batch / batched:.1f} "
           f"eval_600_rollouts_s={rollouts:.4f} batch1_vs_autograd={(args.decisions / single) / (count / reference):.2f} "
           f"batched_vs_autograd={batched_autograd / batched:.2f} backend_vs_torch_path={batched_torch / batched:.3f}")
