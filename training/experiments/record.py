@@ -15,8 +15,6 @@ from __future__ import annotations
 import json
 import pathlib
 
-import numpy as np
-
 from training.runtime import atomic
 
 #: Paper collision rates on X_GT (Tables 2, 5, 6, 7): game -> activation -> method -> percent.
