@@ -72,19 +72,42 @@ def _loss_plot(log: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
     return out
 
 
-def _stages(args: argparse.Namespace, train_dir: pathlib.Path, checkpoint: pathlib.Path, label: str) -> list[dict]:
-    """The training stages: method, checkpoint, data folder (or None), initial weights and settings flags changed."""
-    out = checkpoint.parent
-    if args.method == "hl":  # the shipped recipe: SL first, then HL from its weights
-        supervised = out / f"{label}_sl_stage.pt"
+@dataclasses.dataclass(frozen=True)
+class Stage:
+    """One training run of the pipeline: as ``hjgames train`` with these flags."""
+
+    method: str
+    out: pathlib.Path  # checkpoint
+    data: pathlib.Path | None  # BVP training set (None: the method trains without data)
+    init: pathlib.Path | None  # checkpoint whose weights start the run
+    changes: dict  # settings fields changed from the method's preset (besides the activation)
+
+    def command(self, args: argparse.Namespace, type_flags: list[str], resume: bool) -> str:
+        """The equivalent ``hjgames train`` command line (for the report)."""
+        argv = ["train", "--game", args.game, *type_flags, "--seed", str(args.seed), "--minutes", str(args.minutes),
+                "--threads", str(args.threads), "--activation", args.activation, "--method", self.method]
+        if self.data is not None:
+            argv += ["--data", str(self.data)]
+        argv += ["--out", str(self.out)]
+        if self.init is not None:
+            argv += ["--init", str(self.init)]
+        for name, value in self.changes.items():
+            argv += ["--" + name.replace("_", "-"), str(value)]
+        return "hjgames " + shlex.join(argv + (["--resume"] if resume else []))
+
+
+def stages(args: argparse.Namespace, train_dir: pathlib.Path, checkpoint: pathlib.Path, label: str) -> list[Stage]:
+    """The training stages of ``args``: for HL the shipped recipe, SL first and then HL from its weights."""
+    if args.method == "hl":
+        supervised = checkpoint.parent / f"{label}_sl_stage.pt"
         hybrid = {"pretrain_iterations": 0, "iterations": args.iterations,
                   "learning_rate": args.learning_rate if args.learning_rate is not None else 5e-4}
         if args.residual_weight is not None:
             hybrid["residual_weight"] = args.residual_weight
-        return [{"method": "sl", "out": supervised, "data": train_dir, "init": None,
-                 "changes": {"iterations": args.pretrain_iterations if args.pretrain_iterations is not None else 10000,
-                             "learning_rate": args.pretrain_learning_rate}},
-                {"method": "hl", "out": checkpoint, "data": train_dir, "init": supervised, "changes": hybrid}]
+        pretraining = args.pretrain_iterations if args.pretrain_iterations is not None else 10000
+        return [Stage("sl", supervised, train_dir, None,
+                      {"iterations": pretraining, "learning_rate": args.pretrain_learning_rate}),
+                Stage("hl", checkpoint, train_dir, supervised, hybrid)]
     changes = {"iterations": args.iterations}
     if args.learning_rate is not None:
         changes["learning_rate"] = args.learning_rate
@@ -92,44 +115,28 @@ def _stages(args: argparse.Namespace, train_dir: pathlib.Path, checkpoint: pathl
         changes["pretrain_iterations"] = args.pretrain_iterations
     if args.residual_weight is not None and args.method != "sl":
         changes["residual_weight"] = args.residual_weight
-    return [{"method": args.method, "out": checkpoint, "data": train_dir if args.method == "sl" else None,
-             "init": None, "changes": changes}]
+    return [Stage(args.method, checkpoint, train_dir if args.method == "sl" else None, None, changes)]
 
 
-def _command(stage: dict, args: argparse.Namespace, type_flags: list[str], resume: bool) -> str:
-    """The ``hjgames train`` command line equivalent to a stage (for the report)."""
-    argv = ["train", "--game", args.game, *type_flags, "--seed", str(args.seed), "--minutes", str(args.minutes),
-            "--threads", str(args.threads), "--activation", args.activation, "--method", stage["method"]]
-    if stage["data"] is not None:
-        argv += ["--data", str(stage["data"])]
-    argv += ["--out", str(stage["out"])]
-    if stage["init"] is not None:
-        argv += ["--init", str(stage["init"])]
-    for name, value in stage["changes"].items():
-        argv += ["--" + name.replace("_", "-"), str(value)]
-    return "hjgames " + shlex.join(argv + (["--resume"] if resume else []))
-
-
-def _train(game, stage: dict, args: argparse.Namespace) -> float:
-    """Run one training stage (resuming its saved state if any), as ``hjgames train`` does; its wall seconds."""
+def train(game, stage: Stage, args: argparse.Namespace) -> float:
+    """Run one stage (resuming its saved state if any) as ``hjgames train`` does; its wall seconds."""
     from training.commands.train import data_seconds, summary, training_data
     from training.learning.methods import fit
     from training.learning.settings import settings_for
     from training.learning.trainer import check_fresh_output, state_path
 
     start = time.perf_counter()
-    resume = state_path(stage["out"]).exists()
+    resume = state_path(stage.out).exists()
     if not resume:
-        check_fresh_output(stage["out"], overwrite=False)
-    settings = dataclasses.replace(settings_for(stage["method"], args.game), activation=args.activation,
-                                   **stage["changes"])
-    dataset = None if stage["data"] is None else training_data([str(stage["data"])], game)
-    trainer = fit(game, stage["method"], settings, stage["out"], dataset, seed=args.seed, minutes=args.minutes,
+        check_fresh_output(stage.out, overwrite=False)
+    settings = dataclasses.replace(settings_for(stage.method, args.game), activation=args.activation, **stage.changes)
+    dataset = None if stage.data is None else training_data([str(stage.data)], game)
+    trainer = fit(game, stage.method, settings, stage.out, dataset, seed=args.seed, minutes=args.minutes,
                   resume=resume, progress=not args.quiet_training,
                   data_seconds=data_seconds(dataset) if dataset is not None else None,
-                  data_path=None if stage["data"] is None else str(stage["data"]),
-                  init=None if stage["init"] is None else str(stage["init"]))
-    print(json.dumps(summary(trainer, settings, stage["out"]), indent=1, default=str))
+                  data_path=None if stage.data is None else str(stage.data),
+                  init=None if stage.init is None else str(stage.init))
+    print(json.dumps(summary(trainer, settings, stage.out), indent=1, default=str))
     return time.perf_counter() - start
 
 
@@ -167,12 +174,12 @@ def run(args: argparse.Namespace) -> int:
         datasets.append(dataset)
 
     checkpoint = out / f"{label}_{args.method}.pt"
-    stages = _stages(args, train_dir, checkpoint, label)
+    runs = stages(args, train_dir, checkpoint, label)
     torch.set_num_threads(args.threads)
     train_seconds = 0.0
-    for stage in stages:
-        commands.append(_command(stage, args, type_flags, state_path(stage["out"]).exists()))
-        train_seconds += _train(game, stage, args)
+    for stage in runs:
+        commands.append(stage.command(args, type_flags, state_path(stage.out).exists()))
+        train_seconds += train(game, stage, args)
 
     if args.method == "el":
         from controllers.epigraph import load as load_epigraph
@@ -194,7 +201,7 @@ def run(args: argparse.Namespace) -> int:
     report = [f"# Pipeline report: {args.game} {types or ''} ({args.method})", "",
               f"- BVP data: {args.train_states} training trajectories in {data_seconds[0] / 60:.2f} min, "
               f"{args.test_states} test states in {data_seconds[1] / 60:.2f} min",
-              f"- training: {train_seconds / 60:.2f} min in {len(stages)} stage(s) (cap {args.minutes} min each), "
+              f"- training: {train_seconds / 60:.2f} min in {len(runs)} stage(s) (cap {args.minutes} min each), "
               f"seed {args.seed}, activation {args.activation}",
               f"- checkpoint: `{checkpoint}`", "", "## Commands", "",
               *[f"    {command}" for command in commands], "", "## Closed-loop metrics on the test set", "",
