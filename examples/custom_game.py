@@ -18,6 +18,7 @@ from hjgames_env.games import (Array, Box, both_players, clip_control, namespace
                                separation_collision_margin, separation_constraint, separation_penalty, stack_last)
 from training.experiments.evaluation import evaluate
 from training.groundtruth import data
+from training.groundtruth.dataset import Dataset
 from training.learning.methods import fit
 from training.learning.settings import SupervisedSettings
 
@@ -80,9 +81,9 @@ def main(tiny: bool, out: Path) -> dict:
     for folder, size, seed in ((train, count, 0), (test, max(2, count // 2), 1)):  # no preset: the defaults
         data.generate(game, data.initial_states(game, size, seed=seed), folder, workers=1, progress=False)
     settings = SupervisedSettings(iterations=iterations, batch_size=64, hidden=(16, 16) if tiny else (64, 64, 64))
-    fit(game, "sl", settings, out / "sl.pt", data.load(train), progress=False)
+    fit(game, "sl", settings, out / "sl.pt", Dataset.load(train), progress=False)
     policy = ValuePolicy.load(out / "sl.pt", game=game)
-    metrics = evaluate(policy, data.load(test)).metrics
+    metrics = evaluate(policy, Dataset.load(test)).metrics
     env, costs = GameEnv(game), np.zeros(2)
     observations, _ = env.reset(seed=0)
     while env.agents:

@@ -14,7 +14,8 @@ from dataset_fixtures import FAST
 from controllers import BeliefAgents, ValuePolicy
 from controllers.branch import BranchValueFunction, BranchValueNetwork, select_branch
 from hjgames_env.games import make_game, sample_states
-from training.groundtruth.data import generate, load
+from training.groundtruth.data import generate
+from training.groundtruth.dataset import Dataset
 from training.learning.methods import fit
 from training.learning.methods.branch import BranchPoints
 from training.learning.settings import BranchSettings
@@ -52,9 +53,13 @@ def jump_dataset(count: int = 400, steps: int = 4) -> dict:
     path[~exists] = np.nan
     costate = np.where(np.isnan(value[..., None]), np.nan, 0.0) * np.ones((1, 1, 1, 1, 4))
     selected = np.where(exists[:, 0], 0, 1)
-    return {"t": np.broadcast_to(t, (count, steps)), "x0": x0, "branch_x": path, "branch_value": value,
-            "branch_costate": costate, "branch_converged": exists, "interaction_class": selected,
-            "converged": np.ones(count, bool), "metadata": {}}
+    rows = np.arange(count)
+    chosen = lambda array: array[rows, selected]  # noqa: E731 - the selected class's arrays
+    return Dataset.from_arrays({
+        "t": np.broadcast_to(t, (count, steps)), "x0": x0, "x": chosen(path), "value": chosen(value),
+        "costate": chosen(costate), "control": np.zeros((count, steps, 2, 1)), "collision": np.zeros(count, bool),
+        "converged": np.ones(count, bool), "branch_x": path, "branch_value": value, "branch_costate": costate,
+        "branch_converged": exists, "interaction_class": selected})
 
 
 def test_a_known_jump_is_fitted(tmp_path):
@@ -119,19 +124,22 @@ def test_branch_models_plug_into_value_policy_and_belief_agents(tmp_path):
 def test_a_dataset_with_branches_round_trips_and_old_ones_still_load(tmp_path):
     game = make_game("intersection", types=("na", "na"))
     states = sample_states(game, "gt", 2, np.random.default_rng(5))
-    plain = load(generate(game, states, tmp_path / "plain", FAST, workers=1, progress=False))
-    branches = load(generate(game, states, tmp_path / "branches", dataclasses.replace(FAST, branches=True),
-                             workers=1, progress=False))
-    assert not any(key.startswith("branch_") for key in plain)
-    assert branches["metadata"]["settings"]["branches"] is True
-    assert branches["branch_x"].shape == (2, 2) + plain["x"].shape[1:]
-    np.testing.assert_array_equal(branches["value"], plain["value"])  # the kept equilibrium is unchanged
+    plain = Dataset.load(generate(game, states, tmp_path / "plain", FAST, workers=1, progress=False))
+    dataset = Dataset.load(generate(game, states, tmp_path / "branches", dataclasses.replace(FAST, branches=True),
+                                    workers=1, progress=False))
+    branches = dataset.extras
+    assert not plain.extras
+    assert dataset.metadata["settings"]["branches"] is True
+    assert branches["branch_x"].shape == (2, 2) + plain.x.shape[1:]
+    np.testing.assert_array_equal(dataset.value, plain.value)  # the kept equilibrium is unchanged
     for row, label in enumerate(branches["interaction_class"]):
         assert branches["branch_converged"][row, label]
-        np.testing.assert_allclose(branches["branch_value"][row, label], branches["value"][row])
+        np.testing.assert_allclose(branches["branch_value"][row, label], dataset.value[row])
         for k in np.flatnonzero(branches["branch_converged"][row]):  # a branch is its own class, cheapest kept
-            assert game.interaction_class(branches["t"][row], branches["branch_x"][row, k]) == k
-            assert branches["branch_value"][row, k, 0].sum() >= branches["value"][row, 0].sum() - 1e-6
+            assert game.interaction_class(dataset.t[row], branches["branch_x"][row, k]) == k
+            assert branches["branch_value"][row, k, 0].sum() >= dataset.value[row, 0].sum() - 1e-6
+    with pytest.raises(ValueError, match="cannot be swapped"):  # class labels are not yet exchanged with players
+        dataset.swapped()
     with pytest.raises(ValueError, match="hjgames data --branches"):
         BranchPoints(plain, game)
     from training.cli import main  # the command line end to end: train on the branches, evaluate on the plain set

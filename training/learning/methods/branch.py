@@ -17,11 +17,13 @@ import torch
 from controllers.branch import BranchValueNetwork, classes_of
 from hjgames_env.games import Game
 from training.learning.losses import supervised_losses
-from training.learning.methods.common import field, supervised_weights
+from training.groundtruth.dataset import Dataset
+from training.learning.methods.common import supervised_weights
 from training.learning.settings import BranchSettings
 from training.learning.trainer import Trainer
 
 NEEDS_DATA = True
+SETTINGS = BranchSettings
 BRANCH_ARRAYS = ("branch_x", "branch_value", "branch_costate", "branch_converged", "interaction_class")
 
 
@@ -36,17 +38,17 @@ def networks(game: Game, settings: BranchSettings) -> dict:
 class BranchPoints:
     """Per-class trajectory points, feasibility labels and initial-state orders as float32 tensors."""
 
-    def __init__(self, dataset, game: Game) -> None:
-        missing = [name for name in BRANCH_ARRAYS if _get(dataset, name) is None]
+    def __init__(self, dataset: Dataset, game: Game) -> None:
+        missing = [name for name in BRANCH_ARRAYS if name not in dataset.extras]
         if missing:
             raise ValueError(f"the dataset has no branch arrays ({', '.join(missing)}): make it with "
                              "`hjgames data --branches`")
         classes = classes_of(game)
-        x, value = np.asarray(_get(dataset, "branch_x")), np.asarray(_get(dataset, "branch_value"))
-        costate, exists = np.asarray(_get(dataset, "branch_costate")), np.asarray(_get(dataset, "branch_converged"))
+        x, value = dataset.extras["branch_x"], dataset.extras["branch_value"]
+        costate, exists = dataset.extras["branch_costate"], dataset.extras["branch_converged"].astype(bool)
         if x.shape[1] != classes:
             raise ValueError(f"the dataset has {x.shape[1]} classes per state; {game.name} declares {classes}")
-        t = np.asarray(field(dataset, "t"))[0]
+        t = dataset.t[0]
         steps, n = x.shape[2], x.shape[3]
         tensor = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)  # noqa: E731
         time_to_go = np.broadcast_to(game.horizon - t, (len(x), steps))
@@ -59,7 +61,7 @@ class BranchPoints:
             raise ValueError("the dataset has no converged branch trajectory to learn from")
         # feasibility: initial states, all classes labelled; trajectory points, own class 1, infeasible-from-start 0
         solved = exists.any(1)
-        states = [np.asarray(field(dataset, "x0"))[solved]]
+        states = [dataset.x0[solved]]
         labels = [exists[solved].astype(np.float32)]
         known = [np.ones_like(labels[0])]
         times = [np.full(len(states[0]), game.horizon)]
@@ -77,7 +79,7 @@ class BranchPoints:
         self.feasibility = (tensor(np.concatenate(times)), tensor(np.concatenate(states)),
                             tensor(np.concatenate(labels)), tensor(np.concatenate(known)))
         # initial-state orders: the selected class beats every other class that has an equilibrium there
-        selected = np.asarray(_get(dataset, "interaction_class"))
+        selected = dataset.extras["interaction_class"]
         pairs = [(row, selected[row], other) for row in np.flatnonzero(selected >= 0) for other in range(classes)
                  if other != selected[row] and exists[row, other]]
         self.order = None
@@ -107,11 +109,7 @@ class BranchPoints:
         return tuple(part[index] for part in self.order)
 
 
-def _get(dataset, name: str):
-    return dataset.get(name) if isinstance(dataset, dict) else getattr(dataset, name, None)
-
-
-def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset) -> None:
+def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Dataset) -> None:
     """Minibatch Adam on every head's supervised loss, the feasibility BCE and the order hinge."""
     network: BranchValueNetwork = trainer.modules["value"]
     points = BranchPoints(dataset, game)
