@@ -18,6 +18,7 @@ import warnings
 
 from training.runtime.atomic import FolderBusy
 from training.runtime.interrupts import Interrupted
+from training.runtime.ray_cluster import RayJobError
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -29,11 +30,13 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "dp": ("training.commands.dp", "grid dynamic programming for the intersection"),
     "belief": ("training.commands.belief", "incomplete-information belief-update experiment"),
     "baseline": ("training.commands.baseline", "RL baselines (PPO, SAC) on the same games"),
+    "sweep": ("training.commands.sweep", "train a recipe over seeds and variants (locally or on Ray), a result row each"),
     "record": ("training.experiments.record", "evaluate a checkpoint into a results row; regenerate the results tables"),
 }
 
-#: exceptions that report a user mistake (bad input, a path that is missing, busy or holds something else)
-USER_ERRORS = (ValueError, OSError, FolderBusy)
+#: exceptions that report a user mistake (bad input, a path that is missing, busy or holds something else) or a
+#: job that could not run as asked (Ray missing, failed cluster tasks)
+USER_ERRORS = (ValueError, OSError, FolderBusy, RayJobError)
 
 DEBUG_HELP = "show the full traceback of an error"
 

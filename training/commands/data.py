@@ -5,6 +5,7 @@
     hjgames data --game intersection --types a,a --test-set --domain xp --out data/test_a_a_xp  # 500 X_XP
     hjgames data --game intersection --types a,a --validation-set --out data/validation_a_a_gt  # 600 X_GT
     hjgames data --game narrow_road --states my_states.npy --out data/mine
+    hjgames data --game narrow_road --test-set --backend ray --address auto --out data/narrow_road_test_gt
 
 ``--test-set`` means: 600 states from X_GT (500 from X_XP with ``--domain xp``), seed 1000 unless ``--seed``
 is given, output grid 0.02 s unless ``--time-step`` is given. ``--validation-set`` is the same with seed 2000:
@@ -58,7 +59,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--time-step", type=positive_float, default=None, help="output time grid (default 0.1 s)")
     parser.add_argument("--out", required=True, help="output directory (resumable)")
     parser.add_argument("--workers", type=positive_int, default=None, help="processes (default: all cores)")
-    parser.add_argument("--backend", default="process", choices=("process", "ray"), help="parallel backend")
+    parser.add_argument("--backend", default="process", choices=("process", "ray"),
+                        help="parallel backend: a process pool, or one Ray task per shard (docs/scaling.md)")
+    parser.add_argument("--address", default=None,
+                        help="with --backend ray: the cluster to join (HOST:PORT, or auto for the one `ray start` "
+                             "made here); default a local cluster of --workers CPUs")
     parser.add_argument("--shard-size", type=positive_int, default=25, help="states per shard file")
     parser.add_argument("--search", default="classes", choices=("classes", "all"), help="multi-start strategy")
     parser.add_argument("--class-tries", type=positive_int, default=None,
@@ -95,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
     from training.groundtruth.bvp import BVPSettings
     from training.groundtruth.data import generate, initial_states, load
 
+    if args.address is not None and args.backend != "ray":
+        raise ValueError("--address joins a Ray cluster: add --backend ray")
     parameters = {}
     if args.types is not None:
         if args.game != "intersection":
@@ -117,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=skip_colliding, **searched)
     metadata = {**origin, "test_set": bool(args.test_set), "validation_set": bool(args.validation_set)}
     directory = generate(game, states, args.out, settings, shard_size=args.shard_size, workers=args.workers,
-                         backend=args.backend, metadata=metadata, progress=not args.quiet)
+                         backend=args.backend, metadata=metadata, progress=not args.quiet, address=args.address)
     dataset = load(directory)
     converged = dataset["converged"]
     print(f"{directory}: {len(converged)} states, {int(converged.sum())} converged, "

@@ -132,10 +132,11 @@ def _ignore_interrupt() -> None:
 
 def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: BVPSettings | None = None,
              shard_size: int = 25, workers: int | None = None, backend: str = "process", metadata: dict | None = None,
-             progress: bool = True) -> Path:
+             progress: bool = True, address: str | None = None) -> Path:
     """Solve ``states (N, n)`` into ``directory`` (resuming: verified shards are kept); returns the directory.
 
-    One writer per directory: :class:`training.runtime.atomic.FolderBusy` if another process is generating into it. On
+    ``backend="ray"`` runs one task per shard on the Ray cluster at ``address`` (None: a local one of ``workers``
+    CPUs). One writer per directory: :class:`training.runtime.atomic.FolderBusy` if another process is generating into it. On
     SIGINT/SIGTERM the workers are stopped, finished shards kept, and :class:`training.runtime.interrupts.Interrupted`
     raised.
     """
@@ -165,16 +166,15 @@ def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: B
 
         bar = tqdm(total=len(states), initial=len(states) - sum(len(job[2]) for job in jobs), disable=not progress,
                    desc=f"bvp {game.name}", unit="state")
-        workers = workers or os.cpu_count() or 1
         try:
             with signals_raise():
                 if backend == "ray":
-                    _run_ray(jobs, bar)
-                elif workers == 1:
+                    _run_ray(jobs, bar, workers, address)
+                elif (workers or os.cpu_count() or 1) == 1:
                     for job in jobs:
                         bar.update(_run_shard(*job))
                 else:
-                    _run_pool(jobs, workers, bar)
+                    _run_pool(jobs, workers or os.cpu_count() or 1, bar)
         except Interrupted as interrupt:
             raise Interrupted(interrupt.signal_number, f"the finished shards are kept in {directory}; rerun the "
                                                        "same command to resume") from None
@@ -202,23 +202,33 @@ def _run_pool(jobs: list, workers: int, bar) -> None:
         pool.shutdown()
 
 
-def _run_ray(jobs: list, bar) -> None:
-    try:
-        import ray
-    except ImportError:
-        raise RuntimeError("--backend ray needs Ray: pip install 'hjgames[ray]' (or pip install ray)") from None
-    if not ray.is_initialized():
-        ray.init()
-    remote = ray.remote(num_cpus=1, runtime_env={"env_vars": SINGLE_THREAD})(_run_shard)
-    pending = [remote.remote(*job) for job in jobs]
-    try:
-        while pending:
-            done, pending = ray.wait(pending)
-            bar.update(sum(ray.get(done)))
-    except BaseException:
-        for reference in pending:
-            ray.cancel(reference, force=True)
-        raise
+def _run_ray(jobs: list, bar, workers: int | None, address: str | None) -> None:
+    """Run the jobs as Ray tasks (one CPU and one BLAS thread each) at ``address`` or on a local cluster.
+
+    Every finished shard is kept; shards whose task failed are named in one error after the others finish.
+    """
+    from training.runtime.ray_cluster import RayJobError, connected, single_threaded_runtime
+
+    with connected(address, workers) as ray:
+        remote = ray.remote(num_cpus=1, runtime_env=single_threaded_runtime())(_run_shard)
+        pending = {remote.remote(*job): job[4] for job in jobs}
+        failed = []
+        try:
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for reference in done:
+                    path = pending.pop(reference)
+                    try:
+                        bar.update(ray.get(reference))
+                    except ray.exceptions.RayError as error:
+                        failed.append(f"{Path(path).name} ({type(error).__name__}: {str(error).splitlines()[0]})")
+        except BaseException:
+            for reference in pending:
+                ray.cancel(reference, force=True)
+            raise
+    if failed:
+        raise RayJobError(f"{len(failed)} shard task(s) failed on Ray: {', '.join(failed)}; the other shards are "
+                           "kept, rerun the same command to compute these again")
 
 
 def read_manifest(directory: str | os.PathLike) -> dict:
