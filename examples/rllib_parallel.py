@@ -1,105 +1,68 @@
-"""RLlib PPO with one shared policy on the intersection's PettingZoo parallel env: one iteration, locally.
+"""RLlib multi-agent PPO with one shared policy on a PettingZoo parallel env, scored as ``hjgames baseline`` scores.
 
-Needs the ``ray`` extra (``pip install 'hjgames[ray]'``, ray[rllib] >= 2.9, new API stack). The env is the same
-learner-unit parallel env the SB3 baselines train on (:func:`training.experiments.baselines.scaled_parallel_env`: observations
-by the game's hj box, actions in [-1, 1], rewards -0.01 * cost) behind RLlib's ``ParallelPettingZooEnv``; both
-players map to the policy ``"shared"`` (parameter sharing, ego-first observations).
+Needs the ``ray`` extra (``pip install 'hjgames[ray]'``). Trains :mod:`training.experiments.rllib_ppo` (both players
+map to the policy ``"shared"``) for ``--iterations``, then plays it against itself and idle against idle on
+``--states`` initial states drawn from X_GT (seed 1000 + seed) or on a BVP ``--test-set``, through the value
+policies' closed loop (:mod:`training.experiments.baseline_evaluation`), and prints the match table.
 
-    python examples/rllib_parallel.py            # one local iteration, prints the sampled steps
-    python examples/rllib_parallel.py --cluster  # the same on a running Ray cluster (see cluster_config)
+    python examples/rllib_parallel.py --iterations 1 --states 8         # a local Ray cluster of every core
+    python examples/rllib_parallel.py --address auto --iterations 200   # a running cluster: remote env runners
 
-Spreading it over a cluster: start Ray on the head node (``ray start --head --port=6379``) and on each worker
-node (``ray start --address=HEAD_IP:6379``), install this package on every node, then run with ``--cluster``:
-``ray.init(address="auto")`` joins the cluster and :func:`cluster_config` asks for ``num_env_runners`` sampling
-actors (one CPU each, ``num_envs_per_env_runner`` env copies in each) and ``num_learners`` learner actors
-(``num_gpus_per_learner=1`` on GPU nodes, 0 for CPU learners). The batch per learner is then split over the
-learners; raise ``train_batch_size_per_learner`` with the number of env runners so each iteration keeps them busy.
+On a cluster (``ray start --head`` on the head, ``ray start --address=HEAD:6379`` on the others, this package
+installed on every node) ``--address`` uses :func:`training.experiments.rllib_ppo.cluster_config`:
+``--env-runners`` sampling actors of one CPU each and ``--learners`` learner actors (docs/scaling.md).
 """
 
 from __future__ import annotations
 
 import argparse
 
-ENV_NAME = "hjgames_intersection_parallel"
 
+def score(predictor, settings, states: int = 8, test_set: str | None = None) -> dict:
+    """name -> match metrics of the shared policy against itself, and of idle against idle."""
+    from hjgames_env.env import GameEnv
+    from training.commands.baseline import check_test_set_game
+    from training.experiments.baseline_evaluation import Match, RLController, evaluate_match, states_only_test_set
+    from training.experiments.baselines import scaling_for
 
-def make_env(config: dict):
-    """RLlib env creator: the learner-unit intersection parallel env wrapped in ParallelPettingZooEnv."""
-    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+    game = GameEnv(settings.game, **settings.game_kwargs()).game
+    if test_set is not None:
+        from training.groundtruth import data
 
-    from training.experiments.baselines import BaselineSettings, scaled_parallel_env
-
-    settings = BaselineSettings(game=config.get("game", "intersection"), reward_scale=config.get("reward_scale", 0.01))
-    return ParallelPettingZooEnv(scaled_parallel_env(settings))
-
-
-def local_config(game: str = "intersection"):
-    """PPO config for one small local iteration: no remote env runners, 600 sampled steps (two episodes' worth)."""
-    from ray.rllib.algorithms.ppo import PPOConfig
-    from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
-    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
-    from ray.tune.registry import register_env
-
-    register_env(ENV_NAME, make_env)
-    return (
-        PPOConfig()
-        .environment(ENV_NAME, env_config={"game": game, "reward_scale": 0.01})
-        .multi_agent(policies={"shared"}, policy_mapping_fn=lambda agent_id, *args, **kwargs: "shared")
-        .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={"shared": RLModuleSpec()}))
-        .env_runners(num_env_runners=0, num_envs_per_env_runner=1)
-        .training(train_batch_size_per_learner=600, minibatch_size=150, num_epochs=1, lr=3e-4, gamma=0.995)
-        .debugging(seed=0)
-    )
-
-
-def cluster_config(num_env_runners: int = 32, num_envs_per_env_runner: int = 4, num_learners: int = 2,
-                   num_gpus_per_learner: float = 0.0, game: str = "intersection"):
-    """The same training spread over a Ray cluster: remote samplers and learners (see the module docstring)."""
-    return (
-        local_config(game)
-        .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=num_envs_per_env_runner,
-                     num_cpus_per_env_runner=1)
-        .learners(num_learners=num_learners, num_gpus_per_learner=num_gpus_per_learner)
-        .training(train_batch_size_per_learner=150 * 2 * num_env_runners * num_envs_per_env_runner
-                  // max(num_learners, 1), minibatch_size=1024, num_epochs=5)
-    )
-
-
-def train_one_iteration(config) -> dict:
-    """Build the algorithm, run one ``train()`` iteration, stop it; returns RLlib's result dict."""
-    import ray
-
-    started_here = not ray.is_initialized()
-    if started_here:
-        ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
-    algorithm = config.build_algo() if hasattr(config, "build_algo") else config.build()
-    try:
-        return algorithm.train()
-    finally:
-        algorithm.stop()
-        if started_here:
-            ray.shutdown()
+        dataset = data.load(test_set)
+        check_test_set_game(dataset, game)
+    else:
+        dataset = states_only_test_set(game, states, 1000 + settings.seed)
+    agent = RLController(predictor, game, scaling_for(game))
+    matches = {"rllib-ppo vs rllib-ppo": Match(game, agent, agent), "idle vs idle": Match(game, "idle", "idle")}
+    return {name: evaluate_match(match, dataset).metrics for name, match in matches.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cluster", action="store_true", help="join a running Ray cluster (address='auto')")
+    parser.add_argument("--game", default="intersection")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--iterations", type=int, default=1, help="PPO iterations (600 env steps each locally)")
+    parser.add_argument("--states", type=int, default=8, help="drawn X_GT states to score on (no --test-set)")
+    parser.add_argument("--test-set", default=None, help="a BVP test set (hjgames data --test-set) to score on")
+    parser.add_argument("--out", default=None, help="save the RLlib checkpoint and run.json here")
+    parser.add_argument("--address", default=None, help="join this Ray cluster (HOST:PORT or auto)")
+    parser.add_argument("--env-runners", type=int, default=32, help="with --address: sampling actors")
+    parser.add_argument("--learners", type=int, default=2, help="with --address: learner actors")
     args = parser.parse_args()
-    try:
-        import ray.rllib  # noqa: F401
-    except ImportError:
-        raise SystemExit("this example needs ray[rllib] (the ray extra): pip install 'hjgames[ray]'") from None
-    if args.cluster:
-        import ray
+    from training.commands.baseline import summary_table
+    from training.experiments import rllib_ppo
+    from training.experiments.baselines import BaselineSettings
+    from training.runtime.ray_cluster import connected, import_ray
 
-        ray.init(address="auto")
-        result = train_one_iteration(cluster_config())
-    else:
-        result = train_one_iteration(local_config())
-    runners = result.get("env_runners", {})
-    print(f"iteration {result.get('training_iteration')}: sampled "
-          f"{runners.get('num_env_steps_sampled_lifetime', result.get('num_env_steps_sampled_lifetime'))} env steps, "
-          f"mean episode return {runners.get('episode_return_mean')}")
+    import_ray("this example")
+    settings = BaselineSettings(game=args.game, seed=args.seed)
+    with connected(args.address):
+        config = (rllib_ppo.cluster_config(settings, args.env_runners, num_learners=args.learners) if args.address
+                  else rllib_ppo.local_config(settings))
+        predictor, record = rllib_ppo.train(config, args.iterations, args.out)
+    print(f"{record['iterations']} iterations, {record['env_steps']} env steps, {record['train_wall_s']:.1f} s")
+    print(summary_table(score(predictor, settings, args.states, args.test_set)), end="")
 
 
 if __name__ == "__main__":

@@ -132,13 +132,6 @@ def test_baseline_command_rejects_a_value_opponent_without_a_policy(tmp_path):
     assert not (tmp_path / "model.zip").exists()
 
 
-def test_rllib_example_trains_one_iteration():
-    pytest.importorskip("ray.rllib", reason="ray[rllib] is not installed (the ray extra: pip install 'hjgames[ray]')")
-    namespace = runpy.run_path(str(ROOT / "examples" / "rllib_parallel.py"), run_name="test")
-    result = namespace["train_one_iteration"](namespace["local_config"]())
-    assert result["training_iteration"] == 1
-
-
 @pytest.mark.filterwarnings("error:.*infinity", "ignore:reset option 'options' is not used")
 def test_the_learner_unit_parallel_env_that_rllib_and_ppo_train_on_passes_pettingzoo_parallel_api_test():
     from pettingzoo.test import parallel_api_test

@@ -1,9 +1,12 @@
-"""The Ray paths on one local two-CPU cluster: BVP datasets equal to the process pool's, resumed shards, a sweep."""
+"""The Ray paths on one local two-CPU cluster: BVP datasets equal to the process pool's, resumed shards, a sweep,
+RLlib PPO with a shared policy scored by the RL evaluation."""
 
 from __future__ import annotations
 
 import json
 import os
+import runpy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -85,3 +88,22 @@ def test_a_sweep_on_ray_writes_a_row_per_seed(tmp_path, cluster, game, states): 
                  "--method", "sl", "--data", str(test_set), "--iterations", "3", "--batch-size", "4"]) == 0
     rows = [json.loads(path.read_text()) for path in sorted((results / "rows").glob("*.json"))]
     assert [row["seed"] for row in rows] == [0, 1] and all(row["tests"]["gt"]["n_test_states"] == 1 for row in rows)
+
+
+def test_rllib_shared_ppo_trains_and_the_rl_evaluation_scores_it(tmp_path, cluster):
+    pytest.importorskip("ray.rllib", reason="RLlib is not installed: pip install 'ray[rllib]' (the ray extra)")
+    from training.experiments import rllib_ppo
+    from training.experiments.baselines import BaselineSettings
+
+    settings = BaselineSettings(game="intersection", seed=0, hidden=(16, 16))
+    predictor, record = rllib_ppo.train(rllib_ppo.local_config(settings, batch=300), 1, tmp_path)
+    assert record["iterations"] == 1 and record["env_steps"] >= 300 and (tmp_path / "run.json").is_file()
+    observations = np.random.default_rng(0).uniform(-1, 1, size=(6, 5)).astype(np.float32)
+    actions, _ = predictor.predict(observations)
+    assert actions.shape == (6, 1) and np.all(np.abs(actions) <= 1)
+    np.testing.assert_array_equal(rllib_ppo.load(tmp_path).predict(observations)[0], actions)
+    example = runpy.run_path(str(Path(__file__).resolve().parents[1] / "examples" / "rllib_parallel.py"),
+                             run_name="example")
+    matches = example["score"](predictor, settings, states=4)
+    assert matches["rllib-ppo vs rllib-ppo"]["n_states"] == 4 and matches["idle vs idle"]["n_states"] == 4
+    assert np.all(np.asarray(matches["rllib-ppo vs rllib-ppo"]["realised_cost_mean"]) > 0)  # one per player
