@@ -77,3 +77,14 @@ def test_ship_without_validation_is_refused_before_training(tmp_path, test_set):
     with pytest.raises(ValueError, match="--validation"):
         main(arguments[:1] + ["--ship"] + arguments[1:])
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_ray_backend_without_ray_says_how_to_install(tmp_path, test_set, monkeypatch):
+    import sys
+
+    from training.runtime.ray_cluster import RayUnavailable
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray now raises ImportError
+    arguments = sweep_arguments(tmp_path, test_set, "0")
+    with pytest.raises(RayUnavailable, match=r"pip install 'hjgames\[ray\]'"):
+        main(arguments[:1] + ["--backend", "ray"] + arguments[1:])
