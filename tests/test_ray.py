@@ -50,6 +50,22 @@ def test_ray_resumes_only_the_missing_shard(tmp_path, cluster, game, four_states
     assert kept.stat().st_mtime_ns == before and load(tmp_path)["index"].tolist() == [0, 1]
 
 
+def test_a_failed_shard_task_is_named_and_the_other_shards_are_kept(tmp_path, cluster, game, four_states):  # noqa: F811
+    import dataclasses
+
+    from hjgames_env.games import game_parameters
+    from training.groundtruth.data import _run_ray
+    from training.runtime.ray_cluster import RayJobError
+
+    fields = dataclasses.asdict(FAST)
+    good, bad = tmp_path / "shard_00000.npz", tmp_path / "missing_folder" / "shard_00001.npz"
+    jobs = [(game_parameters(game), fields, four_states[:1], 0, str(good)),
+            (game_parameters(game), fields, four_states[1:2], 1, str(bad))]
+    with pytest.raises(RayJobError, match=r"1 shard task\(s\) failed on Ray: shard_00001.npz .*rerun the same"):
+        _run_ray(jobs, type("Bar", (), {"update": lambda self, count: None})(), None, None)
+    assert good.is_file() and not bad.exists()
+
+
 def test_ray_workers_get_one_blas_thread(cluster):
     from training.runtime.ray_cluster import single_threaded_runtime
     from training.runtime.worker_environment import SINGLE_THREAD

@@ -88,3 +88,19 @@ def test_the_ray_backend_without_ray_says_how_to_install(tmp_path, test_set, mon
     arguments = sweep_arguments(tmp_path, test_set, "0")
     with pytest.raises(RayUnavailable, match=r"pip install 'hjgames\[ray\]'"):
         main(arguments[:1] + ["--backend", "ray"] + arguments[1:])
+
+
+def test_a_failing_run_is_reported_and_the_others_finish(tmp_path, test_set, capsys):
+    arguments = sweep_arguments(tmp_path, test_set, "0")
+    variants = ["--variant", "good=", "--variant", f"bad=--data {tmp_path / 'no_such_dataset'}"]
+    assert main(arguments[:1] + variants + arguments[1:]) == 1
+    printed = capsys.readouterr().out
+    assert "sl-bad seed 0: failed: " in printed and "no_such_dataset" in printed
+    assert [row["label"] for row in rows(tmp_path)] == ["sl-good"]
+
+
+def test_a_misspelt_train_flag_stops_the_sweep_before_any_run(tmp_path, test_set):
+    arguments = sweep_arguments(tmp_path, test_set, "0,1") + ["--no-such-flag", "1"]
+    with pytest.raises(SystemExit):
+        main(arguments)
+    assert not (tmp_path / "runs").exists()

@@ -93,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
             path.parent.mkdir(parents=True, exist_ok=True)
             atomic.write_json(path, result["row"])
             rows_by_label.setdefault(result["row"]["label"], []).append(result["row"])
-    unfinished = [f"{run_.label} seed {run_.seed}" for run_, result in zip(runs, results) if result["row"] is None]
+    unfinished = [f"{run_.label} seed {run_.seed} ({result['status']})" for run_, result in zip(runs, results)
+                  if result["row"] is None]
     print(f"wrote {sum(map(len, rows_by_label.values()))} rows into {folder / 'rows'}, {record.write_tables(folder)}")
     for label, rows in rows_by_label.items():
         if args.validation:
@@ -103,6 +104,6 @@ def run(args: argparse.Namespace) -> int:
             if args.ship and not unfinished:
                 print(f"shipped {record.ship(chosen, rows, args.select)}")
     if unfinished:
-        print(f"not finished (training stopped early; rerun the same command to resume): {', '.join(unfinished)}")
+        print(f"not finished (rerun the same command to resume them): {', '.join(unfinished)}")
         return 1
     return 0

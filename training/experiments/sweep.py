@@ -144,20 +144,34 @@ def evaluate(run: SweepRun, record_arguments: tuple[str, ...]) -> dict:
 
 def execute(run: SweepRun, record_arguments: tuple[str, ...]) -> dict:
     """Worker entry point (top level, spawn-safe): train and evaluate one run; {"status", "row"} (row None if
-    training stopped early)."""
+    training stopped early or failed; a failure's status is "failed: <its one-line error>")."""
     import torch
+
+    from training.cli import one_line
 
     torch.set_num_threads(run.threads)
     folder = Path(run.folder)
-    with atomic.exclusive_folder(folder, "trained by a sweep"):
-        if run.row_file.is_file():
-            return {"status": "kept", "row": json.loads(run.row_file.read_text())}
-        status = train(run)
-        if status == "stopped early":
-            return {"status": status, "row": None}
-        row = evaluate(run, record_arguments)
-        atomic.write_json(run.row_file, row)
-        return {"status": status, "row": row}
+    try:
+        with atomic.exclusive_folder(folder, "trained by a sweep"):
+            if run.row_file.is_file():
+                return {"status": "kept", "row": json.loads(run.row_file.read_text())}
+            status = train(run)
+            if status == "stopped early":
+                return {"status": status, "row": None}
+            row = evaluate(run, record_arguments)
+            atomic.write_json(run.row_file, row)
+            return {"status": status, "row": row}
+    except Exception as error:  # noqa: BLE001 - reported with the run, the other runs go on
+        return {"status": f"failed: {type(error).__name__}: {one_line(error)}", "row": None}
+
+
+def check_train_arguments(runs: list[SweepRun]) -> None:
+    """Parse every run's ``hjgames train`` arguments before any starts (argparse exits naming a bad flag)."""
+    from training.cli import build_parser
+
+    parser = build_parser()
+    for run in runs:
+        parser.parse_args(run.train_argv(resume=False))
 
 
 def _ignore_interrupt() -> None:
@@ -220,11 +234,13 @@ def sweep(runs: list[SweepRun], record_arguments: tuple[str, ...], backend: str 
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if address is not None and backend != "ray":
         raise ValueError("--address joins a Ray cluster: add --backend ray")
+    check_train_arguments(runs)
     if backend == "ray":
         finished = run_on_ray(runs, record_arguments, workers, address)
     else:
         cores = os.cpu_count() or 1
-        finished = run_locally(runs, record_arguments, workers or max(1, cores // max(runs[0].threads, 1)))
+        workers = workers or max(1, cores // runs[0].threads)
+        finished = run_locally(runs, record_arguments, min(workers, len(runs)))
     results: list[dict | None] = [None] * len(runs)
     for index, result in finished:
         results[index] = result

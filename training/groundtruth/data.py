@@ -44,7 +44,7 @@ from hjgames_env.games import (canonical_parameters, control_dim, game_from_para
 from training.runtime.atomic import exclusive_folder, write_json, write_npy, write_npz
 from training.groundtruth.bvp import BVPSettings, resolved, solve_equilibrium
 from training.runtime.interrupts import Interrupted, signals_raise
-from training.runtime.worker_environment import SINGLE_THREAD, single_threaded_children
+from training.runtime.worker_environment import single_threaded_children
 
 ARRAYS = ("t", "x", "value", "costate", "control", "collision", "converged", "x0")
 
