@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.dataset_fixtures import FAST, game, states  # noqa: F401 - pytest fixtures
+from dataset_fixtures import FAST, game, states  # noqa: F401  (pytest fixtures)
 from training.groundtruth.data import generate, initial_states, load
 
 ray = pytest.importorskip("ray", reason="Ray is not installed: the Ray tests need the ray extra "
@@ -77,7 +77,7 @@ def test_ray_workers_get_one_blas_thread(cluster):
     assert cluster.get(environment.remote()) == SINGLE_THREAD
 
 
-def test_data_command_on_an_existing_cluster_by_address(tmp_path, cluster, states):  # noqa: F811
+def test_data_command_on_an_existing_cluster_by_address(tmp_path, cluster):
     from training.cli import main
 
     address = cluster.get_runtime_context().gcs_address

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from tests.dataset_fixtures import FAST, game, states  # noqa: F401 - pytest fixtures
+from dataset_fixtures import FAST, game, states  # noqa: F401  (pytest fixtures)
 from training.cli import main
 from training.experiments.sweep import parse_seeds, parse_variant, plan
 from training.groundtruth.data import generate

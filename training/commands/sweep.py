@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--allow-partial", action="store_true", help="evaluate on the shards a set has so far")
     parser.add_argument("--select", choices=SELECTION_RULES, default="best",
                         help="with --ship: ship the best or the median seed on validation")
-    parser.add_argument("--ship", action="store_true", help="copy each variant's chosen seed into controllers/pretrained")
+    parser.add_argument("--ship", action="store_true", help="ship each variant's chosen seed (controllers/pretrained)")
     parser.add_argument("--backend", default="process", choices=("process", "ray"),
                         help="a local process pool, or one Ray task per run (docs/scaling.md)")
     parser.add_argument("--address", default=None,

@@ -135,10 +135,10 @@ def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: B
              progress: bool = True, address: str | None = None) -> Path:
     """Solve ``states (N, n)`` into ``directory`` (resuming: verified shards are kept); returns the directory.
 
-    ``backend="ray"`` runs one task per shard on the Ray cluster at ``address`` (None: a local one of ``workers``
-    CPUs). One writer per directory: :class:`training.runtime.atomic.FolderBusy` if another process is generating into it. On
+    One writer per directory: :class:`training.runtime.atomic.FolderBusy` if another process is generating into it. On
     SIGINT/SIGTERM the workers are stopped, finished shards kept, and :class:`training.runtime.interrupts.Interrupted`
-    raised.
+    raised. ``backend="ray"`` runs one task per shard on the Ray cluster at ``address`` (None: a local one of
+    ``workers`` CPUs).
     """
     settings = resolved(game, settings or BVPSettings())  # per-game defaults recorded as the values used
     states = np.asarray(states, dtype=np.float64)
