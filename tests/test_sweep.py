@@ -104,3 +104,23 @@ def test_a_misspelt_train_flag_stops_the_sweep_before_any_run(tmp_path, test_set
     with pytest.raises(SystemExit):
         main(arguments)
     assert not (tmp_path / "runs").exists()
+
+
+def test_local_workers_get_one_blas_thread(tmp_path, monkeypatch):
+    from training.experiments import sweep
+    from training.runtime.worker_environment import SINGLE_THREAD
+
+    for name in SINGLE_THREAD:
+        monkeypatch.delenv(name, raising=False)
+    run = sweep.SweepRun("environment", 0, (), str(tmp_path))
+    monkeypatch.setattr(sweep, "execute", _environment)  # pickled by name: the workers run this module's function
+    [(index, result)] = list(sweep.run_locally([run], (), workers=1))
+    assert index == 0 and result == SINGLE_THREAD
+
+
+def _environment(run, record_arguments) -> dict:
+    import os
+
+    from training.runtime.worker_environment import SINGLE_THREAD
+
+    return {name: os.environ.get(name) for name in SINGLE_THREAD}

@@ -187,10 +187,10 @@ def run_locally(runs: list[SweepRun], record_arguments: tuple[str, ...], workers
     from training.runtime.worker_environment import single_threaded_children
 
     before = set(active_children())
-    with single_threaded_children():
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_ignore_interrupt)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_ignore_interrupt)
     try:
-        futures = {pool.submit(execute, run, record_arguments): index for index, run in enumerate(runs)}
+        with single_threaded_children():  # the workers start on submission, with these in their environment
+            futures = {pool.submit(execute, run, record_arguments): index for index, run in enumerate(runs)}
         for future in as_completed(futures):
             yield futures[future], future.result()
     except BaseException:
