@@ -77,14 +77,19 @@ def test_ray_workers_get_one_blas_thread(cluster):
     assert cluster.get(environment.remote()) == SINGLE_THREAD
 
 
-def test_data_command_on_an_existing_cluster_by_address(tmp_path, cluster):
-    from training.cli import main
+def test_data_command_joins_a_running_cluster_by_address(tmp_path, cluster):
+    import subprocess
+    import sys
 
     address = cluster.get_runtime_context().gcs_address
     out = tmp_path / "data"
-    assert main(["data", "--game", "intersection", "--n", "1", "--seed", "3", "--time-step", "0.5",
-                 "--backend", "ray", "--address", address, "--out", str(out), "--quiet"]) == 0
+    # another process, as a user's command would be: it joins the module's cluster instead of starting one
+    finished = subprocess.run([sys.executable, "-m", "training", "data", "--game", "intersection", "--n", "1", "--seed",
+                               "3", "--time-step", "0.5", "--backend", "ray", "--address", address, "--out", str(out),
+                               "--quiet"], capture_output=True, text=True, timeout=300)
+    assert finished.returncode == 0, finished.stderr[-2000:]
     assert load(out)["metadata"]["count"] == 1
+    assert f"Connecting to existing Ray cluster at address: {address}" in finished.stderr
 
 
 def test_address_without_the_ray_backend_is_refused(tmp_path):
