@@ -100,18 +100,30 @@ class BranchValueFunction:
         self.game = network.game
         self.heads = [FastValueFunction(head) for head in network.heads]
         self.metadata = dict(metadata or {})
+        first = network.heads[0]
+        self._center = first.center_first.detach().double().numpy()
+        self._half_width = first.half_width_first.detach().double().numpy()
+        layers = network.feasibility.layers
+        self._feasibility = [(layer.weight.detach().double().numpy().T.copy(), layer.bias.detach().double().numpy())
+                             for layer in layers]
+        self._scales = [float(activation.scale()) for activation in network.feasibility.activations]
+
+    def feasible(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Whether each class has an equilibrium (logit > 0) by the feasibility network in numpy: ``(B, C)``."""
+        hidden = np.concatenate([(2.0 / self.game.horizon) * time_to_go[:, None] - 1.0,
+                                 (state - self._center) / self._half_width], axis=-1)
+        for (weight, bias), scale in zip(self._feasibility[:-1], self._scales):
+            hidden = np.tanh(scale * (hidden @ weight + bias))
+        weight, bias = self._feasibility[-1]
+        return hidden @ weight + bias > 0
 
     def branches(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every class's (V (B, C, 2), p (B, C, 2, n)) and feasibility (B, C) bool, float64."""
         time_to_go = np.asarray(time_to_go, dtype=np.float64).reshape(-1)
         state = np.asarray(state, dtype=np.float64)
         pairs = [head.value_and_costate(time_to_go, state) for head in self.heads]
-        with torch.no_grad():
-            dtype = self.network.heads[0].center_first.dtype
-            logits = self.network.feasibility_logits(torch.as_tensor(time_to_go, dtype=dtype),
-                                                     torch.as_tensor(state, dtype=dtype)).double().numpy()
         return (np.stack([values for values, _ in pairs], 1), np.stack([costate for _, costate in pairs], 1),
-                logits > 0)
+                self.feasible(time_to_go, state))
 
     def selected(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """k* (B,) int."""
