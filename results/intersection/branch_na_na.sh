@@ -1,7 +1,7 @@
 #!/bin/bash
 # Branch value model of the (na,na) intersection over three training seeds, chosen on the validation sets and
 # reported on the test sets, beside the shipped smooth SL and HL on the same test sets:
-#   data:   1,000 X_GT states with every class's equilibrium (--branches)
+#   data:   1,000 X_GT states with every class's equilibrium (--branches); validation 200 X_GT + 200 X_XP states
 #   branch: a head per passing order (joint 64x64x64 tanh) + feasibility (32x32), SL 20k iterations, batch 512
 #   bash results/intersection/branch_na_na.sh   (DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2", TRAJECTORIES=1000)
 set -e
@@ -21,8 +21,8 @@ for seed in $SEEDS; do
     $H train $BRANCH --seed $seed --out $R/branch_s$seed.pt $(again $R/branch_s$seed.pt) &
 done
 wait
-data --validation-set --domain gt --out $D/intersection_na_na_validation_gt
-data --validation-set --domain xp --out $D/intersection_na_na_validation_xp
+data --validation-set --n 200 --domain gt --out $D/intersection_na_na_validation_gt
+data --validation-set --n 200 --domain xp --out $D/intersection_na_na_validation_xp
 data --test-set --domain gt --out $D/intersection_na_na_test_gt
 data --test-set --domain xp --out $D/intersection_na_na_test_xp
 TESTS="--test gt=$D/intersection_na_na_test_gt --test xp=$D/intersection_na_na_test_xp"
