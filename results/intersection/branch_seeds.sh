@@ -4,7 +4,7 @@
 #   data:   1,000 X_GT states with every class's equilibrium (--branches); validation sets of VALIDATION_N states
 #   branch: a head per passing order (joint 64x64x64 tanh) + feasibility (32x32), SL 20k iterations, batch 512
 #   bash results/intersection/branch_seeds.sh   (TYPES=na,na, DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2",
-#                                                VALIDATION_N=200, TEST_SUFFIX= (_v4 for the (a,a) test sets))
+#                                                VALIDATION_N=200, TEST_SUFFIX=; (a,a): TYPES=a,a VALIDATION_N= TEST_SUFFIX=_v4)
 set -e
 cd "$(dirname "$0")/../.."
 H=${HJGAMES:-hjgames}
@@ -13,7 +13,8 @@ TYPES=${TYPES:-na,na}
 PAIR=${TYPES/,/_}
 R=${RUNS:-runs/branch_$PAIR}
 SEEDS=${SEEDS:-0 1 2}
-VALIDATION_N=${VALIDATION_N:-200}
+VALIDATION_N=${VALIDATION_N-200}  # empty: the full 600 + 500 validation states
+SIZE=${VALIDATION_N:+--n $VALIDATION_N}
 TEST_SUFFIX=${TEST_SUFFIX:-}
 mkdir -p "$R"
 again() { [ -f "$1.train.pt" ] && echo --resume || echo --overwrite; }  # a rerun continues an interrupted run
@@ -25,8 +26,8 @@ for seed in $SEEDS; do
     $H train $BRANCH --seed $seed --out $R/branch_s$seed.pt $(again $R/branch_s$seed.pt) &
 done
 wait
-data --validation-set --n $VALIDATION_N --domain gt --out $D/intersection_${PAIR}_validation_gt
-data --validation-set --n $VALIDATION_N --domain xp --out $D/intersection_${PAIR}_validation_xp
+data --validation-set $SIZE --domain gt --out $D/intersection_${PAIR}_validation_gt
+data --validation-set $SIZE --domain xp --out $D/intersection_${PAIR}_validation_xp
 data --test-set --domain gt --out $D/intersection_${PAIR}_test_gt$TEST_SUFFIX
 data --test-set --domain xp --out $D/intersection_${PAIR}_test_xp$TEST_SUFFIX
 TESTS="--test gt=$D/intersection_${PAIR}_test_gt$TEST_SUFFIX --test xp=$D/intersection_${PAIR}_test_xp$TEST_SUFFIX"
