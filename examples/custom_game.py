@@ -80,7 +80,8 @@ def main(tiny: bool, out: Path) -> dict:
     train, test = out / "train", out / "test"
     for folder, size, seed in ((train, count, 0), (test, max(2, count // 2), 1)):  # no preset: the defaults
         data.generate(game, data.initial_states(game, size, seed=seed), folder, workers=1, progress=False)
-    settings = SupervisedSettings(iterations=iterations, batch_size=64, hidden=(16, 16) if tiny else (64, 64, 64))
+    settings = dataclasses.replace(SupervisedSettings.preset(game), iterations=iterations, batch_size=64,
+                                   hidden=(16, 16) if tiny else (64, 64, 64))  # no learning_presets: the defaults
     fit(game, "sl", settings, out / "sl.pt", Dataset.load(train), progress=False)
     policy = ValuePolicy.load(out / "sl.pt", game=game)
     metrics = evaluate(policy, Dataset.load(test)).metrics

@@ -27,6 +27,14 @@ def test_the_example_registers_its_game_without_a_preset(example):
     assert solver_preset(game) == SolverPreset()
 
 
+def test_a_game_without_learning_presets_gets_the_method_defaults(example):
+    from training.learning.settings import EpigraphSettings, SupervisedSettings
+
+    game = make_game("channel_crossing")
+    assert SupervisedSettings.preset(game) == SupervisedSettings.preset("channel_crossing") == SupervisedSettings()
+    assert EpigraphSettings.preset(game) == EpigraphSettings()
+
+
 def test_tiny_run_goes_through_data_training_evaluation_and_a_policy(example, tmp_path, capsys):
     metrics = example["main"](True, tmp_path)
     assert metrics["n_states"] >= 1 and math.isfinite(metrics["value_mae"])

@@ -108,7 +108,7 @@ def test_resume_refuses_other_settings_naming_each_difference(tmp_path):
     with pytest.warns(RuntimeWarning, match="budget"):
         fit(game, "sl", SETTINGS, out, data, seed=3, progress=False, minutes=0.0)
     changed = dataclasses.replace(SETTINGS, learning_rate=5e-4)
-    with pytest.raises(ValueError, match=r"seed: 3 -> 4; learning_rate: 0\.001 -> 0\.0005.*--minutes"):
+    with pytest.raises(ValueError, match=r"seed: 3 -> 4; learning_rate: 0\.002 -> 0\.0005.*--minutes"):
         fit(game, "sl", changed, out, data, seed=4, progress=False, resume=True)
     with pytest.raises(ValueError, match=r"method: 'sl' -> 'hl'"):
         fit(game, "hl", HybridSettings.tiny(), out, data, seed=3, progress=False, resume=True)

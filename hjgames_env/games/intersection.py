@@ -56,6 +56,8 @@ class Intersection:
     player_state_names: ClassVar[tuple[str, ...]] = ("d", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration",)
     costate_reference: ClassVar[float] = 20.0  # |p_v| beyond which u = -p_v / 2 saturates (relative costate loss)
+    # training settings changed from the methods' defaults ({method: {field: value}}): EL's level range z
+    learning_presets: ClassVar[dict[str, dict]] = {"el": {"level_low": -1.05e-4, "level_high": 300.0}}
     bvp_preset: ClassVar[SolverPreset] = SolverPreset(
         guess_levels=(6,),
         initial_nodes=32,  # converges in fewer mesh refinements than 16

@@ -48,6 +48,8 @@ class LaneChange:
     control_names: ClassVar[tuple[str, ...]] = ("acceleration", "turn_rate")
     symmetric: ClassVar[bool] = False
     costate_reference: ClassVar[float] = 20.0  # |p_v| beyond which a = -p_v / 2 saturates (relative costate loss)
+    # training settings changed from the methods' defaults ({method: {field: value}}): EL's level range z
+    learning_presets: ClassVar[dict[str, dict]] = {"el": {"level_low": -9.5e-5, "level_high": 400.0}}
     bvp_preset: ClassVar[SolverPreset] = SolverPreset(guess_levels=(3, 3), coarse_max_nodes=200)
 
     def __post_init__(self) -> None:

@@ -45,6 +45,8 @@ class NarrowRoad:
     control_names: ClassVar[tuple[str, ...]] = ("acceleration", "turn_rate")
     symmetric: ClassVar[bool] = True
     costate_reference: ClassVar[float] = 20.0  # |p_v| beyond which a = -p_v / 2 saturates (relative costate loss)
+    # training settings changed from the methods' defaults ({method: {field: value}}): EL's level range z
+    learning_presets: ClassVar[dict[str, dict]] = {"el": {"level_low": -9e-5}}
     # some cheapest equilibria need over 1,000 nodes even at the screening tolerance
     bvp_preset: ClassVar[SolverPreset] = SolverPreset(guess_levels=(3, 3), coarse_max_nodes=1500)
 

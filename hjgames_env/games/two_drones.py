@@ -43,6 +43,8 @@ class TwoDrones:
     control_names: ClassVar[tuple[str, ...]] = ("pitch", "roll", "thrust")
     symmetric: ClassVar[bool] = True
     costate_reference: ClassVar[float] = 20.0  # costate norm beyond which the relative costate loss counts relative
+    # training settings changed from the methods' defaults ({method: {field: value}}): EL's level range z
+    learning_presets: ClassVar[dict[str, dict]] = {"el": {"level_low": -2e-4, "level_high": 300.0}}
     bvp_preset: ClassVar[SolverPreset] = SolverPreset(
         guess_levels=(1, 1, 3),
         # uncapped, a bad guess can grow the screening mesh to the full max_nodes (several GB, CPU-minutes)

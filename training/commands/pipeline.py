@@ -129,7 +129,7 @@ def train(game, stage: Stage, args: argparse.Namespace) -> float:
     resume = state_path(stage.out).exists()
     if not resume:
         check_fresh_output(stage.out, overwrite=False)
-    settings = dataclasses.replace(settings_for(stage.method, args.game), activation=args.activation, **stage.changes)
+    settings = dataclasses.replace(settings_for(stage.method, game), activation=args.activation, **stage.changes)
     dataset = None if stage.data is None else training_data([str(stage.data)], game)
     trainer = fit(game, stage.method, settings, stage.out, dataset, seed=args.seed, minutes=args.minutes,
                   resume=resume, progress=not args.quiet_training,

@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         check_fresh_output(args.out, args.overwrite)
     torch.set_num_threads(args.threads)
     game = make_game_for(args.game, args.types)
-    settings = settings_from_arguments(args.method, args.game, args)
+    settings = settings_from_arguments(args.method, game, args)
     dataset = None
     if args.data:
         dataset = training_data(args.data, game, args.trajectories, args.collision_free_only, args.swap_players)

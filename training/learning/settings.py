@@ -1,4 +1,7 @@
-"""Training settings: one frozen dataclass per method, a preset per game (sized for a 2-core CPU), CLI flags.
+"""Training settings: one frozen dataclass per method (defaults sized for a 2-core CPU), per-game presets, CLI flags.
+
+A method's defaults are its class defaults; a game changes them by declaring ``learning_presets: ClassVar[dict]``,
+``{method: {field: value}}`` (e.g. EL's level range), which :meth:`Common.preset` applies.
 
 >>> settings = HybridSettings.preset("intersection")
 >>> dataclasses.replace(settings, activation="relu")
@@ -35,6 +38,8 @@ def _check_limit(name: str, value) -> None:
 class Common:
     """Network and optimiser fields shared by every method."""
 
+    method: typing.ClassVar[str] = ""  # the method's name (training.learning.methods.METHODS), games' preset key
+
     hidden: tuple[int, ...] = (64, 64, 64)  # hidden layer widths
     structure: str | None = None  # how one network serves both players (controllers.network; None: its default)
     activation: str = "tanh"  # tanh, relu, sin or gelu
@@ -70,12 +75,13 @@ class Common:
         )
 
     @classmethod
-    def preset(cls, game: str):
-        """This method's settings for ``game`` (one of the four game names)."""
-        presets = getattr(cls, "PRESETS", {})
-        if game not in presets:
-            raise ValueError(f"no {cls.__name__} preset for game {game!r}; choose one of {sorted(presets)}")
-        return cls(**presets[game])
+    def preset(cls, game):
+        """This method's settings for ``game`` (an object or a registered name): the class defaults with what the
+        game declares for this method in its ``learning_presets`` (none: the defaults)."""
+        from hjgames_env.games import make_game
+
+        declared = getattr(type(make_game(game) if isinstance(game, str) else game), "learning_presets", {})
+        return cls(**declared.get(cls.method, {}))
 
     @classmethod
     def tiny(cls):
@@ -86,13 +92,12 @@ class Common:
         return cls(**{key: value for key, value in sizes.items() if key in names})
 
 
-GAMES = ("intersection", "narrow_road", "lane_change", "two_drones")
-
-
 @dataclasses.dataclass(frozen=True)
 class SupervisedSettings(Common):
     """SL: |V_hat - V| + C2 ||dV_hat/dx - lambda|| on BVP trajectory points."""
 
+    method: typing.ClassVar[str] = "sl"
+    learning_rate: float = 2e-3
     iterations: int = 10000
     batch_size: int = 512  # trajectory points per step
     value_weight: float = 1.0  # C_value
@@ -103,26 +108,24 @@ class SupervisedSettings(Common):
     costate_reference: float | None = None  # "relative": costate norm beyond which errors count relative
     # (None: the game's costate_reference)
 
-    PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
-
 
 @dataclasses.dataclass(frozen=True)
 class BranchSettings(SupervisedSettings):
     """Branch SL: a head per interaction class on its BVP trajectories, feasibility BCE, initial-state order hinge."""
 
+    method: typing.ClassVar[str] = "branch"
     structure: str | None = "joint"  # each head's structure (a class head is not player-symmetric)
     feasibility_hidden: tuple[int, ...] = (32, 32)  # hidden widths of the feasibility network
     feasibility_weight: float = 1.0  # C_f
     order_weight: float = 0.0  # C_o of the hinge max(0, T_selected - T_other + order_margin) at initial states
     order_margin: float = 0.0  # cost units
 
-    PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
-
 
 @dataclasses.dataclass(frozen=True)
 class PinnSettings(Common):
     """Vanilla PINN (DeepReach curriculum): boundary pretraining, then the tau-window grows from 0 to T."""
 
+    method: typing.ClassVar[str] = "pinn"
     pretrain_iterations: int = 2000  # boundary-only steps at tau = 0
     iterations: int = 20000  # residual + boundary steps after pretraining
     growth_fraction: float = 0.8  # share of ``iterations`` over which the window reaches T
@@ -132,13 +135,13 @@ class PinnSettings(Common):
     residual_weight: float = 1.0  # weight of the L1 HJI residual
     boundary_norm: str = "l1"  # l1 or l2
 
-    PRESETS: typing.ClassVar[dict] = {name: {} for name in GAMES}
-
 
 @dataclasses.dataclass(frozen=True)
 class HybridSettings(Common):
     """HL: SL pretraining, then SL + PINN losses together with the growing tau-window."""
 
+    method: typing.ClassVar[str] = "hl"
+    learning_rate: float = 2e-3
     pretrain_iterations: int = 10000  # supervised-only steps
     iterations: int = 3000  # supervised + residual + boundary steps
     growth_fraction: float = 0.5
@@ -156,25 +159,24 @@ class HybridSettings(Common):
     residual_weight: float = 0.01  # weight of the L1 HJI residual next to the supervised terms
     boundary_norm: str = "l1"
 
-    PRESETS: typing.ClassVar[dict] = {name: {"learning_rate": 2e-3} for name in GAMES}
-
 
 @dataclasses.dataclass(frozen=True)
 class HardeningSettings(PinnSettings):
     """VH: PINN whose penalty slope gamma rises in warm-started stages (geometric from ``initial_slope``)."""
 
+    method: typing.ClassVar[str] = "vh"
     stages: int = 10  # hardening stages, each ``iterations // stages`` steps
     initial_slope: float = 0.05  # gamma of the first stage; the last stage uses the game's own slope
-
     # constant learning rate (as the authors'): a cosine decay leaves the last, hardest stages too small a rate to
     # remove the soft stages' bias (comparison: results/intersection/README.md)
-    PRESETS: typing.ClassVar[dict] = {name: {"schedule": "constant"} for name in GAMES}
+    schedule: str = "constant"
 
 
 @dataclasses.dataclass(frozen=True)
 class EpigraphSettings(Common):
     """EL: A/B networks, V_hat = max(A, B - z) with z sampled in ``level_range``; hard constraint c."""
 
+    method: typing.ClassVar[str] = "el"
     pretrain_iterations: int = 2000  # boundary pins only (plus the supervised terms when data is given)
     iterations: int = 20000
     growth_fraction: float = 0.8
@@ -183,7 +185,7 @@ class EpigraphSettings(Common):
     boundary_weight: float = 1.0
     residual_weight: float = 0.1
     boundary_norm: str = "l1"
-    level_low: float = -1.05e-4  # z_min (paper, case 1)
+    level_low: float = -1.05e-4  # z_min (paper, case 1; a game may declare its own in learning_presets["el"])
     level_high: float = 300.0  # z_max
     costate_loss: bool = False  # with data: also supervise dB/dx on the BVP costates (paper §V-B variant)
     costate_weight: float = 1.0
@@ -191,15 +193,10 @@ class EpigraphSettings(Common):
     constraint_weight: float = 1.0  # with data: |A - max_{s >= t} c(x(s))| on the BVP trajectories
     batch_size: int = 512
 
-    PRESETS: typing.ClassVar[dict] = {
-        "intersection": {}, "narrow_road": {"level_low": -9e-5}, "lane_change": {"level_low": -9.5e-5,
-                                                                                 "level_high": 400.0},
-        "two_drones": {"level_low": -2e-4, "level_high": 300.0},
-    }
 
-
-def settings_for(method: str, game: str):
-    """The preset settings of ``method`` for ``game`` (its ``SETTINGS``, :data:`training.learning.methods.METHODS`)."""
+def settings_for(method: str, game):
+    """The preset settings of ``method`` for ``game``, an object or a name (its ``SETTINGS``,
+    :data:`training.learning.methods.METHODS`)."""
     from training.learning.methods import method_module
 
     return method_module(method).SETTINGS.preset(game)
@@ -237,7 +234,7 @@ def add_settings_arguments(parser: argparse.ArgumentParser) -> None:
                            default=None, metavar=str(field.type).replace("'", ""), help=f"(default: preset)")
 
 
-def settings_from_arguments(method: str, game: str, args: argparse.Namespace):
+def settings_from_arguments(method: str, game, args: argparse.Namespace):
     """The preset for (method, game) with the flags that were given applied; an inapplicable flag is an error."""
     settings = settings_for(method, game)
     names = {field.name for field in dataclasses.fields(settings)}
