@@ -14,15 +14,23 @@ from training.learning.methods import METHODS, fit
 from training.learning.settings import HybridSettings, SupervisedSettings, settings_for
 
 
-def random_dataset(game, trajectories=4, points=5, seed=0):
-    """A dataset of random arrays (enough to run the loops, not to learn anything)."""
+def random_dataset(game, trajectories=4, points=5, seed=0, branches=False):
+    """A dataset of random arrays (enough to run the loops, not to learn anything), with ``branches`` the
+    per-class arrays of ``hjgames data --branches``."""
     n, m = state_dim(game), control_dim(game)
     rng = np.random.default_rng(seed)
     x = sample_states(game, "gt", trajectories * points, rng).reshape(trajectories, points, n)
+    classes = len(game.interaction_classes)
+    extras = {"branch_x": np.repeat(x[:, None], classes, 1),
+              "branch_value": rng.normal(size=(trajectories, classes, points, 2)),
+              "branch_costate": rng.normal(size=(trajectories, classes, points, 2, n)),
+              "branch_converged": np.ones((trajectories, classes), bool),
+              "interaction_class": np.arange(trajectories) % classes} if branches else {}
     return Dataset(t=np.tile(np.linspace(0, game.horizon, points), (trajectories, 1)), x=x,
                    value=rng.normal(size=(trajectories, points, 2)), costate=rng.normal(size=(trajectories, points, 2, n)),
                    control=np.zeros((trajectories, points, 2, m)), collision=np.zeros(trajectories, bool),
-                   converged=np.array([True] * (trajectories - 1) + [False]), x0=x[:, 0], metadata={})
+                   converged=np.array([True] * (trajectories - 1) + [False]), x0=x[:, 0], metadata={},
+                   extras=extras)
 
 
 @pytest.mark.parametrize("method", list(METHODS))
@@ -30,7 +38,8 @@ def random_dataset(game, trajectories=4, points=5, seed=0):
 def test_each_method_runs_a_few_steps_on_each_game(tmp_path, name, method):
     game = make_game(name)
     settings = METHODS[method].SETTINGS.tiny()
-    trainer = fit(game, method, settings, tmp_path / "model.pt", random_dataset(game), progress=False)
+    trainer = fit(game, method, settings, tmp_path / "model.pt", random_dataset(game, branches=method == "branch"),
+                  progress=False)
     assert trainer.iteration == trainer.total > 0
     assert np.isfinite(trainer.last_terms["total"])
     assert (tmp_path / "model.pt").exists() and (tmp_path / "model.pt.train.pt").exists()
