@@ -124,9 +124,9 @@ def main() -> None:
     single, reference = timed_in_turn([  # seconds for all decisions (fast) and for the first count (autograd)
         lambda: [policy.joint_controls(t, x) for t, x in zip(taus, states)],
         lambda: [autograd.joint_controls(t, x) for t, x in zip(taus[:count], states[:count])]], 3)
-    weights = policy.value_function.torch_weights
-    hidden = [w for w, _, _ in weights.hidden]
-    biases = [b for _, _, b in weights.hidden]
+    weights = policy.value_function.numpy_weights.torch(torch.float32)
+    hidden = [w for w, _ in weights.hidden]
+    biases = [b for _, b in weights.hidden]
     tensors = [torch.tensor([t, *x], dtype=torch.float32) for t, x in zip(taus[:count], states[:count])]
     with torch.inference_mode():
         scripted = timed(lambda: [scripted_costate(z, weights.first, weights.first_bias, hidden,

@@ -64,8 +64,8 @@ class EpigraphValue:
         """(V (B, 2), p (B, 2, n)) float64: V = least feasible z (z_max where infeasible), p = p~ at z*."""
         time_to_go = np.asarray(time_to_go, dtype=np.float64)
         state = np.asarray(state, dtype=np.float64)
-        a, a_costate = self.a.value_and_costate(time_to_go, state)
-        b, b_costate = self.b.value_and_costate(time_to_go, state)
+        a, a_costate = self.a.value_and_costate_torch(time_to_go, state)
+        b, b_costate = self.b.value_and_costate_torch(time_to_go, state)
         a, b = a.double().numpy(), b.double().numpy()
         feasible = np.maximum(a, b - self.level_high) <= 0
         values = np.where(feasible, np.clip(b, self.level_low, self.level_high), self.level_high)

@@ -1,15 +1,10 @@
-"""A numpy copy of a ValueNetwork with a hand-derived backward pass: values and costates without autograd.
+"""A ValueNetwork's folded weights (:mod:`controllers.folded`) run without autograd: values and costates.
 
-The input normalisation (time-to-go and hj box) and the ego-first player swap are folded into each player's
-first-layer weights, so player i's pre-activation is A_i [tau, x] + c_i on the *physical* inputs and the
-gradient of the network is exact in physical units:
-
-    h_0 = phi(s_0 (A_i [tau, x] + c_i)),  h_k = phi(s_k (W_k h_{k-1} + b_k)),  N_i = w . h_L + b
-    dN_i/d[tau, x] = A_i^T D_0 W_1^T D_1 ... W_L^T D_L w,  D_k = diag(s_k phi'(s_k z_k)).
-
-With ``terminal_form`` the network is V = g(x) + (tau / T) value_scale N; grad g is taken by central
-differences of ``game.terminal_cost`` (exact up to rounding for the four games' quadratic terminal costs;
-tests check it against autograd).
+The chain rule of :func:`controllers.folded.network_and_gradient` runs on numpy float64 copies (batch 1), on
+tensors of any dtype and device (batched), or as the compiled kernel of :mod:`controllers.native`. With
+``terminal_form`` the network is V = g(x) + (tau / T) value_scale N; grad g is taken by central differences of
+``game.terminal_cost`` (exact up to rounding for the four games' quadratic terminal costs; tests check it against
+autograd).
 """
 
 from __future__ import annotations
@@ -25,25 +20,12 @@ from hjgames_env.games import namespace, state_dim
 from hjgames_env.games.core import Array
 
 from . import native as native_kernel
+from .folded import FoldedWeights, fold, network_and_gradient
 from .native import calibration
 from .network import ValueNetwork
-from .network import activation_and_derivative as _activation
 
 
 MARGIN = 0.05  # the kernel is kept where it beats the torch path by this fraction (a near tie keeps torch)
-
-
-class _Weights:
-    """The folded weights in one array type: first layer (R, H, n + 1), hidden (W, W^T, b), output (o, H), b."""
-
-    def __init__(self, first: np.ndarray, first_bias: np.ndarray, hidden: list, output: tuple, convert) -> None:
-        self.first = convert(first)
-        self.first_stacked_t = convert(first.reshape(-1, first.shape[-1]).T.copy())  # (n + 1, R H)
-        self.first_stacked = convert(first.reshape(-1, first.shape[-1]))
-        self.first_bias = convert(first_bias)
-        self.hidden = [(convert(w), convert(w.T.copy()), convert(b)) for w, b in hidden]
-        self.output = convert(output[0])
-        self.output_bias = convert(output[1])
 
 
 class FastValueFunction:
@@ -75,39 +57,18 @@ class FastValueFunction:
         self.dtype, self.device = dtype, torch.device(device)
         n = state_dim(game)
         self.state_dim = n
-        self.scales = [float(a.scale().detach()) if a.adaptive else float(a.scale()) for a in network.mlp.activations]
-        weights = [(layer.weight.detach().double().cpu().numpy(), layer.bias.detach().double().cpu().numpy())
-                   for layer in network.mlp.layers]
-        first_weight, first_bias = weights[0]
-        swap = np.r_[n // 2:n, 0:n // 2]  # z = x[swap] is swap_players(x)
-        self.rows = 1 if self.structure == "joint" else 2
-        matrices, biases = [], []
-        for player in range(self.rows):
-            name = "first" if player == 0 else "second"
-            center = getattr(network, f"center_{name}").double().cpu().numpy()
-            half_width = getattr(network, f"half_width_{name}").double().cpu().numpy()
-            state_weight = first_weight[:, 1:1 + n] / half_width
-            matrix = np.empty((first_weight.shape[0], n + 1))
-            matrix[:, 0] = first_weight[:, 0] * (2.0 / self.horizon)  # tau_hat = 2 tau / T - 1
-            matrix[:, 1 + (swap if player == 1 else np.arange(n))] = state_weight
-            bias = first_bias - first_weight[:, 0] - state_weight @ center
-            if self.structure == "player_input":
-                bias = bias + (1.0 if player == 0 else -1.0) * first_weight[:, 1 + n]
-            matrices.append(matrix)
-            biases.append(bias)
-        parts = (np.stack(matrices), np.stack(biases), weights[1:-1], weights[-1])
-        self.numpy_weights = _Weights(*parts, convert=np.ascontiguousarray)
-        self.torch_weights = _Weights(*parts, convert=lambda a: torch.as_tensor(a, dtype=dtype, device=device))
+        with torch.no_grad():
+            self.numpy_weights = fold(network, torch.float64).numpy()  # folded in float64
+        self.torch_weights = self.numpy_weights.torch(dtype, device)
         self.threads = (os.cpu_count() or 1) if threads is None else int(threads)
         if self.threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         self._pool: ThreadPoolExecutor | None = None
         self._pool_lock = threading.Lock()
-        self._prepare_single()
         self.native = native
         low, high = np.asarray(game.domains["hj"].low), np.asarray(game.domains["hj"].high)
         self.difference_steps = 1e-3 * np.where(high > low, high - low, 1.0)
-        layout = self._native_kernel(native, parts)
+        layout = self._native_kernel(native, self.numpy_weights)
         self.kernel = self.single_kernel = layout  # the kernel of the batched and of the batch-1 path, or None
         self.chunk = 8192
         if layout is not None and native is None:
@@ -151,7 +112,7 @@ class FastValueFunction:
         self.kernel = layout if batched == "native" else None
         self.single_kernel = layout if single == "native" else None
 
-    def _native_kernel(self, native: bool | None, parts: tuple) -> native_kernel.TanhKernel | None:
+    def _native_kernel(self, native: bool | None, weights: FoldedWeights) -> native_kernel.TanhKernel | None:
         """The compiled kernel over the folded weights (each layer's tanh scale s and the output's value_scale
         multiplied in), or None."""
         applicable = self.activation == "tanh" and self.device.type == "cpu" and self.dtype == torch.float32
@@ -161,17 +122,16 @@ class FastValueFunction:
             raise ValueError("native=True needs a tanh network evaluated in float32 on the CPU; got "
                              f"{self.activation}, {self.dtype}, {self.device}")
         library = native_kernel.kernel()
-        too_deep = len(self.scales) > native_kernel.MAX_LAYERS
+        too_deep = len(weights.scales) > native_kernel.MAX_LAYERS
         if library is None or too_deep:
             if native:
                 reason = f"more than {native_kernel.MAX_LAYERS} layers" if too_deep else "see the warning"
                 raise RuntimeError(f"native=True but the compiled value kernel is unavailable ({reason})")
             return None
-        first, first_bias, hidden, (output, output_bias) = parts
-        scales = self.scales
-        hidden = [(scale * weight, scale * bias) for (weight, bias), scale in zip(hidden, scales[1:])]
-        return native_kernel.TanhKernel(library, scales[0] * first, scales[0] * first_bias, hidden,
-                                        self.value_scale * output, self.value_scale * output_bias)
+        scales = weights.scales
+        hidden = [(scale * weight, scale * bias) for (weight, bias), scale in zip(weights.hidden, scales[1:])]
+        return native_kernel.TanhKernel(library, scales[0] * weights.first, scales[0] * weights.first_bias, hidden,
+                                        self.value_scale * weights.output, self.value_scale * weights.output_bias)
 
     def __getstate__(self) -> dict:
         """Picklable (e.g. for vector-env or Ray workers): the thread pool is rebuilt on first use."""
@@ -209,52 +169,8 @@ class FastValueFunction:
         return torch.cat([part[0] for part in parts]), torch.cat([part[1] for part in parts])
 
     def _network_and_gradient(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """One chunk of :meth:`network_and_gradient`.
-
-        Plain tanh keeps each layer's output h and pulls the seed back by aten's fused tanh_backward
-        (seed (1 - h^2) in one pass, no derivative arrays); other activations keep phi'(z).
-        """
-        weights = self.torch_weights
-        batch, rows = state.shape[0], self.rows
-        inputs = torch.cat([time_to_go[:, None], state], dim=1)
-        # hidden activations as (B R, H): row b R + i is player i's ego pass at state b
-        pre = torch.addmm(weights.first_bias.reshape(-1), inputs, weights.first_stacked_t).reshape(batch * rows, -1)
-        hidden, saved = self._activate(self.scales[0], pre)
-        kept = [saved]
-        for (_, weight_t, bias), scale in zip(weights.hidden, self.scales[1:]):
-            hidden, saved = self._activate(scale, torch.addmm(bias, hidden, weight_t))
-            kept.append(saved)
-        output = torch.addmm(weights.output_bias, hidden, weights.output.T)  # (B R, 1 or 2)
-        width = hidden.shape[1]
-        if self.structure == "joint":
-            values = output
-            seed = self._pull(weights.output[None].expand(batch, -1, -1), kept[-1], batch)  # (B, 2, H)
-        else:
-            values = output.reshape(batch, rows)
-            seed = self._pull(weights.output[0].expand(batch, rows, -1), kept[-1], batch)  # (B, R, H)
-        for (weight, _, _), saved in zip(reversed(weights.hidden), reversed(kept[:-1])):  # W_l: (H_l, H_{l-1})
-            seed = self._pull((seed.reshape(-1, weight.shape[0]) @ weight).reshape(batch, -1, weight.shape[1]),
-                              saved, batch)
-            width = weight.shape[1]
-        if self.structure == "joint":
-            gradient = (seed.reshape(-1, width) @ weights.first[0]).reshape(batch, 2, -1)
-        else:
-            gradient = torch.bmm(seed.transpose(0, 1), weights.first).transpose(0, 1)
-        return values, gradient
-
-    def _pull(self, seed: torch.Tensor, saved: torch.Tensor, batch: int) -> torch.Tensor:
-        """seed (B, k, H) times phi'(z) of a layer, from what :meth:`_activate` kept of it ((B R, H))."""
-        saved = saved.reshape(batch, -1, saved.shape[-1])
-        if self._plain_tanh:
-            return torch.ops.aten.tanh_backward(seed, saved)
-        return seed * saved
-
-    def _activate(self, scale: float, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(h, what :meth:`_pull` needs): plain tanh in place keeps h itself, else :func:`_activation`'s phi'."""
-        if self._plain_tanh:
-            hidden = z.tanh_()
-            return hidden, hidden
-        return _activation(self.activation, scale, z)
+        """One chunk of :meth:`network_and_gradient`: the folded weights' chain rule on [tau, x]."""
+        return network_and_gradient(self.torch_weights, torch.cat([time_to_go[:, None], state], dim=1))
 
     def terminal_gradient(self, state: Array) -> Array:
         """dg_i/dx by central differences of the terminal cost: ``(B, n) -> (B, 2, n)`` (numpy or torch)."""
@@ -382,55 +298,14 @@ class FastValueFunction:
         state = torch.as_tensor(state, device=self.device).double()
         return torch.cat(self._single_threaded(self._map_chunks, self._chunk_controls, time_to_go, state))
 
-    def _prepare_single(self) -> None:
-        """Batch-1 layout: first layer split into tau column and state block; gradient map (R H, 2 n) or (H, n)."""
-        weights, n, rows = self.numpy_weights, self.state_dim, self.rows
-        self._first_state = np.ascontiguousarray(weights.first_stacked[:, 1:])  # (R H, n)
-        self._first_time = np.ascontiguousarray(weights.first_stacked[:, 0])  # (R H,)
-        self._first_bias = np.ascontiguousarray(weights.first_bias.reshape(-1))
-        width = weights.first.shape[1]
-        if self.structure == "joint":
-            self._gradient_map = self.value_scale * np.ascontiguousarray(weights.first[0][:, 1:])  # (H, n)
-        else:  # block diagonal: seed (R, H) flattened -> (p_1, p_2) flattened
-            block = np.zeros((rows * width, 2 * n))
-            for i in range(rows):
-                block[i * width:(i + 1) * width, i * n:(i + 1) * n] = self.value_scale * weights.first[i][:, 1:]
-            self._gradient_map = block
-        self._plain_tanh = self.activation == "tanh" and all(scale == 1.0 for scale in self.scales)
-
     def costate_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
         """p (2, n) for one state ``(n,)`` as float64 (batch-1 fast path; no checks, no value output): the compiled
         kernel in float32 where :attr:`single_backend` is native, else numpy in float64."""
         if self.single_kernel is not None:
             return self._kernel_costate_single(self.single_kernel, time_to_go, state)
-        weights = self.numpy_weights
-        pre = self._first_state @ state
-        pre += self._first_bias
-        pre += self._first_time * time_to_go
-        pre = pre.reshape(self.rows, -1)
-        derivatives = []
-        if self._plain_tanh:  # the common case, fewest numpy calls: h = tanh(z), phi' = 1 - h^2
-            hidden = np.tanh(pre, out=pre)
-            derivatives.append(1.0 - hidden * hidden)
-            for _, weight_t, bias in weights.hidden:
-                hidden = hidden @ weight_t
-                hidden += bias
-                np.tanh(hidden, out=hidden)
-                derivatives.append(1.0 - hidden * hidden)
-        else:
-            hidden, derivative = _activation(self.activation, self.scales[0], pre)
-            derivatives.append(derivative)
-            for (_, weight_t, bias), scale in zip(weights.hidden, self.scales[1:]):
-                hidden, derivative = _activation(self.activation, scale, hidden @ weight_t + bias)
-                derivatives.append(derivative)
-        seed = (weights.output if self.structure == "joint" else weights.output[0]) * derivatives[-1]
-        for index in range(len(weights.hidden) - 1, -1, -1):
-            seed = seed @ weights.hidden[index][0]
-            seed *= derivatives[index]
-        if self.structure == "joint":
-            costate = seed @ self._gradient_map
-        else:
-            costate = (seed.reshape(-1) @ self._gradient_map).reshape(2, -1)
+        inputs = np.empty(1 + self.state_dim)
+        inputs[0], inputs[1:] = time_to_go, state
+        costate = self.value_scale * network_and_gradient(self.numpy_weights, inputs)[1][:, 1:]
         if self.terminal_form:
             state = np.asarray(state, dtype=np.float64)[None]
             costate = self.terminal_gradient(state)[0] + (time_to_go / self.horizon) * costate

@@ -22,40 +22,16 @@ from typing import Sequence
 
 import numpy as np
 import torch
-from scipy.special import erf
 from torch import nn
 
 from hjgames_env.games import Game, state_dim, swap_players
+
+from .folded import fold, network_and_gradient
 
 ACTIVATIONS = ("tanh", "relu", "sin", "gelu")
 STRUCTURES = ("shared", "player_input", "joint")
 SIREN_FREQUENCY = 30.0  # omega_0 of SIREN (Sitzmann et al. 2020): sin(omega_0 z)
 ADAPTIVE_FACTOR = 10.0  # Jagtap et al.: phi(n a z) with n = 10, a initialised to 1 / n
-
-
-def activation_and_derivative(name: str, scale, z):
-    """(phi(s z), s phi'(s z)) elementwise, numpy or torch (differentiable in torch, s a float or a tensor)."""
-    xp = np if isinstance(z, np.ndarray) else torch
-    scaled = isinstance(scale, torch.Tensor) or scale != 1.0  # a tensor (adaptive slope) stays in the graph even at 1
-    if scaled:
-        z = scale * z
-    if name == "tanh":
-        h = xp.tanh(z)
-        derivative = 1.0 - h * h
-    elif name == "relu":
-        positive = z > 0
-        h = z * positive
-        derivative = positive.astype(z.dtype) if xp is np else positive.to(z.dtype)
-    elif name == "sin":
-        h = xp.sin(z)
-        derivative = xp.cos(z)
-    else:
-        cdf = 0.5 * (1.0 + (erf if xp is np else xp.special.erf)(z * (1.0 / math.sqrt(2.0))))
-        h = z * cdf
-        derivative = cdf + z * xp.exp(-0.5 * z * z) * (1.0 / math.sqrt(2.0 * math.pi))
-    if scaled:
-        derivative = scale * derivative
-    return h, derivative
 
 
 class Activation(nn.Module):
@@ -216,38 +192,19 @@ class ValueNetwork(nn.Module):
 
     def derivatives(self, time_to_go: torch.Tensor, state: torch.Tensor
                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(V (B, 2), dV/dtau (B, 2), dV/dx (B, 2, n)) by the explicit chain rule, in one differentiable graph.
+        """(V (B, 2), dV/dtau (B, 2), dV/dx (B, 2, n)) by the explicit chain rule of :mod:`controllers.folded` on
+        the folded weights, in one graph differentiable in the parameters.
 
-        With h_0 = phi(s_0 (W_0 z + b_0)), h_k = phi(s_k (W_k h_{k-1} + b_k)), N = w . h_L + b:
-        dN/dz = W_0^T D_0 W_1^T D_1 ... W_L^T D_L w with D_k = diag(s_k phi'(s_k pre_k)), both players' ego passes
-        stacked in one batch. A training loss on these needs one backward pass instead of autograd's double
-        backward (about 1.7x faster per step on a CPU; equal to autograd, tested). With ``terminal_form`` the
-        terminal cost's gradient is taken by autograd (differentiable in x where the state requires grad).
+        A training loss on these needs one backward pass instead of autograd's double backward (equal to autograd,
+        tested). With ``terminal_form`` the terminal cost's gradient is taken by autograd (differentiable in x
+        where the state requires grad).
         """
         time_to_go, state = self._check(time_to_go, state)
-        joint, horizon, batch, n = self.structure == "joint", self.game.horizon, state.shape[0], state.shape[1]
-        rows = [self._mlp_inputs(time_to_go, inputs, player)
-                for player, inputs in enumerate(self.player_inputs(time_to_go, state)[:1 if joint else 2])]
-        hidden = rows[0] if joint else torch.cat(rows)  # (R B, inputs): player i's pass in rows i B .. (i + 1) B
-        slopes = []
-        for layer, activation in zip(self.mlp.layers[:-1], self.mlp.activations):
-            hidden, slope = activation_and_derivative(activation.name, activation.scale(), layer(hidden))
-            slopes.append(slope)
-        last = self.mlp.layers[-1]
-        output = last(hidden)
-        per_state = (lambda t: t[:, None]) if joint else (lambda t: t.reshape(2, batch, -1).transpose(0, 1))
-        network_values = output if joint else output[:, 0].reshape(2, batch).T
-        seed = (last.weight if joint else last.weight[0]) * per_state(slopes[-1])  # (B, 2, H_L)
-        for layer, slope in zip(reversed(self.mlp.layers[1:-1]), reversed(slopes[:-1])):
-            seed = (seed @ layer.weight) * per_state(slope)
-        gradient = seed @ self.mlp.layers[0].weight  # (B, 2, inputs): dN_i / d(player i's input)
-        widths = torch.stack([self.half_width_first, self.half_width_first if joint else self.half_width_second])
-        state_part = gradient[..., 1:1 + n] / widths
-        if not joint:  # player 2's input is swap_players(x), a permutation that is its own inverse
-            state_part = torch.stack([state_part[:, 0], swap_players(state_part[:, 1])], dim=1)
+        horizon = self.game.horizon
+        network_values, gradient = network_and_gradient(fold(self), torch.cat([time_to_go[:, None], state], dim=1))
         values = self.value_scale * network_values
-        time_derivative = (self.value_scale * 2.0 / horizon) * gradient[..., 0]
-        costate = self.value_scale * state_part
+        time_derivative = self.value_scale * gradient[..., 0]
+        costate = self.value_scale * gradient[..., 1:]
         if self.terminal_form:
             weight = (time_to_go / horizon)[:, None]
             with torch.enable_grad():  # grad g: kept differentiable in x only where the state requires grad
@@ -263,10 +220,11 @@ class ValueNetwork(nn.Module):
             values = terminal + weight * values
         return values, time_derivative, costate
 
-    def value_and_costate(
+    def value_and_costate_torch(
         self, time_to_go: torch.Tensor, state: torch.Tensor, create_graph: bool = False
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """(V (B, 2), p (B, 2, n)) with p[:, i] = dV_i/dx in physical units (autograd through the normalisation).
+        """(V (B, 2), p (B, 2, n)) tensors with p[:, i] = dV_i/dx in physical units, by autograd through the
+        normalisation (the numpy ``value_and_costate`` is :class:`~controllers.policy.AutogradValueFunction`'s).
 
         With ``create_graph`` the costate is differentiable (for costate losses and HJI residuals); gradients
         also flow back into ``state`` and ``time_to_go`` when they require grad.

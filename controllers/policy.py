@@ -43,8 +43,8 @@ class AutogradValueFunction:
         self.game = network.game
 
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        values, costate = self.network.value_and_costate(torch.as_tensor(np.array(time_to_go).reshape(-1)),
-                                                         torch.as_tensor(np.array(state)))
+        values, costate = self.network.value_and_costate_torch(torch.as_tensor(np.array(time_to_go).reshape(-1)),
+                                                               torch.as_tensor(np.array(state)))
         return values.double().numpy(), costate.double().numpy()
 
 

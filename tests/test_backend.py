@@ -110,7 +110,7 @@ def test_every_backend_agrees_with_float64_autograd(name, backend, keywords, sin
     state = sample_states(game, "hj", 300, rng, "uniform")
     fast = FastValueFunction(network, **keywords)
     values, costate = fast.value_and_costate(time_to_go, state)
-    exact_values, exact_costate = (part.numpy() for part in network.double().value_and_costate(
+    exact_values, exact_costate = (part.numpy() for part in network.double().value_and_costate_torch(
         torch.as_tensor(time_to_go), torch.as_tensor(state)))
     tolerance = 5e-5 if single_precision else 1e-9
     scale = np.abs(exact_costate).max()

@@ -90,7 +90,7 @@ def test_the_fast_path_equals_autograd_of_the_selected_head():
     for k, head in enumerate(network.heads):
         rows = choice == k
         if rows.any():
-            expected_values, expected_costate = head.value_and_costate(torch.as_tensor(time_to_go[rows]),
+            expected_values, expected_costate = head.value_and_costate_torch(torch.as_tensor(time_to_go[rows]),
                                                                        torch.as_tensor(states[rows]))
             np.testing.assert_allclose(values[rows], expected_values.numpy(), rtol=1e-9, atol=1e-9)
             np.testing.assert_allclose(costate[rows], expected_costate.numpy(), rtol=1e-7, atol=1e-9)

@@ -115,7 +115,7 @@ class ConstantNetwork(torch.nn.Module):
     def forward(self, time_to_go, state):
         return self.values.expand(len(state), 2)
 
-    def value_and_costate(self, time_to_go, state, create_graph=False):
+    def value_and_costate_torch(self, time_to_go, state, create_graph=False):
         return self.forward(time_to_go, state), self.costate.expand(len(state), *self.costate.shape)
 
 

@@ -67,7 +67,7 @@ def test_kernel_equals_torch_path(name, parameters):
             scale = np.abs(plain_costate).max()
             np.testing.assert_allclose(values, plain_values, rtol=1e-5, atol=1e-4)
             np.testing.assert_allclose(costate, plain_costate, rtol=0, atol=2e-5 * scale)
-            exact_values, exact_costate = network.double().value_and_costate(torch.as_tensor(time_to_go),
+            exact_values, exact_costate = network.double().value_and_costate_torch(torch.as_tensor(time_to_go),
                                                                            torch.as_tensor(state))
             np.testing.assert_allclose(costate, exact_costate.numpy(), rtol=0, atol=5e-5 * scale)
             np.testing.assert_allclose(values, exact_values.numpy(), rtol=1e-5, atol=1e-4)
@@ -250,7 +250,7 @@ def test_avx2_build_agrees_with_float64_autograd(monkeypatch, tmp_path):
     layout.library = native._load(native._build())
     time_to_go, state = inputs(game, 101)
     values, gradient = layout(np.c_[time_to_go, state].astype(np.float32))
-    exact_values, exact_costate = network.double().value_and_costate(torch.as_tensor(time_to_go),
+    exact_values, exact_costate = network.double().value_and_costate_torch(torch.as_tensor(time_to_go),
                                                                    torch.as_tensor(state))
     scale = np.abs(exact_costate.numpy()).max()
     np.testing.assert_allclose(values, exact_values.numpy(), rtol=1e-5, atol=1e-4)  # value_scale is folded in

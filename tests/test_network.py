@@ -41,7 +41,7 @@ def test_costate_is_physical_gradient(name, parameters):
     for structure in structures(game):
         network = ValueNetwork(game, structure=structure, value_scale=3.0).double()
         time_to_go, state = map(torch.as_tensor, inputs(game))
-        _, costate = network.value_and_costate(time_to_go, state)
+        _, costate = network.value_and_costate_torch(time_to_go, state)
         step = 1e-6 * torch.as_tensor(game.domains["hj"].half_width)
         for j in range(state.shape[1]):
             shift = torch.zeros_like(state)
@@ -86,7 +86,7 @@ def test_costate_graph_reaches_parameters():
     game = make_game("intersection")
     network = ValueNetwork(game)
     time_to_go, state = map(lambda a: torch.as_tensor(a, dtype=torch.float32), inputs(game))
-    _, costate = network.value_and_costate(time_to_go, state, create_graph=True)
+    _, costate = network.value_and_costate_torch(time_to_go, state, create_graph=True)
     costate.abs().sum().backward()
     assert network.mlp.layers[0].weight.grad.abs().sum() > 0
 
@@ -103,7 +103,7 @@ def test_fast_path_equals_autograd(name, parameters, activation):
                                    structure=structure, terminal_form=terminal_form, value_scale=7.0).double()
             perturb_adaptive(network)
             time_to_go, state = inputs(game)
-            values, costate = network.value_and_costate(torch.as_tensor(time_to_go), torch.as_tensor(state))
+            values, costate = network.value_and_costate_torch(torch.as_tensor(time_to_go), torch.as_tensor(state))
             fast = FastValueFunction(network, dtype=torch.float64)
             fast_values, fast_costate = fast.value_and_costate(time_to_go, state)
             np.testing.assert_allclose(fast_values, values.numpy(), rtol=1e-10, atol=1e-9)
@@ -120,7 +120,7 @@ def test_fast_path_float32_chunks():
     fast = FastValueFunction(network)
     fast.chunk = 777
     _, costate = fast.value_and_costate(time_to_go, state)
-    _, reference = network.double().value_and_costate(torch.as_tensor(time_to_go), torch.as_tensor(state))
+    _, reference = network.double().value_and_costate_torch(torch.as_tensor(time_to_go), torch.as_tensor(state))
     np.testing.assert_allclose(costate, reference.numpy(), rtol=1e-4, atol=1e-5)
 
 
@@ -220,7 +220,7 @@ def test_input_frequency_scales_the_first_layer_and_survives_fast_path_and_check
         plain.mlp.layers[0].bias.mul_(4.0)
     time_to_go, state = map(torch.as_tensor, inputs(game))
     torch.testing.assert_close(scaled(time_to_go, state), plain(time_to_go, state))
-    values, costate = scaled.value_and_costate(time_to_go, state)
+    values, costate = scaled.value_and_costate_torch(time_to_go, state)
     fast_values, fast_costate = FastValueFunction(scaled, dtype=torch.float64).value_and_costate(*inputs(game))
     np.testing.assert_allclose(fast_values, values.numpy(), rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(fast_costate, costate.numpy(), rtol=1e-7, atol=1e-7)
