@@ -14,6 +14,7 @@ folded weights drive :class:`controllers.fast.FastValueFunction` and the compile
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -85,7 +86,7 @@ class FoldedWeights:
         """Detached tensors of ``dtype`` on ``device``."""
         return self.converted(lambda a: torch.as_tensor(a).detach().to(device, dtype))
 
-    @property
+    @functools.cached_property
     def plain_tanh(self) -> bool:
         """phi = tanh with every s_k = 1 (the fused fast path)."""
         return self.activation == "tanh" and all(isinstance(s, float) and s == 1.0 for s in self.scales)
@@ -127,15 +128,15 @@ def _affine(inputs: Array, matrix_t: Array, bias: Array) -> Array:
     return torch.addmm(bias, inputs, matrix_t)
 
 
-def _activate(weights: FoldedWeights, scale, z: Array, fused: bool) -> tuple[Array, Array]:
+def _activate(activation: str, scale, z: Array, fused: bool, plain: bool) -> tuple[Array, Array]:
     """(h, what :func:`_pull` needs): fused plain tanh keeps h itself (in place), else phi'."""
     if fused:
         hidden = z.tanh_()
         return hidden, hidden
-    if weights.plain_tanh and isinstance(z, np.ndarray):  # h = tanh(z) in place, phi' = 1 - h^2
+    if plain:  # numpy plain tanh: h = tanh(z) in place, phi' = 1 - h^2
         hidden = np.tanh(z, out=z)
         return hidden, 1.0 - hidden * hidden
-    return activation_and_derivative(weights.activation, scale, z)
+    return activation_and_derivative(activation, scale, z)
 
 
 def _pull(seed: Array, saved: Array, batch: int, fused: bool) -> Array:
@@ -153,14 +154,16 @@ def network_and_gradient(weights: FoldedWeights, inputs: Array) -> tuple[Array, 
     if single:
         inputs = inputs[None]
     batch, passes = inputs.shape[0], weights.passes
-    fused = isinstance(inputs, torch.Tensor) and weights.plain_tanh and not torch.is_grad_enabled()
+    is_numpy, plain_tanh = isinstance(inputs, np.ndarray), weights.plain_tanh
+    fused = not is_numpy and plain_tanh and not torch.is_grad_enabled()
+    plain, activation = is_numpy and plain_tanh, weights.activation
     columns = weights.first.shape[-1]
     # hidden activations (B R, H): row b R + i is pass i at input b
     pre = _affine(inputs, weights.first.reshape(-1, columns).T, weights.first_bias.reshape(-1))
-    hidden, saved = _activate(weights, weights.scales[0], pre.reshape(batch * passes, -1), fused)
+    hidden, saved = _activate(activation, weights.scales[0], pre.reshape(batch * passes, -1), fused, plain)
     kept = [saved]
     for (weight, bias), scale in zip(weights.hidden, weights.scales[1:]):
-        hidden, saved = _activate(weights, scale, _affine(hidden, weight.T, bias), fused)
+        hidden, saved = _activate(activation, scale, _affine(hidden, weight.T, bias), fused, plain)
         kept.append(saved)
     values = _affine(hidden, weights.output.T, weights.output_bias).reshape(batch, 2)
     seed = _pull(weights.output[None], kept[-1], batch, fused)  # (B, 2, H_L): (1, O, H) against (B, R, H)
