@@ -33,7 +33,8 @@ def _ship(folder: pathlib.Path, metadata: dict, activation: str = "tanh") -> Non
 
 def _test(rate: float, free: int = 500, total: int = 600) -> dict:
     return {"collision_rate": rate, "n_collision_free_equilibria": free, "n_test_states": total,
-            "raw_collision_fraction": 0.1, "value_mae": 2.5, "test_set": "lane_change_test_gt"}
+            "raw_collision_fraction": 0.1, "value_mae": 2.5, "initial_value_mae_collision_free": 12.5,
+            "test_set": "lane_change_test_gt"}
 
 
 def test_a_row_counts_collisions_excluded_states_and_the_seed_spread(tmp_path):
@@ -46,10 +47,11 @@ def test_a_row_counts_collisions_excluded_states_and_the_seed_spread(tmp_path):
     cells = [cell.strip() for cell in row.strip("|").split("|")]
     assert cells[:4] == ["lane change", "-", "HL", "sin"]
     assert cells[4] == "0.20 % (1/500)"  # 0.2 % of 500 collision-free equilibria
-    assert cells[9] == "100/600 / -"  # 600 states, 500 collision-free
-    assert cells[11] == "3 seeds: 0.2 [0, 0.4]"
-    assert cells[12] == "validation (seed 2000)"
-    assert cells[13] == "0.50 %"  # the paper's Table 6 HL sin
+    assert cells[7] == "12.5"  # value MAE at tau = T
+    assert cells[10] == "100/600 / -"  # 600 states, 500 collision-free
+    assert cells[12] == "3 seeds: 0.2 [0, 0.4]"
+    assert cells[13] == "validation (seed 2000)"
+    assert cells[14] == "0.50 %"  # the paper's Table 6 HL sin
 
 
 def test_a_checkpoint_without_selection_says_it_was_chosen_on_the_test_set(tmp_path):
