@@ -306,7 +306,8 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
         else:
             lines += ["## Every row", ""]
         lines += ["| label | method | activation | seed | iters | data min | train min (CPU) | GT col. | GT value MAE | "
-                  "GT control MAE | XP col. | XP value MAE | XP control MAE | test states GT/XP | command |", "|" + "---|" * 15]
+                  "GT MAE at tau = T | GT control MAE | XP col. | XP value MAE | XP MAE at tau = T | XP control MAE | "
+                  "test states GT/XP | command |", "|" + "---|" * 17]
         for row in (r for r in rows if tuple(r.get("types") or ()) == types):
             gt, xp = row["tests"].get("gt", {}), row["tests"].get("xp", {})
             show = lambda d, k: "n/a" if d.get(k) is None else f"{d[k]:.3g}"  # noqa: E731
@@ -314,8 +315,10 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
             lines.append(f"| {row['label']} | {row['method']} | {activation} | {row['seed']} | "
                          f"{row.get('iterations_including_init', row['iteration'])} | {row['data_minutes'] or '-'} | "
                          f"{row['training_minutes']} ({row.get('training_cpu_minutes')}) | "
-                         f"{percent(gt.get('collision_rate'))} | {show(gt, 'value_mae')} | {show(gt, 'control_mae')} | "
-                         f"{percent(xp.get('collision_rate'))} | {show(xp, 'value_mae')} | {show(xp, 'control_mae')} | "
+                         f"{percent(gt.get('collision_rate'))} | {show(gt, 'value_mae')} | "
+                         f"{show(gt, 'initial_value_mae_collision_free')} | {show(gt, 'control_mae')} | "
+                         f"{percent(xp.get('collision_rate'))} | {show(xp, 'value_mae')} | "
+                         f"{show(xp, 'initial_value_mae_collision_free')} | {show(xp, 'control_mae')} | "
                          f"{describe(gt)}/{describe(xp)} | `{row['command']}` |")
         lines.append("")
     figures = sorted({(row["label"], name, test["figure"]) for row in rows for name, test in row["tests"].items()
