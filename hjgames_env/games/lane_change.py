@@ -63,18 +63,18 @@ class LaneChange:
         hj = [Box((0.0, lo_y, lo_psi, 17.0), (95.0, hi_y, hi_psi, 26.0)) for lo_y, hi_y, lo_psi, hi_psi in self.hj_lanes]
         return {"gt": Box.product(*gt), "hj": Box.product(*hj)}
 
+    def relative_position(self, x: Array) -> Array:
+        """(px2 - px1, py2 - py1): ``(..., 8) -> (..., 2)``."""
+        return namespace(x).stack([x[..., 4] - x[..., 0], x[..., 5] - x[..., 1]], axis=-1)
+
     def separation(self, x: Array) -> Array:
         """||(px2 - px1, py2 - py1)||: ``(..., 8) -> (...)``."""
-        return norm(namespace(x).stack([x[..., 4] - x[..., 0], x[..., 5] - x[..., 1]], axis=-1))
+        return norm(self.relative_position(x))
 
     penalty = separation_penalty
     constraint = separation_constraint
     collision_margin = separation_collision_margin
     interaction_class = separation_interaction_class
-
-    def relative_position(self, x: Array) -> Array:
-        """(px2 - px1, py2 - py1): ``(..., 8) -> (..., 2)``."""
-        return namespace(x).stack([x[..., 4] - x[..., 0], x[..., 5] - x[..., 1]], axis=-1)
     optimal_control = unicycle_optimal_control
 
     def dynamics(self, x: Array, u: Array) -> Array:

@@ -66,20 +66,19 @@ class NarrowRoad:
         second = stack_last([self.road_length - x[..., 4], x[..., 5]])
         return x[..., 0:2], second
 
+    def relative_position(self, x: Array) -> Array:
+        """Player 2's position relative to player 1's in player 1's road frame: ``(..., 8) -> (..., 2)``."""
+        first, second = self.global_positions(x)
+        return second - first
+
     def separation(self, x: Array) -> Array:
         """||(R - px2 - px1, py2 - py1)||: ``(..., 8) -> (...)``."""
-        first, second = self.global_positions(x)
-        return norm(second - first)
+        return norm(self.relative_position(x))
 
     penalty = separation_penalty
     constraint = separation_constraint
     collision_margin = separation_collision_margin
     interaction_class = separation_interaction_class
-
-    def relative_position(self, x: Array) -> Array:
-        """Player 2's position relative to player 1's in player 1's road frame: ``(..., 8) -> (..., 2)``."""
-        first, second = self.global_positions(x)
-        return second - first
     optimal_control = unicycle_optimal_control
 
     def dynamics(self, x: Array, u: Array) -> Array:

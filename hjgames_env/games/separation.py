@@ -2,7 +2,9 @@
 
 A separation game declares its geometry, ``separation(x) (..., n) -> (...)`` (the players' distance), and the
 parameters ``threshold`` (eta), ``penalty_weight`` (b) and ``penalty_slope`` (gamma); these functions, bound as its
-methods (``penalty = separation_penalty``), give both players the same constraint c(x) = eta - s(x).
+methods (``penalty = separation_penalty``), give both players the same constraint c(x) = eta - s(x). Their
+interaction classes (the side of passage) need ``relative_position(x) (..., n) -> (..., d)`` and
+``interaction_axis``.
 """
 
 from __future__ import annotations

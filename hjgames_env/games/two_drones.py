@@ -67,20 +67,19 @@ class TwoDrones:
         second = stack_last([self.offset_x - x[..., 6], self.offset_y - x[..., 7], x[..., 8]])
         return x[..., 0:3], second
 
+    def relative_position(self, x: Array) -> Array:
+        """Drone 2's position relative to drone 1's in drone 1's frame: ``(..., 12) -> (..., 3)``."""
+        first, second = self.global_positions(x)
+        return second - first
+
     def separation(self, x: Array) -> Array:
         """||(Rx - px2 - px1, Ry - py2 - py1, pz2 - pz1)||: ``(..., 12) -> (...)``."""
-        first, second = self.global_positions(x)
-        return norm(second - first)
+        return norm(self.relative_position(x))
 
     penalty = separation_penalty
     constraint = separation_constraint
     collision_margin = separation_collision_margin
     interaction_class = separation_interaction_class
-
-    def relative_position(self, x: Array) -> Array:
-        """Drone 2's position relative to drone 1's in drone 1's frame: ``(..., 12) -> (..., 3)``."""
-        first, second = self.global_positions(x)
-        return second - first
     optimal_control = drone_optimal_control
 
     def dynamics(self, x: Array, u: Array) -> Array:

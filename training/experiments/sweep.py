@@ -15,8 +15,6 @@ import dataclasses
 import json
 import os
 import shlex
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import active_children, get_context
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -174,34 +172,12 @@ def check_train_arguments(runs: list[SweepRun]) -> None:
         parser.parse_args(run.train_argv(resume=False))
 
 
-def _ignore_interrupt() -> None:
-    """Pool initialiser: a terminal's Ctrl-C reaches the whole process group; the parent decides the shutdown."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def run_locally(runs: list[SweepRun], record_arguments: tuple[str, ...], workers: int) -> Iterator[tuple[int, dict]]:
     """(index, result) of each run as it finishes, on ``workers`` spawned processes; any exception (an interrupt
     included) sends the workers SIGTERM, on which each saves its training state."""
-    from training.runtime.worker_environment import single_threaded_children
+    from training.runtime.process_pool import completed
 
-    before = set(active_children())
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_ignore_interrupt)
-    try:
-        with single_threaded_children():  # the workers start on submission, with these in their environment
-            futures = {pool.submit(execute, run, record_arguments): index for index, run in enumerate(runs)}
-        for future in as_completed(futures):
-            yield futures[future], future.result()
-    except BaseException:
-        started = set(active_children()) - before
-        pool.shutdown(wait=False, cancel_futures=True)
-        for child in started:
-            child.terminate()
-        for child in started:
-            child.join(timeout=30)
-        raise
-    pool.shutdown()
+    yield from completed(execute, [(run, record_arguments) for run in runs], workers)
 
 
 def run_on_ray(runs: list[SweepRun], record_arguments: tuple[str, ...], workers: int | None,

@@ -28,13 +28,10 @@ import hashlib
 import json
 import os
 import platform
-import signal
 import time
 import warnings
 import zipfile
 import zlib
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import active_children, get_context
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +41,7 @@ from hjgames_env.games import (canonical_parameters, control_dim, game_from_para
 from training.runtime.atomic import exclusive_folder, write_json, write_npy, write_npz
 from training.groundtruth.bvp import BVPSettings, resolved, solve_equilibrium
 from training.runtime.interrupts import Interrupted, signals_raise
-from training.runtime.worker_environment import single_threaded_children
+from training.runtime.process_pool import completed
 
 ARRAYS = ("t", "x", "value", "costate", "control", "collision", "converged", "x0")
 
@@ -148,11 +145,6 @@ def _run_shard(game_description: dict, settings_fields: dict, states: np.ndarray
     return len(states)
 
 
-def _ignore_interrupt() -> None:
-    """Worker initialiser: a terminal's Ctrl-C reaches the whole process group; the parent decides the shutdown."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: BVPSettings | None = None,
              shard_size: int = 25, workers: int | None = None, backend: str = "process", metadata: dict | None = None,
              progress: bool = True, address: str | None = None) -> Path:
@@ -208,21 +200,8 @@ def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: B
 
 def _run_pool(jobs: list, workers: int, bar) -> None:
     """Run the jobs on spawned processes; on any exception (an interrupt included) stop the workers at once."""
-    before = set(active_children())
-    with single_threaded_children():
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_ignore_interrupt)
-        try:
-            for future in as_completed([pool.submit(_run_shard, *job) for job in jobs]):
-                bar.update(future.result())
-        except BaseException:
-            started = set(active_children()) - before
-            pool.shutdown(wait=False, cancel_futures=True)
-            for child in started:
-                child.terminate()
-            for child in started:
-                child.join(timeout=10)
-            raise
-        pool.shutdown()
+    for _, count in completed(_run_shard, jobs, workers, join_seconds=10.0):
+        bar.update(count)
 
 
 def _run_ray(jobs: list, bar, workers: int | None, address: str | None) -> None:
