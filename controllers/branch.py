@@ -75,10 +75,8 @@ class BranchValueNetwork(nn.Module):
         return self.feasibility(self._normalised(time_to_go, state))
 
     def _normalised(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """[tau_hat, x normalised by the hj box] ``(B, 1 + n)``."""
-        head = self.heads[0]
-        tau_hat = (2.0 / self.game.horizon) * time_to_go[:, None] - 1.0
-        return torch.cat([tau_hat, (state - head.center_first) / head.half_width_first], dim=-1)
+        """[tau_hat, x normalised by the hj box] ``(B, 1 + n)``: the first head's first-player input columns."""
+        return self.heads[0]._mlp_inputs(time_to_go, state, 0)[:, :1 + state.shape[1]]
 
     def selected(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """k* (B,) long."""
@@ -100,22 +98,14 @@ class BranchValueFunction:
         self.game = network.game
         self.heads = [FastValueFunction(head) for head in network.heads]
         self.metadata = dict(metadata or {})
-        first = network.heads[0]
-        self._center = first.center_first.detach().double().numpy()
-        self._half_width = first.half_width_first.detach().double().numpy()
-        layers = network.feasibility.layers
-        self._feasibility = [(layer.weight.detach().double().numpy().T.copy(), layer.bias.detach().double().numpy())
-                             for layer in layers]
-        self._scales = [float(activation.scale()) for activation in network.feasibility.activations]
 
     def feasible(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """Whether each class has an equilibrium (logit > 0) by the feasibility network in numpy: ``(B, C)``."""
-        hidden = np.concatenate([(2.0 / self.game.horizon) * time_to_go[:, None] - 1.0,
-                                 (state - self._center) / self._half_width], axis=-1)
-        for (weight, bias), scale in zip(self._feasibility[:-1], self._scales):
-            hidden = np.tanh(scale * (hidden @ weight + bias))
-        weight, bias = self._feasibility[-1]
-        return hidden @ weight + bias > 0
+        """Whether each class has an equilibrium (feasibility logit > 0): ``(B,), (B, n) -> (B, C)`` bool."""
+        dtype = self.network.heads[0].center_first.dtype
+        with torch.no_grad():
+            logits = self.network.feasibility_logits(torch.as_tensor(time_to_go, dtype=dtype),
+                                                     torch.as_tensor(state, dtype=dtype))
+        return (logits > 0).numpy()
 
     def branches(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every class's (V (B, C, 2), p (B, C, 2, n)) and feasibility (B, C) bool, float64."""

@@ -30,10 +30,13 @@ def shipped_metadata(folder: pathlib.Path | None = None) -> list[dict]:
     folder = pretrained.FOLDER if folder is None else pathlib.Path(folder)
     payloads = [(path, branch.read(path) if branch.is_branch(path) else read(path))
                 for path in sorted(folder.glob("*.pt"))]
-    architecture = lambda payload: payload["heads"][0]["architecture"] if "heads" in payload else payload.get(  # noqa: E731
-        "architecture", {})
     return [{**payload.get("metadata", {}), "game": payload["game"], "file": path.name,
-             "activation": architecture(payload).get("activation", "?")} for path, payload in payloads]
+             "activation": _architecture(payload).get("activation", "?")} for path, payload in payloads]
+
+
+def _architecture(payload: dict) -> dict:
+    """A checkpoint's network architecture (a branch checkpoint's: its first head's)."""
+    return payload["heads"][0]["architecture"] if "heads" in payload else payload.get("architecture", {})
 
 
 def _percent(value: float | None) -> str:
