@@ -1,13 +1,15 @@
-"""Benchmark of one belief update plus both players' decisions (intersection, four 3x64 tanh value networks).
+"""Benchmark of one belief update plus both players' decisions per decision rule (intersection, four value networks).
 
     python benchmarks/belief.py [--seed 0] [--steps 2000] [--pretrained hl]
 
-One step = every type pair's costates at (tau, x) (batch-1 fast path), both players' decisions on their true type
-and the other's most likely type, the Boltzmann likelihoods of both actions under the four pairs (16 grid actions
-each), the Bayes update and the smoothing. Single thread. Also times a batched step over 600 states. Networks are
-randomly initialised (same architecture as the shipped ones) unless ``--pretrained METHOD`` loads the shipped
-checkpoints. Last line: ``belief_update_and_decisions_ms=<float>`` (median over steps; on a shared machine the
-figure is an upper bound).
+One step = every type pair's costates at (tau, x) (batch-1 fast path), both players' decisions by the rule (map:
+the other's most likely type; expected: the belief-weighted costate; cautious: map plus a held-control prediction
+under each plausible type), the Boltzmann likelihoods of both actions under the four pairs (16 grid actions each),
+the Bayes update and the smoothing. Single thread, true types (na, na) with wrong priors. Also times a batched step
+over ``--batch`` states. Networks are randomly initialised (same architecture as the shipped ones) unless
+``--pretrained METHOD`` loads the shipped checkpoints. Last line: ``belief_update_and_decisions_ms=<map, median>``,
+each rule's median ms and its ratio to map measured in the same run (on a shared machine the figures are upper
+bounds).
 """
 
 from __future__ import annotations
@@ -21,7 +23,10 @@ import torch
 
 from controllers import ValueNetwork, ValuePolicy
 from controllers.belief import TYPE_PAIRS, BeliefAgents, BeliefSettings
+from controllers.belief_rules import RULES
+from controllers.native import cpu_model
 from hjgames_env.games import make_game, sample_states
+from training.experiments.belief import decision_time
 
 
 def value_functions(method: str | None, seed: int) -> dict:
@@ -43,31 +48,27 @@ def main() -> None:
     parser.add_argument("--pretrained", default=None, help="method of the shipped checkpoints (e.g. hl)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    agents = BeliefAgents(value_functions(args.pretrained, args.seed), BeliefSettings(empathetic=True))
-    rng = np.random.default_rng(args.seed)
+    values = value_functions(args.pretrained, args.seed)
     game = make_game("intersection")
-    states = sample_states(game, "gt", args.steps, rng)
-    taus = rng.uniform(0.0, game.horizon, args.steps)
-    agents.reset(("a", "na"), prior=(0.8, 0.8))
-    times = []
-    for tau, state in zip(taus, states):
-        start = time.perf_counter()
-        agents(tau, state[None])
-        times.append(time.perf_counter() - start)
-    single_ms = 1e3 * statistics.median(times[len(times) // 10:])
-
-    batch_states = sample_states(game, "gt", args.batch, rng)
-    agents.reset(("a", "na"), prior=(0.8, 0.8), count=args.batch)
-    batched = []
-    for tau in np.linspace(game.horizon, 0.05, 20):
-        start = time.perf_counter()
-        agents(tau, batch_states)
-        batched.append(time.perf_counter() - start)
-    print(f"batch 1: median {single_ms:.3f} ms per belief update + both decisions ({args.steps} steps, "
-          f"mean {1e3 * statistics.mean(times):.3f} ms)")
-    print(f"batch {args.batch}: median {1e3 * statistics.median(batched):.2f} ms per step "
-          f"({1e6 * statistics.median(batched) / args.batch:.2f} us per state)")
-    print(f"belief_update_and_decisions_ms={single_ms:.4f}")
+    print(f"CPU: {cpu_model()}; one thread; networks: {args.pretrained or 'random'}")
+    milliseconds = {}
+    for rule in RULES:
+        settings = BeliefSettings(empathetic=True, rule=rule)
+        milliseconds[rule] = 1e3 * decision_time(values, settings, steps=args.steps, seed=args.seed)
+        agents = BeliefAgents(values, settings)
+        batch_states = sample_states(game, "gt", args.batch, np.random.default_rng(args.seed + 1))
+        agents.reset(("na", "na"), prior=(0.8, 0.8), count=args.batch)
+        batched = []
+        for tau in np.linspace(game.horizon, 0.05, 20):
+            start = time.perf_counter()
+            agents(tau, batch_states)
+            batched.append(time.perf_counter() - start)
+        print(f"{rule}: batch 1 median {milliseconds[rule]:.3f} ms per belief update + both decisions "
+              f"({args.steps} steps); batch {args.batch}: median {1e3 * statistics.median(batched):.2f} ms per step "
+              f"({1e6 * statistics.median(batched) / args.batch:.2f} us per state)")
+    print(f"belief_update_and_decisions_ms={milliseconds['map']:.4f} "
+          + " ".join(f"{rule}_ms={ms:.4f} {rule}_vs_map={ms / milliseconds['map']:.3f}"
+                     for rule, ms in milliseconds.items() if rule != "map"))
 
 
 if __name__ == "__main__":

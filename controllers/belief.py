@@ -4,9 +4,11 @@ Each car is aggressive ``a`` or non-aggressive ``na``. The agents compose four v
 pair (theta_1, theta_2), and keep ``beliefs (B, 2)``: ``beliefs[:, i] = Pr(theta_i = a)`` as held by the
 *other* player j about player i. Per step, at the shared (tau, x):
 
-1. Decisions. Player i acts on its true type theta_i* and the most likely type of the other,
-   theta_j_hat = a iff beliefs[:, j] >= 0.5: u_i = argmin_u H_i(x, dV_i^{pair}/dx, u) (closed form) or, with
-   ``action="boltzmann"``, a draw from the Boltzmann model below.
+1. Decisions, by the rule of ``BeliefSettings.rule`` (:mod:`controllers.belief_rules`). The paper's ``map``: player
+   i acts on its true type theta_i* and the most likely type of the other, theta_j_hat = a iff beliefs[:, j] >=
+   0.5: u_i = argmin_u H_i(x, dV_i^{pair}/dx, u) (closed form) or, with ``action="boltzmann"``, a draw from the
+   Boltzmann model below. ``expected`` best-responds to the belief in expectation; ``cautious`` falls back to a
+   control that a short prediction finds safe under every plausible type of the other.
 2. Boltzmann action model (paper eq. decision, in costs): over the grid U = {-5, -4, ..., 10},
    q_i^{pair}(u) = exp(-H_i(x, p_i^{pair}, u) / T) / sum_{u' in U} exp(-H_i(x, p_i^{pair}, u') / T), H_i of
    ``hjgames_env.games.hamiltonian`` with the hypothesised pair's game and the other player's observed control
@@ -36,6 +38,7 @@ from scipy.special import expit
 
 from hjgames_env.games import TYPE_FACTORS, TYPE_PAIRS, Game, Intersection, hamiltonian, state_dim
 
+from .belief_rules import RULES, Decision, map_pairs
 from .fast import FastValueFunction
 from .network import ValueNetwork
 from .policy import ValueFunction, ValuePolicy
@@ -52,8 +55,22 @@ class BeliefSettings:
     temperature: float = 1.0  # T of the Boltzmann model exp(-H_i / T), cost units (paper: 1)
     actions: tuple[float, ...] = tuple(float(a) for a in range(-5, 11))  # the discretised control set U
     action: str = "greedy"  # "greedy": closed-form argmin H_i; "boltzmann": a draw from q_i over U
+    rule: str = "map"  # decision rule, a key of controllers.belief_rules.RULES
+    caution: float = 0.1  # cautious: least probability of a type of the other that its prediction must survive
+    lookahead: float = 1.0  # cautious: seconds the candidate and the other's control are held in the prediction
+    lookahead_samples: int = 20  # cautious: collision sample points of the prediction (even)
 
     def __post_init__(self) -> None:
+        if self.rule not in RULES:
+            raise ValueError(f"rule must be one of {sorted(RULES)}, got {self.rule!r}")
+        if self.action == "boltzmann" and self.rule != "map":
+            raise ValueError(f"action='boltzmann' draws around the map pair's control; rule {self.rule!r} is greedy")
+        if not 0.0 < self.caution <= 1.0:
+            raise ValueError(f"caution must lie in (0, 1], got {self.caution}")
+        if not self.lookahead > 0:
+            raise ValueError(f"lookahead must be positive seconds, got {self.lookahead}")
+        if self.lookahead_samples < 2 or self.lookahead_samples % 2:
+            raise ValueError(f"lookahead_samples must be even and >= 2, got {self.lookahead_samples}")
         if not 0.0 <= self.smoothing <= 1.0:
             raise ValueError(f"smoothing must lie in [0, 1], got {self.smoothing}")
         if not self.temperature > 0:
@@ -118,12 +135,6 @@ def update_beliefs(beliefs: np.ndarray, log_likelihoods: np.ndarray, true_types:
         logit = np.log(beliefs) - np.log1p(-beliefs)
     posterior = expit(logit + marginal[..., 0] - marginal[..., 1])
     return (1.0 - settings.smoothing) * posterior + settings.smoothing * prior
-
-
-def decision_pairs(beliefs: np.ndarray, true_types: np.ndarray) -> np.ndarray:
-    """Pair index each player acts on, ``(B, 2)``: (theta_1*, theta_2_hat) for player 1, (theta_1_hat, theta_2*)."""
-    likely = (beliefs < 0.5).astype(np.int64)  # most likely type of each player (ties: aggressive)
-    return np.stack([2 * true_types[:, 0] + likely[:, 1], 2 * likely[:, 0] + true_types[:, 1]], axis=1)
 
 
 class SwappedValueFunction:
@@ -239,20 +250,23 @@ class BeliefAgents:
         return time_to_go, state
 
     def decide(self, time_to_go, state) -> np.ndarray:
-        """Both players' controls ``(B, 2, 1)`` on their true types and the most likely type of the other."""
+        """Both players' controls ``(B, 2, m)`` by the settings' decision rule on the current beliefs."""
         time_to_go, state = self._check(time_to_go, state)
         costates = self._costates_at(time_to_go, state)
-        pairs = decision_pairs(self.beliefs, self.true_types)
+        pairs = map_pairs(self.beliefs, self.true_types)
         self.pair_history.append(pairs)
-        rows = np.arange(len(state))
-        controls = np.empty((len(state), 2, 1))
-        for player in range(2):
-            costate = costates[rows, pairs[:, player]]  # (B, 2, n)
-            if self.settings.action == "greedy":  # the closed-form argmin does not depend on the types
-                controls[:, player] = self.games[0].optimal_control(state, costate)[:, player]
-            else:
-                controls[:, player, 0] = self._sample(state, costate, pairs[:, player], player)
-        return controls
+        if self.settings.action == "boltzmann":
+            rows = np.arange(len(state))
+            controls = np.empty((len(state), 2, 1))
+            for player in range(2):
+                controls[:, player, 0] = self._sample(state, costates[rows, pairs[:, player]], pairs[:, player],
+                                                      player)
+            return controls
+        # the closed-form argmin does not depend on the types (only the penalty does, and not on u)
+        every = np.stack([game.optimal_control(state, costates[:, index]) for index, game in enumerate(self.games)],
+                         axis=1)  # (B, 4, 2, m)
+        decision = Decision(state, costates, every, self.beliefs, self.true_types, self.games)
+        return RULES[self.settings.rule](decision, self.settings)
 
     def _sample(self, state: np.ndarray, costate: np.ndarray, pairs: np.ndarray, player: int) -> np.ndarray:
         """A draw from q_player^{pair} over the action grid for each state."""

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
 from belief_values import TARGETS, quadratic_values
 
 from controllers.belief import (TYPE_PAIRS, BeliefAgents, BeliefSettings, SwappedValueFunction,
-                                action_log_likelihoods, complete_pairs, decision_pairs, update_beliefs)
+                                action_log_likelihoods, complete_pairs, map_pairs, update_beliefs)
 from hjgames_env.simulator import rollout
 
 STATE = np.array([[17.0, 20.0, 16.0, 19.0]])
@@ -108,7 +109,7 @@ def test_each_player_acts_on_its_true_type_and_the_others_most_likely_type():
     agents = BeliefAgents(values)
     agents.reset(("na", "a"), prior=(0.9, 0.2))  # player 2 believed na, player 1 wrongly believed a
     controls = agents.decide(3.0, STATE)
-    assert decision_pairs(agents.beliefs, np.array([[1, 0]])).tolist() == [[TYPE_PAIRS.index(("na", "na")),
+    assert map_pairs(agents.beliefs, np.array([[1, 0]])).tolist() == [[TYPE_PAIRS.index(("na", "na")),
                                                                           TYPE_PAIRS.index(("a", "a"))]]
     first = values[("na", "na")].game.optimal_control(STATE, values[("na", "na")].value_and_costate(None, STATE)[1])
     second = values[("a", "a")].game.optimal_control(STATE, values[("a", "a")].value_and_costate(None, STATE)[1])
@@ -238,9 +239,18 @@ def test_belief_command_writes_the_table_and_plots(tmp_path, monkeypatch):
     small_checkpoints(tmp_path)
     out = tmp_path / "results"
     assert main(["belief", "--methods", "hl", "--checkpoints", str(tmp_path), "--count", "3", "--out", str(out),
-                 "--seed", "1"]) == 0
+                 "--seed", "1", "--rule", "map,expected,cautious", "--timing-steps", "5"]) == 0
     report = (out / "belief.md").read_text()
-    assert "3 X_GT draws, seed 1" in report and report.count("| (e,e) |") == 2 * 4
+    # the Table 4 analogue, the rules' table and the beliefs table: four (e,e) rows each
+    assert "3 X_GT draws, seed 1" in report and report.count("| (e,e) |") == 3 * 4
+    rules = report[report.index("## Decision rules"):report.index("## Beliefs")]
+    assert all(f"`{rule}` Col.%" in rules and f"`{rule}` cost vs complete" in rules for rule in ("map", "expected",
+                                                                                               "cautious"))
+    assert "`map` +0.0 %" not in rules and "| +0.0 % |" in rules  # map with correct priors: the complete loop
+    assert re.search(r"`cautious` [\d.]+ ms", rules)
+    with pytest.raises(ValueError, match="--rule takes"):
+        main(["belief", "--checkpoints", str(tmp_path), "--count", "3", "--out", str(out), "--rule", "greedy",
+              "--debug"])
     assert (out / "belief_hl.png").stat().st_size > 10000
 
 
@@ -253,7 +263,8 @@ def test_benchmark_prints_its_machine_readable_last_line():
     root = Path(__file__).resolve().parents[1]
     done = subprocess.run([sys.executable, str(root / "benchmarks" / "belief.py"), "--steps", "40", "--batch", "8"],
                           capture_output=True, text=True, check=True, cwd=root, timeout=300)
-    assert re.fullmatch(r"belief_update_and_decisions_ms=[\d.]+", done.stdout.strip().splitlines()[-1])
+    assert re.fullmatch(r"belief_update_and_decisions_ms=[\d.]+ expected_ms=[\d.]+ expected_vs_map=[\d.]+ "
+                        r"cautious_ms=[\d.]+ cautious_vs_map=[\d.]+", done.stdout.strip().splitlines()[-1])
 
 
 def test_example_runs(tmp_path, capsys, monkeypatch):

@@ -63,6 +63,13 @@ def cpu_signature() -> str:
         return platform.processor() + platform.machine()
 
 
+def cpu_model() -> str:
+    """The CPU's model name where Linux says it (``/proc/cpuinfo``), else the platform's processor string."""
+    model = next((line.split(":", 1)[1].strip() for line in cpu_signature().splitlines()
+                  if line.startswith("model name")), "")
+    return model or platform.processor() or platform.machine() or "unknown CPU"
+
+
 def _compiler() -> list[str]:
     """The C compiler command (``$CC``, which may carry arguments, e.g. "ccache gcc"; default ``cc``)."""
     return shlex.split(os.environ.get("CC", "cc"))

@@ -16,6 +16,7 @@ from .core import (
     collided,
     control_dim,
     hamiltonian,
+    held_margin,
     namespace,
     norm,
     per_player,

@@ -227,6 +227,25 @@ def step(game: Game, x: Array, u: Array, dt: float, samples: int = 8) -> Step:
     composite Simpson's rule for the cost; so nothing passes through the collision set between steps.
     ``samples`` must be even.
     """
+    x_next, points, simpson = _held_points(game, x, u, dt, samples)
+    penalty = game.penalty(points)  # (K, ..., 2)
+    control_cost = dt * game.control_cost(u)
+    cost = (simpson @ penalty.reshape(samples + 1, -1)).reshape(penalty.shape[1:]) + control_cost
+    return Step(x_next, cost, _least_margin(game, points), control_cost)
+
+
+def held_margin(game: Game, x: Array, u: Array, dt: float, samples: int = 8) -> Array:
+    """Least collision margin over ``dt`` under the held control ``u``, as :func:`step` checks it: ``(...)``."""
+    return _least_margin(game, _held_points(game, x, u, dt, samples)[1])
+
+
+def _least_margin(game: Game, points: Array) -> Array:
+    margin = game.collision_margin(points).min(0)
+    return margin if namespace(points) is np else margin.values
+
+
+def _held_points(game: Game, x: Array, u: Array, dt: float, samples: int) -> tuple[Array, Array, Array]:
+    """RK4 state after ``dt`` ``(..., n)``, the Hermite sample points ``(K, ..., n)``, Simpson weights ``(K,)``."""
     if samples < 2 or samples % 2:
         raise ValueError(f"samples must be even and >= 2, got {samples}")
     xp = namespace(x, u)
@@ -241,13 +260,7 @@ def step(game: Game, x: Array, u: Array, dt: float, samples: int = 8) -> Step:
     # Hermite points = H @ (x, k1, x', f(x')) with dt folded into H's derivative columns: (K, ..., n).
     nodes = np.array((x, k1, x_next, f_next)) if xp is np else xp.stack([x, k1, x_next, f_next])
     points = (hermite @ nodes.reshape(4, -1)).reshape((samples + 1,) + tuple(x.shape))
-    penalty = game.penalty(points)  # (K, ..., 2)
-    control_cost = dt * game.control_cost(u)
-    cost = (simpson @ penalty.reshape(samples + 1, -1)).reshape(penalty.shape[1:]) + control_cost
-    margin = game.collision_margin(points).min(0)
-    if xp is not np:
-        margin = margin.values
-    return Step(x_next, cost, margin, control_cost)
+    return x_next, points, simpson
 
 
 @functools.lru_cache(maxsize=64)

@@ -14,6 +14,7 @@ Without a test set for a true type, ``--count`` seeded X_GT draws are used (ever
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import pathlib
 import shlex
@@ -49,6 +50,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--partial", action="store_true",
                         help="use the finished shards of a test set still being generated (the report says so)")
     parser.add_argument("--plot-states", type=positive_int, default=4, help="states per panel in the belief plots")
+    parser.add_argument("--rule", default=defaults.rule,
+                        help="decision rule(s), comma-separated: map (the paper's: act on the most likely type), "
+                             "expected (best response in expectation over the belief), cautious (map unless a "
+                             "short prediction collides under a plausible type); controllers/belief_rules.py")
+    parser.add_argument("--caution", type=probability, default=defaults.caution,
+                        help="cautious rule: least probability of a type of the other that the prediction checks")
+    parser.add_argument("--lookahead", type=positive_float, default=defaults.lookahead,
+                        help="cautious rule: seconds of the held-control prediction")
+    parser.add_argument("--timing-steps", type=non_negative_int, default=300,
+                        help="batch-1 steps timed per rule (0: skip the timing)")
 
 
 def _test_states(args, settings) -> dict:
@@ -117,39 +128,66 @@ def _value_sets(methods: list[str], folder: str | None) -> tuple[dict, dict]:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from controllers.belief_rules import RULES
+    from controllers.native import cpu_model
     from training.experiments.belief import (ROWS, BeliefExperimentSettings, belief_table, complete_information,
-                                            markdown_table, plot_beliefs, reference_table, run_experiment)
+                                            decision_time, markdown_table, plot_beliefs, reference_table,
+                                            rule_table, run_experiment)
 
+    rules = tuple(dict.fromkeys(r for r in args.rule.split(",") if r))
+    unknown = [r for r in rules if r not in RULES]
+    if not rules or unknown:
+        raise ValueError(f"--rule takes comma-separated names of {sorted(RULES)}, got {args.rule!r}")
     settings = BeliefExperimentSettings(dt=args.dt, samples=args.samples, confident=args.confident,
                                         smoothing=args.smoothing, temperature=args.temperature, count=args.count,
-                                        seed=args.seed)
+                                        seed=args.seed, rule=rules[0], caution=args.caution, lookahead=args.lookahead)
     methods = [m for m in args.methods.split(",") if m]
     value_sets, files = _value_sets(methods, args.checkpoints)
     states = _test_states(args, settings)
-    bar = tqdm(total=len(methods) * (len(ROWS) + 2), desc="belief grid")
-    results = run_experiment(value_sets, states, settings, progress=lambda _: bar.update())
+    bar = tqdm(total=len(methods) * (len(rules) * len(ROWS) + 2), desc="belief grid")
+    results = run_experiment(value_sets, states, settings, progress=lambda _: bar.update(), rules=rules)
     references = []
     for method in methods:
         for truth in ("a", "na"):
             references.append(complete_information(value_sets[method], states[truth], truth, method, settings))
             bar.update()
     bar.close()
+    timings = {}
+    if args.timing_steps:
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        for rule in rules:
+            timings[rule] = 1e3 * decision_time(value_sets[methods[0]], dataclasses.replace(
+                settings, rule=rule).belief_settings(True), steps=args.timing_steps)
+        torch.set_num_threads(threads)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    first = [r for r in results if r.rule == rules[0]]
     figures = []
     for method in methods:
         figure = out / f"belief_{method}.png"
-        plot_beliefs(results, method, figure, args.plot_states)
+        plot_beliefs(first, method, figure, args.plot_states)
         figures.append(figure)
-    table = markdown_table(results, methods)
+    table = markdown_table(first, methods)
+    rule_sections = []
+    for method in methods:
+        rule_sections += [f"### {method.upper()}", "", rule_table(results, references, method), ""]
+    if timings:
+        rule_sections += ["Median time of one belief update plus both players' decisions at one state (batch 1, one "
+                          f"thread, {args.timing_steps} steps, {methods[0].upper()} networks, {cpu_model()}): "
+                          + ", ".join(f"`{rule}` {ms:.3f} ms" for rule, ms in timings.items()) + ".", ""]
     command = "hjgames belief " + shlex.join(sys.argv[2:] if sys.argv[1:2] == ["belief"] else sys.argv[1:])
     lines = [
         "# Incomplete information at the intersection (paper Table 4 analogue)", "",
         f"Command: `{command}`", "",
         f"Settings: dt {settings.dt} s, {settings.samples} collision samples per step, prior Pr(a) "
         f"{settings.confident} for a belief 'a' and {1 - settings.confident:.2f} for 'na', smoothing eps "
-        f"{settings.smoothing}, Boltzmann temperature {settings.temperature} over u in {{-5, ..., 10}}; players act "
-        "greedily on their true type and the other's most likely type.", "",
+        f"{settings.smoothing}, Boltzmann temperature {settings.temperature} over u in {{-5, ..., 10}}. Table 4 "
+        f"analogue: decision rule `{rules[0]}`"
+        + (" (players act greedily on their true type and the other's most likely type)" if rules[0] == "map" else "")
+        + f"; cautious rule: caution {settings.caution}, lookahead {settings.lookahead} s.", "",
         "Test states: " + "; ".join(f"true ({k},{k}): {s.source}, {len(s.x0)} used, {int(s.counted.sum())} counted"
                                     for k, s in states.items()), "",
         "Checkpoints: " + "; ".join(f"{m}: " + ", ".join(f"{','.join(pair)}: {source}"
@@ -159,7 +197,12 @@ def run(args: argparse.Namespace) -> int:
         "## Complete-information reference", "",
         "The same closed loop with certain, true beliefs (both players on the true pair's value policy, same dt):",
         "", reference_table(references, methods), "",
-        "## Beliefs", "", belief_table(results, methods), "",
+        "## Decision rules", "",
+        "Every rule on the same states. Col.% with its Wilson 95 % interval; cost vs complete: the mean realised "
+        "total cost J_1 + J_2 over the counted states against the complete-information closed loop above (same "
+        "states, same method); collisions carry the game's penalty, so a colliding rollout is expensive.", "",
+        *rule_sections,
+        f"## Beliefs (rule `{rules[0]}`)", "", belief_table(first, methods), "",
         "Figures: " + ", ".join(f"`{f.name}`" for f in figures), "",
         f"Wall time: {sum(r.wall_s for r in results + references):.1f} s for {len(results) + len(references)} "
         "closed-loop batches.", "",

@@ -40,6 +40,14 @@ class BeliefExperimentSettings:
     temperature: float = 1.0  # Boltzmann temperature (cost units)
     count: int = 600  # X_GT draws per true type when no test set is given
     seed: int = 0  # seed of those draws
+    rule: str = "map"  # decision rule (controllers.belief_rules.RULES)
+    caution: float = BeliefSettings.caution  # cautious rule: least probability of a type its prediction survives
+    lookahead: float = BeliefSettings.lookahead  # cautious rule: prediction horizon (s)
+
+    def belief_settings(self, empathetic: bool) -> BeliefSettings:
+        """The agents' settings for one belief-update model."""
+        return BeliefSettings(empathetic=empathetic, smoothing=self.smoothing, temperature=self.temperature,
+                              rule=self.rule, caution=self.caution, lookahead=self.lookahead)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,9 +81,11 @@ class RowResult:
     row: tuple[bool, str, str]
     collided: np.ndarray  # (N,) bool
     counted: np.ndarray  # (N,) bool
+    cost: np.ndarray  # (N, 2) each player's realised cost J_i
     beliefs: np.ndarray  # (K + 1, N, 2) Pr(theta_i = a) held by the other player
     times: np.ndarray  # (K + 1,)
     wall_s: float
+    rule: str = "map"
 
     @property
     def collision_rate(self) -> float:
@@ -93,36 +103,90 @@ def run_row(value_functions: Mapping, states: TestStates, row: tuple[bool, str, 
     """Roll the belief agents out from every state for one (setting, initial belief, true type)."""
     empathetic, belief, truth = row
     start = time.perf_counter()
-    agents = BeliefAgents(value_functions, BeliefSettings(empathetic=empathetic, smoothing=settings.smoothing,
-                                                          temperature=settings.temperature))
+    agents = BeliefAgents(value_functions, settings.belief_settings(empathetic))
     prior = settings.confident if belief == "a" else 1.0 - settings.confident
     types = (truth, truth)
     agents.reset(types, prior=(prior, prior), count=len(states.x0))
     result = rollout(agents.game(types), agents, states.x0, dt=settings.dt, samples=settings.samples)
-    return RowResult(method, row, result.collision, states.counted, np.array(agents.belief_history),
-                     result.times, time.perf_counter() - start)
+    return RowResult(method, row, result.collision, states.counted, np.asarray(result.cost),
+                     np.array(agents.belief_history), result.times, time.perf_counter() - start, settings.rule)
 
 
 def complete_information(value_functions: Mapping, states: TestStates, truth: str, method: str,
                          settings: BeliefExperimentSettings = BeliefExperimentSettings()) -> RowResult:
     """Reference: the same rollout with certain, true beliefs (prior Pr(a) = 1 or 0 at the truth; smoothing keeps
     it), i.e. both players on the true pair's value policy at dt: the complete-information closed loop."""
-    certain = dataclasses.replace(settings, confident=1.0)
+    certain = dataclasses.replace(settings, confident=1.0, rule="map")
     return run_row(value_functions, states, (True, truth, truth), method, certain)
 
 
 def run_experiment(value_sets: Mapping[str, Mapping], test_states: Mapping[str, TestStates],
                    settings: BeliefExperimentSettings = BeliefExperimentSettings(),
-                   progress: Callable | None = None) -> list[RowResult]:
-    """Every row of the grid for every method: ``value_sets`` method -> {pair: value function}; ``test_states``
-    true type ("a" or "na") -> its states."""
+                   progress: Callable | None = None, rules: tuple[str, ...] | None = None) -> list[RowResult]:
+    """Every row of the grid for every method and decision rule: ``value_sets`` method -> {pair: value function};
+    ``test_states`` true type ("a" or "na") -> its states; ``rules`` default: the settings' one."""
     results = []
-    for method, values in value_sets.items():
-        for row in ROWS:
-            results.append(run_row(values, test_states[row[2]], row, method, settings))
-            if progress is not None:
-                progress(results[-1])
+    for rule in rules or (settings.rule,):
+        ruled = dataclasses.replace(settings, rule=rule)
+        for method, values in value_sets.items():
+            for row in ROWS:
+                results.append(run_row(values, test_states[row[2]], row, method, ruled))
+                if progress is not None:
+                    progress(results[-1])
     return results
+
+
+def cost_change(result: RowResult, reference: RowResult) -> float:
+    """Mean realised total cost sum_i J_i over the counted states against the reference's from the same states,
+    as a fraction: mean(J) / mean(J_ref) - 1."""
+    if not np.array_equal(result.counted, reference.counted):
+        raise ValueError("the result and its reference come from different test states")
+    counted = result.counted
+    return float(result.cost[counted].sum(1).mean() / reference.cost[counted].sum(1).mean() - 1.0)
+
+
+def rule_table(results: list[RowResult], references: list[RowResult], method: str) -> str:
+    """For one method, every rule's collision rate (Wilson 95 % interval) and mean realised cost against the
+    complete-information closed loop from the same states, per row of the grid, beside the paper's column."""
+    from training.experiments.intervals import rate_cell
+
+    rules = list(dict.fromkeys(r.rule for r in results if r.method == method))
+    by_key = {(r.rule, r.row): r for r in results if r.method == method}
+    reference = {r.row[2]: r for r in references if r.method == method}
+    paper_column = 0 if method == "hl" else 1 if method == "sl" else None
+    header = ["Belief update model", "Initial belief", "True type"]
+    for rule in rules:
+        header += [f"`{rule}` Col.% [95 % interval] (collided / counted)", f"`{rule}` cost vs complete"]
+    if paper_column is not None:
+        header.append(f"paper {('Hybrid', 'Supervised')[paper_column]}")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in ROWS:
+        cells = ["(e,e)" if row[0] else "(ne,ne)", f"({row[1]},{row[1]})", f"({row[2]},{row[2]})"]
+        for rule in rules:
+            r = by_key[(rule, row)]
+            cells += [rate_cell(int(r.collided[r.counted].sum()), int(r.counted.sum())),
+                      f"{100 * cost_change(r, reference[row[2]]):+.1f} %"]
+        if paper_column is not None:
+            cells.append(f"{PAPER[row][paper_column]:.2f}%")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def decision_time(value_functions: Mapping, settings: BeliefSettings, steps: int = 500, seed: int = 0) -> float:
+    """Median seconds of one belief update plus both players' decisions at one state (batch 1, the caller's
+    threads), over ``steps`` random (tau, x) in X_GT with wrong priors (so the rules' fallbacks are exercised)."""
+    agents = BeliefAgents(value_functions, settings)
+    game = agents.game(("a", "na"))
+    rng = np.random.default_rng(seed)
+    states = sample_states(game, "gt", steps, rng)
+    taus = rng.uniform(0.0, game.horizon, steps)
+    agents.reset(("na", "na"), prior=(0.8, 0.8))
+    times = []
+    for tau, state in zip(taus, states):
+        start = time.perf_counter()
+        agents(tau, state[None])
+        times.append(time.perf_counter() - start)
+    return float(np.median(times[len(times) // 10:]))
 
 
 def reference_table(references: list[RowResult], methods: list[str]) -> str:
