@@ -11,6 +11,7 @@ Action: physical controls in the game's bounds or, with ``normalize``, [-1, 1] m
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import gymnasium
 import numpy as np
@@ -68,13 +69,20 @@ class Scaling:
     def observation_size(self) -> int:
         return 1 + state_dim(self.game) + int(self.indicator)
 
+    @functools.cached_property
+    def _observation_affines(self) -> tuple[np.ndarray, np.ndarray]:
+        """(centers, half widths) ``(2, 1 + n)``: row i is player i's ego-first observation's affine map."""
+        box = self.game.domains["hj"]
+        center = np.concatenate([[0.5 * self.game.horizon], box.center])
+        half = np.concatenate([[0.5 * self.game.horizon], box.half_width])
+        permutations = ego_permutation(self.game)
+        return (np.stack([center[permutation] for permutation in permutations]),
+                np.stack([half[permutation] for permutation in permutations]))
+
     def _observation_affine(self, agent_index: int) -> tuple[np.ndarray, np.ndarray]:
         """(center, half width) of player ``agent_index``'s ego-first observation ``(1 + n,)``."""
-        box = self.game.domains["hj"]
-        permutation = ego_permutation(self.game)[agent_index]
-        center = np.concatenate([[0.5 * self.game.horizon], box.center])[permutation]
-        half = np.concatenate([[0.5 * self.game.horizon], box.half_width])[permutation]
-        return center, half
+        centers, halves = self._observation_affines
+        return centers[agent_index], halves[agent_index]
 
     def observation(self, observation: np.ndarray, agent_index: int) -> np.ndarray:
         """Ego-first physical observation ``(..., 1 + n)`` -> output units ``(..., 1 + n [+ 1])`` float32."""
@@ -86,6 +94,19 @@ class Scaling:
             flag = np.full(values.shape[:-1] + (1,), FLAGS[agent_index])
             values = np.concatenate([values, flag], axis=-1)
         return values.astype(np.float32)
+
+    def observations(self, observations: np.ndarray) -> np.ndarray:
+        """Both players' physical observations ``(..., 2, 1 + n)`` -> output units ``(..., 2, size)`` float32:
+        :meth:`observation` of row i as player i."""
+        values = np.asarray(observations, dtype=np.float64)
+        output = np.empty(values.shape[:-1] + (self.observation_size,), dtype=np.float32)
+        if self.normalize:
+            centers, halves = self._observation_affines
+            values = (values - centers) / halves
+        output[..., : values.shape[-1]] = values
+        if self.indicator:
+            output[..., -1] = FLAGS
+        return output
 
     def physical_observation(self, observation: np.ndarray, agent_index: int) -> np.ndarray:
         """Inverse of :meth:`observation`: ``(..., 1 + n [+ 1])`` -> ego-first physical ``(..., 1 + n)`` float64."""
