@@ -1,10 +1,13 @@
 """A Gymnasium ``VectorEnv`` over the batched simulator: B games, each player of each game one sub-env slot.
 
 Slot ``2 b + i`` is player i of game b (the layout SuperSuit's ``pettingzoo_env_to_vec_env_v1`` uses), so
-one policy with parameter sharing acts for every player; observations are ego-first as in the parallel env, in
-physical units without a player flag; the spaces are the parallel env's finite ones.
+one policy with parameter sharing acts for every player. Observations, actions, rewards and spaces are those of
+the parallel env (:class:`~hjgames_env.env.GameEnv`) with the same ``normalize``, ``indicator`` and
+``reward_scale``: physical units by default, learner units of :class:`~hjgames_env.scaling.Scaling` with
+``normalize=True``, a player flag by default exactly in asymmetric games.
 All B games run in lock-step and end together at the horizon (truncation); the next ``step`` resets them
-(Gymnasium's next-step autoreset: that step's actions are ignored, rewards are 0).
+(Gymnasium's next-step autoreset: that step's actions are ignored, rewards are 0). A collision does not end a game
+(the parallel env's default ``terminate_on_collision=False``).
 """
 
 from __future__ import annotations
@@ -22,17 +25,21 @@ from .simulator import BatchedSimulator
 
 
 class GameVectorEnv(VectorEnv):
-    """``2 * games`` agent slots of ``game`` stepped together; rewards -(running cost), -terminal at T."""
+    """``2 * games`` agent slots of ``game`` stepped together; reward -reward_scale (running cost + g_i at T)."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, game: Game | str, games: int = 512, *, dt: float = 0.02, horizon: float | None = None,
-                 init_domain: str = "gt", samples: int = 8, **game_parameters: Any) -> None:
-        if games < 1:
-            raise ValueError(f"games must be a positive integer, got {games}")
-        template = GameEnv(game, dt=dt, horizon=horizon, init_domain=init_domain, samples=samples, indicator=False,
-                           **game_parameters)
+                 init_domain: str = "gt", samples: int = 8, normalize: bool = False, indicator: bool | None = None,
+                 reward_scale: float | None = None, **game_parameters: Any) -> None:
+        if isinstance(games, bool) or int(games) != games or games < 1:
+            raise ValueError(f"games must be a positive integer, got {games!r}")
+        games = int(games)
+        template = GameEnv(game, dt=dt, horizon=horizon, init_domain=init_domain, samples=samples,
+                           normalize=normalize, indicator=indicator, reward_scale=reward_scale, **game_parameters)
         self.game = template.game
+        self.scaling = template.scaling
+        self.normalize, self.indicator, self.reward_scale = template.normalize, template.indicator, template.reward_scale
         self.init_domain = init_domain
         self.games = games
         self.num_envs = 2 * games
@@ -46,7 +53,7 @@ class GameVectorEnv(VectorEnv):
         self._seeded = False
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
-        """Draw B initial states (or take ``options["state"]`` of shape (B, n)); returns (obs (2B, 1+n), {})."""
+        """Draw B initial states (or take ``options["state"]`` of shape (B, n)); returns (obs (2B, size), {})."""
         options = check_options(options, RESET_OPTIONS)
         if seed is not None:
             self._rng, self._seeded = np.random.default_rng(seed), True
@@ -66,12 +73,20 @@ class GameVectorEnv(VectorEnv):
                 outside = outside_bounds_message(self.game, row)
                 if outside is not None:
                     raise ValueError(f"options['state'] has a row outside {self.game.name}'s state bounds: {outside}")
-        observations = self.simulator.reset(states)
+        self.simulator.reset(states)
         self._needs_reset = False
-        return observations.reshape(self.num_envs, -1), {}
+        return self._observations(), {}
+
+    def _observations(self) -> np.ndarray:
+        """Every slot's observation ``(2B, size)`` float32, mapped as the parallel env maps it."""
+        both = self.simulator.observations()  # (B, 2, 1 + n) physical
+        if self.normalize or self.indicator:
+            both = self.scaling.observations(both)
+        return both.reshape(self.num_envs, -1)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """actions ``(2B, m)`` -> (obs (2B, 1+n), rewards (2B,), terminations, truncations, infos)."""
+        """actions ``(2B, m)`` in this env's units -> (obs (2B, size), rewards (2B,), terminations, truncations,
+        infos of per-slot arrays ``collision``, ``collision_margin``)."""
         if self._needs_reset:
             observations, _ = self.reset()
             false = np.zeros(self.num_envs, dtype=bool)
@@ -79,15 +94,16 @@ class GameVectorEnv(VectorEnv):
         actions = real_array(actions, "actions")
         if actions.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {actions.shape}")
-        result = self.simulator.step(actions.reshape(self.games, 2, -1))
+        controls = actions.reshape(self.games, 2, -1)
+        result = self.simulator.step(self.scaling.action(controls) if self.normalize else controls)
         cost = result.cost
         if self.simulator.done:
             cost = cost + self.simulator.terminal_cost()
             self._needs_reset = True
         truncations = np.full(self.num_envs, self.simulator.done)
         infos = {"collision": np.repeat(result.collision, 2), "collision_margin": np.repeat(result.margin, 2)}
-        return (self.simulator.observations().reshape(self.num_envs, -1), -cost.reshape(-1),
-                np.zeros(self.num_envs, dtype=bool), truncations, infos)
+        return (self._observations(), -self.reward_scale * cost.reshape(-1), np.zeros(self.num_envs, dtype=bool),
+                truncations, infos)
 
     def state(self) -> np.ndarray:
         """The B joint physical states ``(B, n)``."""

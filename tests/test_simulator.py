@@ -98,9 +98,9 @@ def test_rollout_records_the_first_collision_step():
 def test_vector_env_runs_whole_episodes_and_autoresets():
     env = GameVectorEnv("intersection", games=4, dt=0.1, types=("a", "na"))
     observations, _ = env.reset(seed=0)
-    assert observations.shape == (8, 5) and env.single_observation_space.contains(observations[0])
+    assert observations.shape == (8, 6) and env.single_observation_space.contains(observations[0])
     states = env.state()
-    np.testing.assert_array_equal(observations[1, 1:], np.concatenate([states[0, 2:], states[0, :2]]).astype(np.float32))
+    np.testing.assert_array_equal(observations[1, 1:5], np.concatenate([states[0, 2:], states[0, :2]]).astype(np.float32))
     actions = env.action_space.sample()
     for count in range(1, 31):
         observations, rewards, terminations, truncations, infos = env.step(actions)
