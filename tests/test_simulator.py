@@ -1,4 +1,4 @@
-"""The batched simulator, closed-loop rollouts and the Gymnasium vector env over them."""
+"""The batched simulator and closed-loop rollouts (the vector envs over it: tests/test_vector.py)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import pytest
 from hjgames_env.env import GameEnv
 from hjgames_env.games import GAMES, make_game, sample_states, step
 from hjgames_env.simulator import BatchedSimulator, rollout
-from hjgames_env.vector import GameVectorEnv
 
 
 @pytest.fixture(params=sorted(GAMES))
@@ -93,23 +92,6 @@ def test_rollout_records_the_first_collision_step():
     # Fronts enter the box at d = 34.25 m: (34.25 - 30) / 20 = 0.2125 s, inside step 10 (0.20 .. 0.22 s).
     assert result.collision_step[0] == 10
     assert result.margin[0] < 0 < result.margin[1]
-
-
-def test_vector_env_runs_whole_episodes_and_autoresets():
-    env = GameVectorEnv("intersection", games=4, dt=0.1, types=("a", "na"))
-    observations, _ = env.reset(seed=0)
-    assert observations.shape == (8, 6) and env.single_observation_space.contains(observations[0])
-    states = env.state()
-    np.testing.assert_array_equal(observations[1, 1:5], np.concatenate([states[0, 2:], states[0, :2]]).astype(np.float32))
-    actions = env.action_space.sample()
-    for count in range(1, 31):
-        observations, rewards, terminations, truncations, infos = env.step(actions)
-        assert rewards.shape == (8,) and not terminations.any()
-        assert truncations.all() == (count == 30)
-    observations, rewards, _, truncations, _ = env.step(actions)  # next-step autoreset
-    assert not truncations.any() and (rewards == 0).all() and (observations[:, 0] == np.float32(3.0)).all()
-    with pytest.raises(ValueError, match="shape"):
-        env.step(actions[:3])
 
 
 def devices():
