@@ -1,4 +1,4 @@
-"""RL baselines harness: PPO (SuperSuit parameter sharing) and SAC smoke runs, records, the evaluation adapter."""
+"""RL baselines harness: PPO (parameter sharing) and SAC smoke runs, records, the evaluation adapter."""
 
 from __future__ import annotations
 
@@ -55,6 +55,21 @@ def test_ppo_shares_one_policy_over_both_players_of_every_copy():
     # slots 2b, 2b+1 are the two players of copy b: the same time to go, swapped own/other blocks
     np.testing.assert_allclose(observations[0, 1:3], observations[1, 3:5])
     env.close()
+
+
+def test_both_ppo_vector_envs_give_the_same_slots_and_spaces():
+    """vector="simulator" (the default) and "supersuit": 2 * copies slots, the parallel env's learner-unit spaces."""
+    assert baselines.BaselineSettings().vector == "simulator"
+    for game in ("intersection", "lane_change"):
+        envs = [baselines.ppo_vec_env(baselines.BaselineSettings(game=game, copies=2, vector=vector))
+                for vector in baselines.VECTOR_ENVS]
+        expected = baselines.scaled_parallel_env(baselines.BaselineSettings(game=game))
+        for env in envs:
+            assert env.num_envs == 4 and env.observation_space == expected.observation_space("player_0")
+            assert env.action_space == expected.action_space("player_0")
+            env.close()
+    with pytest.raises(ValueError, match="vector"):
+        baselines.BaselineSettings(vector="threads")
 
 
 def test_ppo_is_reproducible_from_its_seed(tmp_path):

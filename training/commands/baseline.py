@@ -19,7 +19,7 @@ from pathlib import Path
 
 from hjgames_env.games import AGENTS, Intersection
 from training.commands.arguments import non_negative_int, positive_float, positive_int
-from training.experiments.baselines import ALGORITHMS, BaselineSettings
+from training.experiments.baselines import ALGORITHMS, VECTOR_ENVS, BaselineSettings
 from training.groundtruth.dataset import Dataset
 
 OPPONENTS = ("idle", "random", "scripted", "value")
@@ -45,7 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="value policy for mixed matches: a checkpoint .pt, a DP grid .npz, or 'shipped'")
     parser.add_argument("--reward-scale", type=positive_float, default=defaults.reward_scale,
                         help="reward = -scale * cost")
-    parser.add_argument("--copies", type=positive_int, default=defaults.copies, help="PPO parallel env copies")
+    parser.add_argument("--copies", type=positive_int, default=defaults.copies, help="PPO games (2 slots each)")
+    parser.add_argument("--vector", choices=VECTOR_ENVS, default=defaults.vector,
+                        help="PPO vector env: the batched simulator's, or SuperSuit's parallel env copies")
     parser.add_argument("--learner", choices=AGENTS, default=defaults.learner, help="SAC learner")
     parser.add_argument("--evaluation-name", default="evaluation",
                         help="write DIR/<name>.json and .md (keep several evaluations of one model)")
@@ -136,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     settings = BaselineSettings(algo=args.algo, game=args.game, types=tuple(args.types) if args.types else None,
                                 steps=args.steps, seed=args.seed, reward_scale=args.reward_scale,
-                                copies=args.copies, learner=args.learner)
+                                copies=args.copies, vector=args.vector, learner=args.learner)
     game = GameEnv(settings.game, **settings.game_kwargs()).game
     if args.test_set is not None:
         dataset = Dataset.load(args.test_set, allow_partial=args.allow_partial)

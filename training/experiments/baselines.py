@@ -1,9 +1,11 @@
 """RL baselines on the same games: SB3 PPO with parameter sharing (SuperSuit) and SAC on the single-agent view.
 
-PPO: the PettingZoo parallel env with ``normalize=True`` (learner units of :class:`hjgames_env.scaling.Scaling`),
-turned into ``2 * copies`` vector slots by ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``
-(:func:`hjgames_env.sb3.sb3_vec_env`); one policy acts for both players (ego-first observations, a player flag in
-asymmetric games). SAC: :class:`hjgames_env.single_agent.SingleAgentEnv` (one learner, a fixed opponent).
+PPO: ``2 * copies`` vector slots in learner units (:class:`hjgames_env.scaling.Scaling`, ``normalize=True``), slot
+``2 b + i`` player i of game b: by default the batched simulator's SB3 VecEnv (``vector="simulator"``,
+:func:`hjgames_env.sb3_vector.simulator_vec_env`, ``copies`` games in lock-step), or the PettingZoo parallel env
+through ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` (``vector="supersuit"``,
+:func:`hjgames_env.sb3.sb3_vec_env`); the two give the same observations, rewards and episode ends, and differ in
+their random draws. One policy acts for both players (ego-first observations, a player flag in asymmetric games). SAC: :class:`hjgames_env.single_agent.SingleAgentEnv` (one learner, a fixed opponent).
 Rewards are ``-reward_scale * cost`` (default 0.01: collision penalties reach 1e4 per second).
 ``steps`` counts SB3 timesteps = agent transitions (a PPO joint env step gives two, one per player).
 
@@ -28,6 +30,8 @@ from hjgames_env.scaling import REWARD_SCALE, Scaling
 from hjgames_env.single_agent import SingleAgentEnv
 
 ALGORITHMS = ("ppo", "sac")
+#: PPO's vector envs: the batched simulator's SB3 VecEnv, or SuperSuit's copies of the parallel env.
+VECTOR_ENVS = ("simulator", "supersuit")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,7 +45,8 @@ class BaselineSettings:
     seed: int = 0  # seeds torch, the envs and the opponent's random draws
     reward_scale: float = REWARD_SCALE  # reward = -reward_scale * cost (0.01, the normalised views' default)
     dt: float = 0.02  # control period (s), as the value policies' closed loop
-    copies: int = 8  # PPO: parallel env copies (2 agent slots each)
+    copies: int = 8  # PPO: games (2 agent slots each)
+    vector: str = "simulator"  # PPO: one of VECTOR_ENVS
     learner: str = "player_0"  # SAC: who learns; the other is the opponent
     hidden: tuple[int, ...] = (64, 64)  # policy and value/critic hidden layers
     learning_rate: float = 3e-4
@@ -58,6 +63,8 @@ class BaselineSettings:
             raise ValueError(f"steps and copies must be positive, got {self.steps}, {self.copies}")
         if not (np.isfinite(self.reward_scale) and self.reward_scale > 0):
             raise ValueError(f"reward_scale must be positive, got {self.reward_scale}")
+        if self.vector not in VECTOR_ENVS:
+            raise ValueError(f"vector must be one of {VECTOR_ENVS}, got {self.vector!r}")
         if self.learner not in AGENTS:
             raise ValueError(f"learner must be one of {list(AGENTS)}, got {self.learner!r}")
 
@@ -77,7 +84,12 @@ def scaled_parallel_env(settings: BaselineSettings) -> GameEnv:
 
 
 def ppo_vec_env(settings: BaselineSettings):
-    """``2 * copies`` SB3 vector slots with parameter sharing (:func:`hjgames_env.sb3.sb3_vec_env`)."""
+    """``2 * copies`` SB3 vector slots with parameter sharing, built as ``settings.vector`` says."""
+    if settings.vector == "simulator":
+        from hjgames_env.sb3_vector import simulator_vec_env
+
+        return simulator_vec_env(settings.game, settings.copies, dt=settings.dt, reward_scale=settings.reward_scale,
+                                 **settings.game_kwargs())
     from hjgames_env.sb3 import sb3_vec_env
 
     return sb3_vec_env(scaled_parallel_env(settings), settings.copies)
@@ -222,5 +234,5 @@ def load(out: str | os.PathLike) -> tuple[Any, dict]:
     return algorithm.load(out / "model.zip", device="cpu"), record
 
 
-__all__ = ["ALGORITHMS", "BaselineSettings", "EpisodeAccumulator", "build_model", "load", "ppo_vec_env", "sac_env",
+__all__ = ["ALGORITHMS", "VECTOR_ENVS", "BaselineSettings", "EpisodeAccumulator", "build_model", "load", "ppo_vec_env", "sac_env",
            "scaled_parallel_env", "scaling_for", "train", "write_json"]
