@@ -32,6 +32,18 @@ def test_env_step_without_mpe2_says_why_its_ratios_are_missing():
     assert "mpe2 is not installed" in output
 
 
+def test_vector_env_prints_its_collection_ratios_to_the_supersuit_and_mpe2_anchors():
+    """PPO collection on the simulator's VecEnv over the SuperSuit recipe and over mpe2 through it; the CPU named."""
+    pytest.importorskip("mpe2")
+    last, output = last_line("vector_env.py", "--games", "4", "--copies", "1", "--n-steps", "4", "--seconds",
+                             "0.05", "--repeats", "1")
+    match = re.fullmatch(rf"vector_env_agent_steps_per_s={NUMBER} ppo_collect_agent_steps_per_s={NUMBER} "
+                         rf"supersuit_collect_agent_steps_per_s={NUMBER} mpe2_collect_agent_steps_per_s={NUMBER} "
+                         rf"collect_vs_supersuit={NUMBER} collect_vs_mpe2={NUMBER}", last)
+    assert match and all(float(value) > 0 for value in match.groups())
+    assert output.startswith("cpu: ")
+
+
 @pytest.mark.slow
 def test_policy_prints_its_ratios():
     """batch1_vs_autograd, batched_vs_autograd and backend_vs_torch_path are positive numbers."""
