@@ -39,7 +39,8 @@ class GameVectorEnv(VectorEnv):
                            normalize=normalize, indicator=indicator, reward_scale=reward_scale, **game_parameters)
         self.game = template.game
         self.scaling = template.scaling
-        self.normalize, self.indicator, self.reward_scale = template.normalize, template.indicator, template.reward_scale
+        self.normalize, self.indicator = template.normalize, template.indicator
+        self.reward_scale = template.reward_scale
         self.init_domain = init_domain
         self.games = games
         self.num_envs = 2 * games

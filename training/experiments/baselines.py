@@ -1,11 +1,12 @@
-"""RL baselines on the same games: SB3 PPO with parameter sharing (SuperSuit) and SAC on the single-agent view.
+"""RL baselines on the same games: SB3 PPO with parameter sharing (both players as slots) and SAC on one player.
 
 PPO: ``2 * copies`` vector slots in learner units (:class:`hjgames_env.scaling.Scaling`, ``normalize=True``), slot
 ``2 b + i`` player i of game b: by default the batched simulator's SB3 VecEnv (``vector="simulator"``,
 :func:`hjgames_env.sb3_vector.simulator_vec_env`, ``copies`` games in lock-step), or the PettingZoo parallel env
 through ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` (``vector="supersuit"``,
 :func:`hjgames_env.sb3.sb3_vec_env`); the two give the same observations, rewards and episode ends, and differ in
-their random draws. One policy acts for both players (ego-first observations, a player flag in asymmetric games). SAC: :class:`hjgames_env.single_agent.SingleAgentEnv` (one learner, a fixed opponent).
+their random draws. One policy acts for both players (ego-first observations, a player flag in asymmetric games).
+SAC: :class:`hjgames_env.single_agent.SingleAgentEnv` (one learner, a fixed opponent).
 Rewards are ``-reward_scale * cost`` (default 0.01: collision penalties reach 1e4 per second).
 ``steps`` counts SB3 timesteps = agent transitions (a PPO joint env step gives two, one per player).
 
@@ -234,5 +235,5 @@ def load(out: str | os.PathLike) -> tuple[Any, dict]:
     return algorithm.load(out / "model.zip", device="cpu"), record
 
 
-__all__ = ["ALGORITHMS", "VECTOR_ENVS", "BaselineSettings", "EpisodeAccumulator", "build_model", "load", "ppo_vec_env", "sac_env",
-           "scaled_parallel_env", "scaling_for", "train", "write_json"]
+__all__ = ["ALGORITHMS", "VECTOR_ENVS", "BaselineSettings", "EpisodeAccumulator", "build_model", "load", "ppo_vec_env",
+           "sac_env", "scaled_parallel_env", "scaling_for", "train", "write_json"]
