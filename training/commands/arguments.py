@@ -40,3 +40,15 @@ def probability(text: str) -> float:
     if value > 1:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text}")
     return value
+
+
+def game_with_types(name: str, types: str | None = None):
+    """The game ``name`` with its player types from ``"a,na"`` text (None: its default); ValueError for a game whose
+    players have no types."""
+    from hjgames_env.games import make_game, parameter_names
+
+    if types is None:
+        return make_game(name)
+    if "types" not in parameter_names(name):
+        raise ValueError(f"--types applies to games with player types, not {name}")
+    return make_game(name, types=tuple(part.strip() for part in types.split(",")))

@@ -20,7 +20,7 @@ import dataclasses
 
 import numpy as np
 
-from training.commands.arguments import non_negative_int, positive_float, positive_int
+from training.commands.arguments import game_with_types, non_negative_int, positive_float, positive_int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,18 +99,12 @@ def load_states(path: str) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hjgames_env.games import make_game, parameter_names
     from training.groundtruth.bvp import BVPSettings
     from training.groundtruth.data import initial_states
 
     if args.address is not None and args.backend != "ray":
         raise ValueError("--address joins a Ray cluster: add --backend ray")
-    parameters = {}
-    if args.types is not None:
-        if "types" not in parameter_names(args.game):
-            raise ValueError(f"--types applies to games with player types, not {args.game}")
-        parameters["types"] = tuple(part.strip() for part in args.types.split(","))
-    game = make_game(args.game, **parameters)
+    game = game_with_types(args.game, args.types)
     held_out = held_out_set(args)
     time_step = args.time_step if args.time_step is not None else held_out.time_step if held_out else DEFAULT_TIME_STEP
     seed = args.seed if args.seed is not None else held_out.seed if held_out else DEFAULT_SEED

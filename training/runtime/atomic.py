@@ -12,6 +12,7 @@ import fcntl
 import io
 import json
 import os
+import zipfile
 from pathlib import Path
 from typing import Iterator
 
@@ -60,6 +61,19 @@ def write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
     write_bytes(path, buffer.getvalue())
+
+
+def reproducible_npz(arrays: dict[str, np.ndarray]) -> bytes:
+    """Compressed ``.npz`` bytes that depend only on the arrays (fixed member times): equal arrays, equal sha256."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        for name, array in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.ascontiguousarray(array), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            archive.writestr(info, member.getvalue())
+    return buffer.getvalue()
 
 
 @contextlib.contextmanager
