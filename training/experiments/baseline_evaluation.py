@@ -46,15 +46,39 @@ class RLController:
         return self.scaling.action(action).astype(np.float32)
 
 
+def env_observations(game: Game, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """Both players' observations as the PettingZoo env gives them by default (physical units, the player flag in
+    asymmetric games): ``(B,), (B, n) -> (B, 2, 1 + n [+ 1])`` float32."""
+    scaling = Scaling(game, indicator=not game.symmetric, normalize=False)
+    both = ego_observations(time_to_go, np.asarray(state, dtype=np.float64), np.float32)
+    return np.stack([scaling.observation(both[:, index], index) for index in range(2)], axis=1)
+
+
 class ObservationController:
-    """A per-player callable ``observation (1 + n,) -> action (m,)`` (e.g. a scripted policy), row by row."""
+    """A per-player callable ``observation -> action (m,)`` (e.g. a scripted policy) on the env's observations
+    (:func:`env_observations`), row by row."""
 
     def __init__(self, game: Game, policy: Callable[[np.ndarray], np.ndarray]) -> None:
         self.game, self.policy = game, policy
 
     def controls(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
-        observations = ego_observations(time_to_go, np.asarray(state, dtype=np.float64))
+        observations = env_observations(self.game, time_to_go, state)
         return np.array([[np.asarray(self.policy(row), dtype=np.float64) for row in pair] for pair in observations])
+
+
+class ParallelAgentController:
+    """A PettingZoo-style agent ``{agent: observation} -> {agent: action (m,)}`` on the env's observations
+    (:func:`env_observations`), one joint state at a time."""
+
+    def __init__(self, game: Game, agent: Callable[[dict], dict]) -> None:
+        self.game, self.agent = game, agent
+
+    def controls(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        rows = []
+        for pair in env_observations(self.game, time_to_go, state):
+            actions = self.agent({name: pair[index] for index, name in enumerate(AGENTS)})
+            rows.append([np.asarray(actions[name], dtype=np.float64) for name in AGENTS])
+        return np.array(rows)
 
 
 class IdleController:
@@ -138,5 +162,5 @@ def states_only_test_set(game: Game, count: int, seed: int, domain: str = "gt") 
                    metadata={"kind": "states_only", "domain": domain, "seed": seed, "count": count})
 
 
-__all__ = ["IdleController", "Match", "ObservationController", "RLController", "as_controller",
-           "evaluate_match", "states_only_test_set"]
+__all__ = ["IdleController", "Match", "ObservationController", "ParallelAgentController", "RLController",
+           "as_controller", "env_observations", "evaluate_match", "states_only_test_set"]
