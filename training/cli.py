@@ -32,6 +32,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "baseline": ("training.commands.baseline", "RL baselines (PPO, SAC) on the same games"),
     "sweep": ("training.commands.sweep", "train a recipe over seeds and variants (locally or on Ray), a result row each"),
     "record": ("training.experiments.record", "evaluate a checkpoint into a results row; regenerate the results tables"),
+    "benchmark": ("training.commands.benchmark", "score agents on the shipped reference sets (no BVP solve)"),
+    "benchmark-sets": ("training.commands.benchmark_sets", "build the benchmark's reference sets from BVP test sets"),
 }
 
 #: exceptions that report a user mistake (bad input, a path that is missing, busy or holds something else) or a
