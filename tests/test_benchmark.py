@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import shutil
 import sys
-import tomllib
 from fnmatch import fnmatch
 from pathlib import Path
 
@@ -96,6 +95,7 @@ def test_the_na_a_sets_are_the_a_na_sets_with_players_swapped():
 
 
 def test_the_reference_sets_ship_as_package_data():
+    tomllib = pytest.importorskip("tomllib")
     patterns = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["training"]
     shipped = [path.relative_to(ROOT / "training").as_posix() for path in catalogue.FOLDER.iterdir()]
     assert shipped and all(any(fnmatch(name, pattern) for pattern in patterns) for name in shipped)
