@@ -196,4 +196,4 @@ def test_the_table_compares_a_shipped_checkpoint_with_its_evaluation_row(tmp_pat
     result = score(make_game("intersection", types=("a", "na")), "pretrained:hl", first=50)
     (tmp_path / "hl.json").write_text(json.dumps(result))
     line = [line for line in write_table(tmp_path).read_text().splitlines() if "pretrained:hl" in line]
-    assert len(line) == 1 and line[0].endswith("| 0.40 % (2/500, intersection_a_na_test_gt_v4) |")
+    assert len(line) == 1 and line[0].endswith("| 0.40 % (2/500), raw 66/600 (intersection_a_na_test_gt_v4) |")

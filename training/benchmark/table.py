@@ -31,8 +31,8 @@ def evaluation_row(result: dict) -> str:
         return "-"
     free = test["n_collision_free_equilibria"]
     swapped = ", players swapped" if test.get("swap_players") else ""
-    return f"{_percent(test['collision_rate'])} ({round(test['collision_rate'] * free)}/{free}, " \
-           f"{test['test_set']}{swapped})"
+    return f"{_percent(test['collision_rate'])} ({round(test['collision_rate'] * free)}/{free}), raw " \
+           f"{test['n_closed_loop_collision']}/{test['n_states']} ({test['test_set']}{swapped})"
 
 
 def row(result: dict) -> str:
@@ -61,7 +61,8 @@ def markdown(results: list[dict]) -> str:
              "--out`); do not edit by hand. Avoidable col.: closed-loop collisions among the states whose "
              "equilibrium converged and is collision-free; raw col.: among all converged states; cost gap: each "
              "player's mean J_i - V_i over the converged states; evaluation row: the shipped checkpoint's recorded "
-             f"collision rate on its test set. Reference sets version {', '.join(versions) or '-'}.", "",
+             "avoidable and raw collisions on its test set (`hjgames record`), for comparison. "
+             f"Reference sets version {', '.join(versions) or '-'}.", "",
              *HEADER, *(row(result) for result in results)]
     return "\n".join(lines) + "\n"
 

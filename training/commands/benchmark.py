@@ -27,9 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = __doc__
     parser.add_argument("--game", help="intersection, narrow_road, lane_change, two_drones")
     parser.add_argument("--types", default=None, help="player types, e.g. a,na (default: the game's)")
-    parser.add_argument("--agent", help="SPEC of both players")
-    parser.add_argument("--agent-0", default=None, help="SPEC of player_0 (with --agent-1)")
-    parser.add_argument("--agent-1", default=None, help="SPEC of player_1 (with --agent-0)")
+    parser.add_argument("--agent", metavar="SPEC", help="SPEC of both players")
+    parser.add_argument("--agent-0", metavar="SPEC", default=None, help="SPEC of player_0 (with --agent-1)")
+    parser.add_argument("--agent-1", metavar="SPEC", default=None, help="SPEC of player_1 (with --agent-0)")
     parser.add_argument("--set", default="gt", help="reference set: gt (X_GT) or xp (X_XP, the intersection)")
     parser.add_argument("--first", type=positive_int, default=None, help="score the first N states of the set only")
     parser.add_argument("--out", type=Path, default=None, help="write the results JSON here")
