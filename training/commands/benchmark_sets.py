@@ -16,8 +16,10 @@ from training.benchmark import catalogue
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--test-set", nargs="+", default=[], help="BVP test sets (Dataset.load), one set each")
-    parser.add_argument("--swapped", nargs="+", default=[],
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.description = __doc__
+    parser.add_argument("--test-set", nargs="+", default=[], metavar="DIR", help="BVP test sets (Dataset.load), one set each")
+    parser.add_argument("--swapped", nargs="+", default=[], metavar="DIR",
                         help="BVP test sets to build with the players exchanged (a,na -> na,a)")
     parser.add_argument("--out", type=Path, default=catalogue.FOLDER,
                         help="folder of the .npz files and manifest.json (default: the package's)")
