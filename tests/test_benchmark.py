@@ -15,7 +15,8 @@ import pytest
 from hjgames_env.games import make_game
 from training.benchmark import catalogue
 from training.benchmark.catalogue import ReferenceSetError
-from training.benchmark.score import score, wilson_interval
+from training.benchmark.score import outcomes, score
+from training.experiments.baseline_evaluation import Match
 from training.benchmark.table import markdown, write_table
 from training.cli import main
 
@@ -101,13 +102,25 @@ def test_the_reference_sets_ship_as_package_data():
     assert shipped and all(any(fnmatch(name, pattern) for pattern in patterns) for name in shipped)
 
 
-def test_wilson_interval_is_the_closed_form():
-    for collisions, states in ((0, 500), (2, 500), (7, 404)):
-        z, rate = 1.959963984540054, collisions / states
-        centre = (rate + z ** 2 / (2 * states)) / (1 + z ** 2 / states)
-        half = z * np.sqrt(rate * (1 - rate) / states + z ** 2 / (4 * states ** 2)) / (1 + z ** 2 / states)
-        np.testing.assert_allclose(wilson_interval(collisions, states), [centre - half, centre + half], atol=1e-12)
-    assert wilson_interval(0, 0) is None
+def test_without_collision_free_states_there_is_no_rate_nor_interval():
+    game = make_game("intersection", types=("a", "na"))
+    reference, _ = catalogue.load(game, "gt")
+    result = outcomes(reference.take(reference.collision), Match(game, "idle", "idle"))
+    assert result["collision_free_states"] == 0 and result["states"] == reference.collision.sum()
+    assert result["avoidable_collision_rate"] is None and result["avoidable_collision_interval"] is None
+
+
+@pytest.mark.parametrize("types", [("a", "a"), ("a", "na")])
+def test_factory_agents_see_the_observations_of_the_env(types):
+    from hjgames_env.env import GameEnv
+    from training.experiments.baseline_evaluation import env_observations
+
+    env = GameEnv("intersection", types=types)
+    observations, _ = env.reset(options={"state": np.array([16.0, 19.0, 18.0, 23.0])})
+    batched = env_observations(env.game, np.array([env.game.horizon]), env.state()[None])[0]
+    for index, agent in enumerate(("player_0", "player_1")):
+        assert batched[index].dtype == observations[agent].dtype
+        np.testing.assert_array_equal(batched[index], observations[agent])
 
 
 @pytest.mark.parametrize("spec", ["idle", "benchmark_agents:constant_speed", "benchmark_agents:constant_speed_parallel"])
@@ -133,8 +146,11 @@ def test_pretrained_hl_scores_as_its_evaluation_row():
     assert result["collision_free_states"] == row["n_collision_free_equilibria"]
     assert result["avoidable_collision_rate"] == pytest.approx(row["collision_rate"])
     assert result["closed_loop_collisions"] == row["n_closed_loop_collision"]
-    low, high = result["avoidable_collision_interval"]
-    assert low < result["avoidable_collision_rate"] < high
+    z, collisions, states = 1.959963984540054, result["avoidable_collisions"], result["collision_free_states"]
+    rate = collisions / states  # the Wilson interval in closed form
+    centre = (rate + z ** 2 / (2 * states)) / (1 + z ** 2 / states)
+    half = z * np.sqrt(rate * (1 - rate) / states + z ** 2 / (4 * states ** 2)) / (1 + z ** 2 / states)
+    np.testing.assert_allclose(result["avoidable_collision_interval"], [centre - half, centre + half], atol=1e-12)
     assert len(result["cost_gap_mean"]) == 2 and np.isfinite(result["cost_gap_mean"]).all()
     classes = result["avoidable_collisions_by_class"]
     assert sum(entry["states"] for entry in classes.values()) == result["collision_free_states"]

@@ -28,16 +28,7 @@ from training.benchmark.agents import resolve
 from training.benchmark.reference import ReferenceSet
 from training.experiments.baseline_evaluation import Match, evaluate_match
 from training.experiments.evaluation import EvaluationSettings
-
-
-def wilson_interval(collisions: int, states: int) -> list[float] | None:
-    """Wilson 95 % interval of the rate ``collisions / states`` (None for no states)."""
-    if states == 0:
-        return None
-    from scipy.stats import binomtest
-
-    interval = binomtest(collisions, states).proportion_ci(method="wilson")
-    return [float(interval.low), float(interval.high)]
+from training.experiments.intervals import wilson_interval
 
 
 class _Counted:
@@ -70,7 +61,7 @@ def outcomes(reference: ReferenceSet, match: Match, settings: EvaluationSettings
     metrics = evaluation.metrics
     return {
         "avoidable_collision_rate": collisions / states if states else None,
-        "avoidable_collision_interval": wilson_interval(collisions, states),
+        "avoidable_collision_interval": list(wilson_interval(collisions, states)) if states else None,
         "avoidable_collisions": collisions,
         "collision_free_states": states,
         "avoidable_collision_states": rows[collided & free].tolist(),

@@ -50,8 +50,7 @@ def env_observations(game: Game, time_to_go: np.ndarray, state: np.ndarray) -> n
     """Both players' observations as the PettingZoo env gives them by default (physical units, the player flag in
     asymmetric games): ``(B,), (B, n) -> (B, 2, 1 + n [+ 1])`` float32."""
     scaling = Scaling(game, indicator=not game.symmetric, normalize=False)
-    both = ego_observations(time_to_go, np.asarray(state, dtype=np.float64), np.float32)
-    return np.stack([scaling.observation(both[:, index], index) for index in range(2)], axis=1)
+    return scaling.observations(ego_observations(time_to_go, np.asarray(state, dtype=np.float64)))
 
 
 class ObservationController:
