@@ -56,8 +56,11 @@ class BeliefSettings:
     actions: tuple[float, ...] = tuple(float(a) for a in range(-5, 11))  # the discretised control set U
     action: str = "greedy"  # "greedy": closed-form argmin H_i; "boltzmann": a draw from q_i over U
     rule: str = "map"  # decision rule, a key of controllers.belief_rules.RULES
-    caution: float = 0.1  # cautious: least probability of a type of the other that its prediction must survive
-    lookahead: float = 1.0  # cautious: seconds the candidate and the other's control are held in the prediction
+    # cautious: least probability of a type of the other that its prediction must survive, and the seconds the
+    # candidate and the other's control are held; both chosen on validation draws (training.experiments.
+    # belief_selection, results/intersection/belief_selection.md)
+    caution: float = 0.2
+    lookahead: float = 0.75
     lookahead_samples: int = 20  # cautious: collision sample points of the prediction (even)
 
     def __post_init__(self) -> None:

@@ -238,8 +238,8 @@ def test_belief_command_writes_the_table_and_plots(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # no default test sets under ./data: X_GT draws
     small_checkpoints(tmp_path)
     out = tmp_path / "results"
-    assert main(["belief", "--methods", "hl", "--checkpoints", str(tmp_path), "--count", "3", "--out", str(out),
-                 "--seed", "1", "--rule", "map,expected,cautious", "--timing-steps", "5"]) == 0
+    assert main(["belief", "--methods", "hl", "--checkpoints", str(tmp_path), "--draws", "--count", "3",
+                 "--out", str(out), "--seed", "1", "--rule", "map,expected,cautious", "--timing-steps", "5"]) == 0
     report = (out / "belief.md").read_text()
     # the Table 4 analogue, the rules' table and the beliefs table: four (e,e) rows each
     assert "3 X_GT draws, seed 1" in report and report.count("| (e,e) |") == 3 * 4
@@ -249,9 +249,24 @@ def test_belief_command_writes_the_table_and_plots(tmp_path, monkeypatch):
     assert "`map` +0.0 %" not in rules and "| +0.0 % |" in rules  # map with correct priors: the complete loop
     assert re.search(r"`cautious` [\d.]+ ms", rules)
     with pytest.raises(ValueError, match="--rule takes"):
-        main(["belief", "--checkpoints", str(tmp_path), "--count", "3", "--out", str(out), "--rule", "greedy",
-              "--debug"])
+        main(["belief", "--checkpoints", str(tmp_path), "--draws", "--count", "3", "--out", str(out), "--rule",
+              "greedy", "--debug"])
     assert (out / "belief_hl.png").stat().st_size > 10000
+
+
+def test_belief_states_default_to_the_shipped_reference_sets(tmp_path, monkeypatch):
+    import argparse
+
+    from training.commands.belief import _test_states
+    from training.experiments.belief import BeliefExperimentSettings, TestStates
+
+    monkeypatch.chdir(tmp_path)  # no data folder
+    args = argparse.Namespace(test_set=[], draws=False, partial=False)
+    states = _test_states(args, BeliefExperimentSettings())
+    for kind, counted in (("a", 583), ("na", 580)):  # the X_GT test sets' collision-free equilibria
+        assert "shipped reference set" in states[kind].source and len(states[kind].x0) == 600
+        assert int(states[kind].counted.sum()) == counted
+    assert np.array_equal(states["na"].x0, TestStates.from_reference(("na", "na")).x0)
 
 
 def test_benchmark_prints_its_machine_readable_last_line():

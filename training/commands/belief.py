@@ -3,12 +3,13 @@
     hjgames belief --methods hl,sl --out results/intersection \\
         --test-set a,a=data/intersection_a_a_test_gt --test-set na,na=data/intersection_na_na_test_gt
 
-(those two test sets are also the defaults when present).
+(those two test sets are also the defaults when present; without them the shipped reference sets of
+``training/benchmark`` give the same X_GT test states and equilibrium collision flags, so no BVP solve is needed).
 
 For each method, loads the four type pairs' checkpoints (``--checkpoints DIR`` with the shipped file names,
 default ``controllers/pretrained``), runs the grid of :mod:`training.experiments.belief` and writes
 ``OUT/belief.md`` (the Table 4 analogue, the command, sources) and ``OUT/belief_<method>.png`` (beliefs over time).
-Without a test set for a true type, ``--count`` seeded X_GT draws are used (every state counted).
+``--draws`` uses ``--count`` seeded X_GT draws instead (every state counted).
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder of <game>_<t1>_<t2>_<method>.pt files (default: the shipped checkpoints)")
     parser.add_argument("--test-set", action="append", default=[], metavar="TYPES=PATH",
                         help="BVP test set of a true type pair, a,a=PATH or na,na=PATH (repeatable); default: "
-                             + ", ".join(DEFAULT_TEST_SETS).replace("{0}", "<t>") + " when present")
+                             + ", ".join(DEFAULT_TEST_SETS).replace("{0}", "<t>") + " when present, else the "
+                             "shipped reference set of the pair (its X_GT test states and equilibrium collisions)")
     parser.add_argument("--out", default="results/intersection", help="folder for belief.md and the figures")
     parser.add_argument("--dt", type=positive_float, default=defaults.dt, help="control/belief-update period (s)")
     parser.add_argument("--samples", type=positive_int, default=defaults.samples,
@@ -45,7 +47,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--temperature", type=positive_float, default=defaults.temperature,
                         help="Boltzmann temperature")
     parser.add_argument("--smoothing", type=probability, default=defaults.smoothing, help="eps of the belief smoothing")
-    parser.add_argument("--count", type=positive_int, default=defaults.count, help="X_GT draws without a test set")
+    parser.add_argument("--draws", action="store_true",
+                        help="without --test-set: seeded X_GT draws (all counted) instead of the shipped reference "
+                             "sets (training/benchmark/sets)")
+    parser.add_argument("--count", type=positive_int, default=defaults.count, help="X_GT draws with --draws")
     parser.add_argument("--seed", type=non_negative_int, default=defaults.seed, help="seed of the X_GT draws")
     parser.add_argument("--partial", action="store_true",
                         help="use the finished shards of a test set still being generated (the report says so)")
@@ -76,7 +81,8 @@ def _test_states(args, settings) -> dict:
         path = given.get(kind) or next((pathlib.Path(p.format(kind)) for p in DEFAULT_TEST_SETS
                                         if pathlib.Path(p.format(kind)).exists()), None)
         if path is None:
-            states[kind] = TestStates.drawn((kind, kind), settings.count, settings.seed)
+            states[kind] = (TestStates.drawn((kind, kind), settings.count, settings.seed) if args.draws
+                            else TestStates.from_reference((kind, kind)))
             continue
         from training.groundtruth.dataset import Dataset
 

@@ -66,6 +66,17 @@ class TestStates:
         return cls(np.asarray(dataset.x0)[converged], ~collision[converged], source)
 
     @classmethod
+    def from_reference(cls, types: tuple[str, str]) -> "TestStates":
+        """The converged X_GT states of the shipped reference set of a type pair (training.benchmark)."""
+        from training.benchmark.catalogue import load
+
+        reference, entry = load(make_game("intersection", types=types), "gt")
+        converged = reference.converged
+        return cls(reference.x0[converged], ~reference.collision[converged],
+                   f"shipped reference set `{entry['name']}` (version {entry['version']}, sha256 "
+                   f"{entry['sha256'][:12]}; {len(reference)} states, {int(converged.sum())} converged)")
+
+    @classmethod
     def drawn(cls, types: tuple[str, str], count: int, seed: int) -> "TestStates":
         """``count`` seeded uniform draws from X_GT (no BVP: every state counts)."""
         game = make_game("intersection", types=types)
