@@ -8,8 +8,8 @@ under each plausible type), the Boltzmann likelihoods of both actions under the 
 the Bayes update and the smoothing. Single thread, true types (na, na) with wrong priors. Also times a batched step
 over ``--batch`` states. Networks are randomly initialised (same architecture as the shipped ones) unless
 ``--pretrained METHOD`` loads the shipped checkpoints. Last line: ``belief_update_and_decisions_ms=<map, median>``,
-each rule's median ms and its ratio to map measured in the same run (on a shared machine the figures are upper
-bounds).
+each rule's median ms and its ratio to map measured in the same run. Batch-1 figures are this thread's CPU time
+(so load from other processes does not count); the batched ones are wall-clock.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def main() -> None:
             start = time.perf_counter()
             agents(tau, batch_states)
             batched.append(time.perf_counter() - start)
-        print(f"{rule}: batch 1 median {milliseconds[rule]:.3f} ms per belief update + both decisions "
+        print(f"{rule}: batch 1 median {milliseconds[rule]:.3f} CPU ms per belief update + both decisions "
               f"({args.steps} steps); batch {args.batch}: median {1e3 * statistics.median(batched):.2f} ms per step "
               f"({1e6 * statistics.median(batched) / args.batch:.2f} us per state)")
     print(f"belief_update_and_decisions_ms={milliseconds['map']:.4f} "

@@ -181,8 +181,8 @@ def run(args: argparse.Namespace) -> int:
     for method in methods:
         rule_sections += [f"### {method.upper()}", "", rule_table(results, references, method), ""]
     if timings:
-        rule_sections += ["Median time of one belief update plus both players' decisions at one state (batch 1, one "
-                          f"thread, {args.timing_steps} steps, {methods[0].upper()} networks, {cpu_model()}): "
+        rule_sections += ["Median CPU time of one belief update plus both players' decisions at one state (batch 1, "
+                          f"one thread, {args.timing_steps} steps, {methods[0].upper()} networks, {cpu_model()}): "
                           + ", ".join(f"`{rule}` {ms:.3f} ms" for rule, ms in timings.items()) + ".", ""]
     command = "hjgames belief " + shlex.join(sys.argv[2:] if sys.argv[1:2] == ["belief"] else sys.argv[1:])
     lines = [

@@ -184,8 +184,9 @@ def rule_table(results: list[RowResult], references: list[RowResult], method: st
 
 
 def decision_time(value_functions: Mapping, settings: BeliefSettings, steps: int = 500, seed: int = 0) -> float:
-    """Median seconds of one belief update plus both players' decisions at one state (batch 1, the caller's
-    threads), over ``steps`` random (tau, x) in X_GT with wrong priors (so the rules' fallbacks are exercised)."""
+    """Median CPU seconds of this thread for one belief update plus both players' decisions at one state (batch 1;
+    CPU time, so other load on the machine does not count), over ``steps`` random (tau, x) in X_GT with wrong
+    priors (so the rules' fallbacks are exercised)."""
     agents = BeliefAgents(value_functions, settings)
     game = agents.game(("a", "na"))
     rng = np.random.default_rng(seed)
@@ -194,9 +195,9 @@ def decision_time(value_functions: Mapping, settings: BeliefSettings, steps: int
     agents.reset(("na", "na"), prior=(0.8, 0.8))
     times = []
     for tau, state in zip(taus, states):
-        start = time.perf_counter()
+        start = time.thread_time()
         agents(tau, state[None])
-        times.append(time.perf_counter() - start)
+        times.append(time.thread_time() - start)
     return float(np.median(times[len(times) // 10:]))
 
 
