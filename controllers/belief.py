@@ -61,6 +61,7 @@ class BeliefSettings:
     # belief_selection, results/intersection/belief_selection.md)
     caution: float = 0.2
     lookahead: float = 0.75
+    clearance: float = 0.0  # cautious: least predicted collision margin (m) that counts as safe
     lookahead_samples: int = 20  # cautious: collision sample points of the prediction (even)
 
     def __post_init__(self) -> None:
@@ -70,6 +71,8 @@ class BeliefSettings:
             raise ValueError(f"action='boltzmann' draws around the map pair's control; rule {self.rule!r} is greedy")
         if not 0.0 < self.caution <= 1.0:
             raise ValueError(f"caution must lie in (0, 1], got {self.caution}")
+        if not self.clearance >= 0:
+            raise ValueError(f"clearance must be a non-negative distance, got {self.clearance}")
         if not self.lookahead > 0:
             raise ValueError(f"lookahead must be positive seconds, got {self.lookahead}")
         if self.lookahead_samples < 2 or self.lookahead_samples % 2:

@@ -10,9 +10,9 @@ common belief, also what i believes about j). Pair indices follow ``TYPE_PAIRS``
   collision penalty depends on the pair and it does not depend on u, so this is the closed-form control of the
   belief-weighted costate E[p_i].
 - ``cautious``: act as ``map`` unless that control, held for ``lookahead`` seconds while the other plays its own
-  decision under a type of probability >= ``caution``, enters the collision set; then take the first candidate
-  that is safe under every such type (the other type's pair control, full braking, full acceleration), or the one
-  with the largest worst-case collision margin.
+  decision under a type of probability >= ``caution``, comes closer than ``clearance`` to the collision set; then
+  take the first candidate that is safe under every such type (the other type's pair control, full braking, full
+  acceleration), or the one with the largest worst-case collision margin.
 """
 
 from __future__ import annotations
@@ -105,8 +105,9 @@ def predicted_margins(game: Game, state: np.ndarray, own: np.ndarray, other: np.
 
 
 def cautious_rule(decision: Decision, settings) -> np.ndarray:
-    """``map`` unless its control collides within the lookahead under a type of the other of probability >=
-    ``settings.caution``; then the first candidate safe under all such types, else the least unsafe one."""
+    """``map`` unless its control comes within ``settings.clearance`` of the collision set within the lookahead
+    under a type of the other of probability >= ``settings.caution``; then the first candidate safe under all such
+    types, else the least unsafe one."""
     state, controls, game = decision.state, decision.controls, decision.games[0]
     batch = len(state)
     likely = likely_types(decision.beliefs)
@@ -122,7 +123,7 @@ def cautious_rule(decision: Decision, settings) -> np.ndarray:
     plausible = hypothesis_probabilities(decision.beliefs) >= settings.caution  # (B, 2, 2)
     np.put_along_axis(plausible, guess, True, axis=-1)  # the most likely type always counts
     worst = np.where(plausible[:, :, None, :], margins, np.inf).min(-1)  # (B, 2, C)
-    safe = worst >= 0.0
+    safe = worst >= settings.clearance
     pick = np.where(safe.any(-1), safe.argmax(-1), worst.argmax(-1))  # (B, 2)
     return np.take_along_axis(candidates, pick[..., None, None], axis=2)[:, :, 0]
 

@@ -148,6 +148,8 @@ def test_bad_rule_settings_are_reported():
         BeliefSettings(rule="cautious", action="boltzmann")
     with pytest.raises(ValueError, match="caution"):
         BeliefSettings(caution=0.0)
+    with pytest.raises(ValueError, match="clearance"):
+        BeliefSettings(clearance=-1.0)
     with pytest.raises(ValueError, match="lookahead must"):
         BeliefSettings(lookahead=0.0)
     with pytest.raises(ValueError, match="even"):
@@ -158,13 +160,13 @@ def test_selection_chooses_on_the_validation_figures():
     from training.experiments.belief import BeliefExperimentSettings, TestStates
     from training.experiments.belief_selection import Candidate, choose, evaluate_candidates, report
 
-    candidates = [Candidate(0.1, 1.0, 2.0, 5.0, 0.2), Candidate(0.2, 1.0, 1.5, 6.0, 0.3),
-                  Candidate(0.3, 1.0, 1.5, 4.0, 0.1)]
+    candidates = [Candidate(0.1, 1.0, 0.0, 2.0, 5.0, 0.2), Candidate(0.2, 1.0, 0.0, 1.5, 6.0, 0.3),
+                  Candidate(0.3, 1.0, 0.5, 1.5, 4.0, 0.1)]
     assert choose(candidates) == candidates[2]
-    assert "| 0.3 **(chosen)** | 1 |" in report(candidates, candidates[2], "cmd", "draws")
+    assert "| 0.3 **(chosen)** | 1 | 0.5 |" in report(candidates, candidates[2], "cmd", "draws")
     x0 = np.array([[17.0, 20.0, 16.0, 19.0], [16.0, 19.0, 16.0, 19.0]])
     states = {kind: TestStates(x0, np.ones(2, bool), "hand-made") for kind in ("a", "na")}
     coarse = BeliefExperimentSettings(dt=0.25, samples=10)
-    found = evaluate_candidates({"quadratic": quadratic_values()}, states, [0.1, 0.5], [0.5], coarse)
-    assert [(c.caution, c.lookahead) for c in found] == [(0.1, 0.5), (0.5, 0.5)]
+    found = evaluate_candidates({"quadratic": quadratic_values()}, states, [0.1, 0.5], [0.5], [0.0], coarse)
+    assert [(c.caution, c.lookahead, c.clearance) for c in found] == [(0.1, 0.5, 0.0), (0.5, 0.5, 0.0)]
     assert all(0.0 <= c.mean_collision <= c.worst_collision <= 100.0 for c in found)

@@ -22,7 +22,8 @@ import shlex
 import sys
 import tempfile
 
-from training.commands.arguments import non_negative_int, positive_float, positive_int, probability
+from training.commands.arguments import (non_negative_float, non_negative_int, positive_float, positive_int,
+                                        probability)
 
 DEFAULT_TEST_SETS = ("data/intersection_{0}_{0}_test_gt", "data/test_{0}_{0}_gt")
 
@@ -63,6 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="cautious rule: least probability of a type of the other that the prediction checks")
     parser.add_argument("--lookahead", type=positive_float, default=defaults.lookahead,
                         help="cautious rule: seconds of the held-control prediction")
+    parser.add_argument("--clearance", type=non_negative_float, default=defaults.clearance,
+                        help="cautious rule: least predicted collision margin (m) that counts as safe")
     parser.add_argument("--timing-steps", type=non_negative_int, default=300,
                         help="batch-1 steps timed per rule (0: skip the timing)")
 
@@ -146,7 +149,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--rule takes comma-separated names of {sorted(RULES)}, got {args.rule!r}")
     settings = BeliefExperimentSettings(dt=args.dt, samples=args.samples, confident=args.confident,
                                         smoothing=args.smoothing, temperature=args.temperature, count=args.count,
-                                        seed=args.seed, rule=rules[0], caution=args.caution, lookahead=args.lookahead)
+                                        seed=args.seed, rule=rules[0], caution=args.caution, lookahead=args.lookahead,
+                                        clearance=args.clearance)
     methods = [m for m in args.methods.split(",") if m]
     value_sets, files = _value_sets(methods, args.checkpoints)
     states = _test_states(args, settings)
@@ -193,7 +197,8 @@ def run(args: argparse.Namespace) -> int:
         f"{settings.smoothing}, Boltzmann temperature {settings.temperature} over u in {{-5, ..., 10}}. Table 4 "
         f"analogue: decision rule `{rules[0]}`"
         + (" (players act greedily on their true type and the other's most likely type)" if rules[0] == "map" else "")
-        + f"; cautious rule: caution {settings.caution}, lookahead {settings.lookahead} s.", "",
+        + f"; cautious rule: caution {settings.caution}, lookahead {settings.lookahead} s, clearance "
+        f"{settings.clearance} m.", "",
         "Test states: " + "; ".join(f"true ({k},{k}): {s.source}, {len(s.x0)} used, {int(s.counted.sum())} counted"
                                     for k, s in states.items()), "",
         "Checkpoints: " + "; ".join(f"{m}: " + ", ".join(f"{','.join(pair)}: {source}"

@@ -43,11 +43,13 @@ class BeliefExperimentSettings:
     rule: str = "map"  # decision rule (controllers.belief_rules.RULES)
     caution: float = BeliefSettings.caution  # cautious rule: least probability of a type its prediction survives
     lookahead: float = BeliefSettings.lookahead  # cautious rule: prediction horizon (s)
+    clearance: float = BeliefSettings.clearance  # cautious rule: least predicted margin that counts as safe (m)
 
     def belief_settings(self, empathetic: bool) -> BeliefSettings:
         """The agents' settings for one belief-update model."""
         return BeliefSettings(empathetic=empathetic, smoothing=self.smoothing, temperature=self.temperature,
-                              rule=self.rule, caution=self.caution, lookahead=self.lookahead)
+                              rule=self.rule, caution=self.caution, lookahead=self.lookahead,
+                              clearance=self.clearance)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -29,24 +29,26 @@ class Candidate:
 
     caution: float
     lookahead: float
+    clearance: float
     mean_collision: float  # mean over the grid's cells of the collision fraction (%)
     worst_collision: float  # the largest cell (%)
     worst_cost_change: float  # the largest mean-cost change against the complete-information loop (fraction)
 
 
-def evaluate_candidates(value_sets: dict, states: dict, cautions, lookaheads,
+def evaluate_candidates(value_sets: dict, states: dict, cautions, lookaheads, clearances=(0.0,),
                         settings: BeliefExperimentSettings = BeliefExperimentSettings(), progress=None
                         ) -> list[Candidate]:
-    """Every (caution, lookahead) over the grid on the validation ``states`` (true type -> TestStates)."""
+    """Every (caution, lookahead, clearance) over the grid on the validation ``states`` (true type -> TestStates)."""
     references = {(method, truth): complete_information(values, states[truth], truth, method, settings)
                   for method, values in value_sets.items() for truth in states}
     candidates = []
-    for caution, lookahead in itertools.product(cautions, lookaheads):
-        ruled = dataclasses.replace(settings, rule="cautious", caution=caution, lookahead=lookahead)
+    for caution, lookahead, clearance in itertools.product(cautions, lookaheads, clearances):
+        ruled = dataclasses.replace(settings, rule="cautious", caution=caution, lookahead=lookahead,
+                                    clearance=clearance)
         results = run_experiment(value_sets, states, ruled)
         rates = [r.collision_rate for r in results]
         changes = [cost_change(r, references[(r.method, r.row[2])]) for r in results]
-        candidates.append(Candidate(caution, lookahead, float(np.mean(rates)), float(np.max(rates)),
+        candidates.append(Candidate(caution, lookahead, clearance, float(np.mean(rates)), float(np.max(rates)),
                                     float(np.max(changes))))
         if progress is not None:
             progress(candidates[-1])
@@ -63,12 +65,13 @@ def report(candidates: list[Candidate], chosen: Candidate, command: str, source:
     lines = ["# Cautious rule: settings chosen on validation draws", "", f"Command: `{command}`", "",
              f"Validation states: {source}. Rows: the Table 4 grid (8 cells) for each method; collision fraction "
              "over all draws (no BVP, so no state is excluded).", "",
-             "| caution | lookahead (s) | mean Col.% | worst cell Col.% | worst cost change vs complete |",
-             "|---|---|---|---|---|"]
+             "| caution | lookahead (s) | clearance (m) | mean Col.% | worst cell Col.% | worst cost change vs "
+             "complete |",
+             "|---|---|---|---|---|---|"]
     for c in candidates:
         mark = " **(chosen)**" if c == chosen else ""
-        lines.append(f"| {c.caution:g}{mark} | {c.lookahead:g} | {c.mean_collision:.2f} | {c.worst_collision:.2f} | "
-                     f"{100 * c.worst_cost_change:+.1f} % |")
+        lines.append(f"| {c.caution:g}{mark} | {c.lookahead:g} | {c.clearance:g} | {c.mean_collision:.2f} | "
+                     f"{c.worst_collision:.2f} | {100 * c.worst_cost_change:+.1f} % |")
     return "\n".join(lines) + "\n"
 
 
@@ -86,6 +89,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=2000, help="seed of the validation draws")
     parser.add_argument("--cautions", default="0.1,0.2,0.3")
     parser.add_argument("--lookaheads", default="0.75,1.0,1.5")
+    parser.add_argument("--clearances", default="0")
     parser.add_argument("--out", required=True, help="markdown report")
     args = parser.parse_args(argv)
     methods = args.methods.split(",")
@@ -93,8 +97,10 @@ def main(argv=None) -> int:
     states = {kind: TestStates.drawn((kind, kind), args.count, args.seed) for kind in ("a", "na")}
     cautions = [float(v) for v in args.cautions.split(",")]
     lookaheads = [float(v) for v in args.lookaheads.split(",")]
-    bar = tqdm(total=len(cautions) * len(lookaheads), desc="cautious settings")
-    candidates = evaluate_candidates(value_sets, states, cautions, lookaheads, progress=lambda _: bar.update())
+    clearances = [float(v) for v in args.clearances.split(",")]
+    bar = tqdm(total=len(cautions) * len(lookaheads) * len(clearances), desc="cautious settings")
+    candidates = evaluate_candidates(value_sets, states, cautions, lookaheads, clearances,
+                                     progress=lambda _: bar.update())
     bar.close()
     chosen = choose(candidates)
     command = "python -m training.experiments.belief_selection " + shlex.join(sys.argv[1:] if argv is None else argv)
@@ -103,7 +109,8 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     write_bytes(out, text.encode())
     print(text, end="")
-    print(f"chosen: caution {chosen.caution:g}, lookahead {chosen.lookahead:g} s; wrote {out}")
+    print(f"chosen: caution {chosen.caution:g}, lookahead {chosen.lookahead:g} s, clearance {chosen.clearance:g} m; "
+          f"wrote {out}")
     return 0
 
 
