@@ -56,12 +56,13 @@ class BeliefSettings:
     actions: tuple[float, ...] = tuple(float(a) for a in range(-5, 11))  # the discretised control set U
     action: str = "greedy"  # "greedy": closed-form argmin H_i; "boltzmann": a draw from q_i over U
     rule: str = "map"  # decision rule, a key of controllers.belief_rules.RULES
-    # cautious: least probability of a type of the other that its prediction must survive, and the seconds the
-    # candidate and the other's control are held; both chosen on validation draws (training.experiments.
-    # belief_selection, results/intersection/belief_selection.md)
+    # cautious: least probability of a type of the other that its prediction must survive, the seconds the
+    # candidate and the other's control are held, and the least predicted collision margin (m) that counts as
+    # safe; chosen on validation draws (training.experiments.belief_selection: caution and lookahead in
+    # results/intersection/belief_selection.md, then the clearance in belief_selection_clearance.md)
     caution: float = 0.2
     lookahead: float = 0.75
-    clearance: float = 0.0  # cautious: least predicted collision margin (m) that counts as safe
+    clearance: float = 0.5
     lookahead_samples: int = 20  # cautious: collision sample points of the prediction (even)
 
     def __post_init__(self) -> None:
