@@ -92,12 +92,13 @@ def test_predicted_margins_follow_the_kinematics_by_hand():
 
 def test_cautious_rule_keeps_safe_map_controls_and_otherwise_takes_the_safest_candidate():
     rng = np.random.default_rng(4)
-    settings = BeliefSettings(rule="cautious", caution=0.1, lookahead=1.0, lookahead_samples=1000)
+    settings = BeliefSettings(rule="cautious", caution=0.1, lookahead=1.0, clearance=0.5, lookahead_samples=1000)
+    clear = settings.clearance
     decision = random_decision(rng, 400, near_box=True)
     chosen, mapped = cautious_rule(decision, settings), map_rule(decision, settings)
     likely = (decision.beliefs < 0.5).astype(int)
     kept = fallbacks = 0
-    for b in range(0, 400, 7):
+    for b in range(0, 400, 3):
         for player in (0, 1):
             other = 1 - player
             plausible = [h for h in (0, 1) if (decision.beliefs[b, other] if h == 0 else 1 - decision.beliefs[b, other])
@@ -115,15 +116,15 @@ def test_cautious_rule_keeps_safe_map_controls_and_otherwise_takes_the_safest_ca
                 return min(margins)
 
             # the rule samples every 1 ms, so margins agree with the hand kinematics to about 0.05
-            if worst(mapped[b, player]) > 0.05:
+            if worst(mapped[b, player]) > clear + 0.05:
                 kept += 1
                 assert chosen[b, player] == mapped[b, player]
-            elif worst(mapped[b, player]) < -0.05:
+            elif worst(mapped[b, player]) < clear - 0.05:
                 fallbacks += 1
-                assert worst(chosen[b, player]) >= worst(mapped[b, player]) - 0.05
+                assert worst(chosen[b, player]) >= min(worst(mapped[b, player]), clear) - 0.05
                 candidates = [mapped[b, player], GAME.control_low, GAME.control_high]
-                if max(worst(np.asarray(c)) for c in candidates) > 0.05:
-                    assert worst(chosen[b, player]) >= -0.05
+                if max(worst(np.asarray(c)) for c in candidates) > clear + 0.05:
+                    assert worst(chosen[b, player]) >= clear - 0.05
     assert kept > 10 and fallbacks > 10  # both branches were exercised
 
 
