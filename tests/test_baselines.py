@@ -24,7 +24,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::U
 def ppo_run(tmp_path_factory):
     """A few hundred PPO timesteps on the intersection (2 copies = 4 agent slots, 64-step rollouts)."""
     out = tmp_path_factory.mktemp("ppo")
-    settings = baselines.BaselineSettings(algo="ppo", steps=512, copies=2, ppo_rollout=64, batch_size=64, seed=3)
+    settings = baselines.BaselineSettings(algo="ppo", steps=512, copies=2, ppo_rollout=64, ppo_minibatches=4, seed=3)
     model, record = baselines.train(settings, out)
     return out, model, record
 
@@ -47,7 +47,7 @@ def test_ppo_through_the_harness_saves_model_curve_and_record(ppo_run):
 
 
 def test_ppo_shares_one_policy_over_both_players_of_every_copy():
-    env = baselines.ppo_vec_env(baselines.BaselineSettings(copies=3))
+    env = baselines.shared_vec_env(baselines.BaselineSettings(copies=3))
     assert env.num_envs == 6 and env.observation_space.shape == (5,)
     assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
     env.seed(0)
@@ -61,8 +61,8 @@ def test_both_ppo_vector_envs_give_the_same_slots_and_spaces():
     """vector="simulator" (the default) and "supersuit": 2 * copies slots, the parallel env's learner-unit spaces."""
     assert baselines.BaselineSettings().vector == "simulator"
     for game in ("intersection", "lane_change"):
-        envs = [baselines.ppo_vec_env(baselines.BaselineSettings(game=game, copies=2, vector=vector))
-                for vector in baselines.VECTOR_ENVS]
+        envs = [baselines.shared_vec_env(baselines.BaselineSettings(game=game, copies=2, vector=vector))
+                for vector in baselines.VECTOR_ENVS["ppo"]]
         expected = baselines.scaled_parallel_env(baselines.BaselineSettings(game=game))
         for env in envs:
             assert env.num_envs == 4 and env.observation_space == expected.observation_space("player_0")
@@ -73,7 +73,7 @@ def test_both_ppo_vector_envs_give_the_same_slots_and_spaces():
 
 
 def test_ppo_is_reproducible_from_its_seed(tmp_path):
-    settings = baselines.BaselineSettings(algo="ppo", steps=128, copies=1, ppo_rollout=64, batch_size=64, seed=7)
+    settings = baselines.BaselineSettings(algo="ppo", steps=128, copies=1, ppo_rollout=64, ppo_minibatches=2, seed=7)
     first, _ = baselines.train(settings, tmp_path / "a")
     second, _ = baselines.train(settings, tmp_path / "b")
     observation = np.random.default_rng(0).normal(size=(4, 5)).astype(np.float32)
@@ -83,7 +83,7 @@ def test_ppo_is_reproducible_from_its_seed(tmp_path):
 
 def test_sac_a_few_steps_on_the_single_agent_view_records_episodes(tmp_path):
     settings = baselines.BaselineSettings(algo="sac", steps=320, sac_learning_starts=100, batch_size=32, seed=1,
-                                          hidden=(16, 16))
+                                          hidden=(16, 16), vector="single")
     model, record = baselines.train(settings, tmp_path, opponent="idle", opponent_name="idle")
     curve = np.loadtxt(tmp_path / "curve.csv", delimiter=",", skiprows=1, ndmin=2)
     assert len(curve) == 2 and record["episodes"] == 2  # 320 steps = two 150-step episodes and a part
@@ -127,7 +127,7 @@ def test_a_match_of_a_value_policy_with_itself_scores_as_evaluate_does():
 def test_baseline_command_trains_evaluates_and_then_reuses_the_model(tmp_path, capsys):
     from training.cli import main
 
-    arguments = ["baseline", "--algo", "ppo", "--steps", "256", "--copies", "1", "--seed", "0",
+    arguments = ["baseline", "--algo", "ppo", "--steps", "256", "--copies", "1", "--ppo-rollout", "64", "--seed", "0",
                  "--out", str(tmp_path), "--states", "6"]
     assert main(arguments) == 0
     report = json.loads((tmp_path / "evaluation.json").read_text())
@@ -143,7 +143,8 @@ def test_baseline_command_rejects_a_value_opponent_without_a_policy(tmp_path):
     from training.cli import main
 
     with pytest.raises(ValueError, match="--value-policy"):
-        main(["baseline", "--algo", "sac", "--opponent", "value", "--steps", "8", "--out", str(tmp_path)])
+        main(["baseline", "--algo", "sac", "--vector", "single", "--opponent", "value", "--steps", "8",
+              "--out", str(tmp_path)])
     assert not (tmp_path / "model.zip").exists()
 
 

@@ -1,10 +1,11 @@
 """``hjgames baseline --algo ppo|sac --game G --steps N --seed S --out DIR``: train and evaluate an RL baseline.
 
-Trains (or, when DIR/run.json already records the same settings, reuses) SB3 PPO with parameter sharing or SAC
-on the single-agent view (:mod:`training.experiments.baselines`), then scores matches with the value policies' evaluation
+Trains (or, when DIR/run.json already records the same settings, reuses; when DIR holds a checkpoint of them,
+resumes) SB3 PPO or SAC with parameter sharing on the batched simulator, or SAC on the single-agent view
+(``--vector single``; :mod:`training.experiments.baselines`), then scores matches with the value policies' evaluation
 (:mod:`training.experiments.baseline_evaluation`) on ``--test-set`` (a BVP test set; without one, ``--states`` initial
 states drawn from X_GT with seed 1000 + S, where no equilibrium cost exists). Matches: the RL agent against
-itself, SAC's learner against its training opponent, both players idle (reference), and with
+itself, a single-agent SAC learner against its training opponent, both players idle (reference), and with
 ``--value-policy`` the value policy against itself and against the RL agent on either side.
 Writes DIR/model.zip, run.json, curve.csv, curve.png, evaluation.json, evaluation.md (``--evaluation-name``).
 """
@@ -12,7 +13,6 @@ Writes DIR/model.zip, run.json, curve.csv, curve.png, evaluation.json, evaluatio
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import functools
 import json
 from pathlib import Path
@@ -45,10 +45,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="value policy for mixed matches: a checkpoint .pt, a DP grid .npz, or 'shipped'")
     parser.add_argument("--reward-scale", type=positive_float, default=defaults.reward_scale,
                         help="reward = -scale * cost")
-    parser.add_argument("--copies", type=positive_int, default=defaults.copies, help="PPO games (2 slots each)")
-    parser.add_argument("--vector", choices=VECTOR_ENVS, default=defaults.vector,
-                        help="PPO vector env: the batched simulator's, or SuperSuit's parallel env copies")
-    parser.add_argument("--learner", choices=AGENTS, default=defaults.learner, help="SAC learner")
+    parser.add_argument("--copies", type=positive_int, default=defaults.copies,
+                        help="games in lock-step (2 slots each)")
+    parser.add_argument("--vector", choices=sorted({name for names in VECTOR_ENVS.values() for name in names}),
+                        default=defaults.vector,
+                        help="simulator (both players, one policy), supersuit (PPO on the parallel env's copies) "
+                             "or single (SAC on the single-agent view against --opponent)")
+    parser.add_argument("--learner", choices=AGENTS, default=defaults.learner, help="single-agent SAC learner")
+    parser.add_argument("--learning-rate", type=positive_float, default=defaults.learning_rate)
+    parser.add_argument("--ppo-rollout", type=positive_int, default=defaults.ppo_rollout,
+                        help="PPO n_steps per slot (default: the horizon's steps, one episode)")
+    parser.add_argument("--ppo-minibatches", type=positive_int, default=defaults.ppo_minibatches,
+                        help="PPO minibatches per epoch")
+    parser.add_argument("--ppo-epochs", type=positive_int, default=defaults.ppo_epochs, help="PPO epochs per rollout")
+    parser.add_argument("--batch-size", type=positive_int, default=defaults.batch_size, help="SAC minibatch")
+    parser.add_argument("--sac-gradient-steps", type=positive_int, default=defaults.sac_gradient_steps,
+                        help="SAC gradient steps per vector step on the simulator")
+    parser.add_argument("--checkpoint-every", type=non_negative_int, default=1_000_000,
+                        help="save a resumable checkpoint every this many timesteps (0: never)")
     parser.add_argument("--evaluation-name", default="evaluation",
                         help="write DIR/<name>.json and .md (keep several evaluations of one model)")
     parser.add_argument("--retrain", action="store_true", help="train even if DIR holds a run with these settings")
@@ -86,12 +100,12 @@ def make_opponent(name: str, game, value_policy):
     return name
 
 
-def matches(algo: str, game, agent, opponent, opponent_name: str, value_policy) -> dict:
-    """name -> Match to evaluate."""
+def matches(algo: str, game, agent, opponent, opponent_name: str | None, value_policy) -> dict:
+    """name -> Match to evaluate (``opponent_name`` None: no fixed training opponent)."""
     from training.experiments.baseline_evaluation import Match
 
     result = {f"{algo} vs {algo}": Match(game, agent, agent), "idle vs idle": Match(game, "idle", "idle")}
-    if algo == "sac" and opponent_name != "random":
+    if opponent_name is not None and opponent_name != "random":
         first, second = (agent, opponent) if agent.learner == "player_0" else (opponent, agent)
         names = (algo, opponent_name) if agent.learner == "player_0" else (opponent_name, algo)
         result[f"{names[0]} vs {names[1]}"] = Match(game, first, second)
@@ -138,7 +152,10 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     settings = BaselineSettings(algo=args.algo, game=args.game, types=tuple(args.types) if args.types else None,
                                 steps=args.steps, seed=args.seed, reward_scale=args.reward_scale,
-                                copies=args.copies, vector=args.vector, learner=args.learner)
+                                copies=args.copies, vector=args.vector, learner=args.learner,
+                                learning_rate=args.learning_rate, ppo_rollout=args.ppo_rollout,
+                                ppo_minibatches=args.ppo_minibatches, ppo_epochs=args.ppo_epochs,
+                                batch_size=args.batch_size, sac_gradient_steps=args.sac_gradient_steps)
     game = GameEnv(settings.game, **settings.game_kwargs()).game
     if args.test_set is not None:
         dataset = Dataset.load(args.test_set, allow_partial=args.allow_partial)
@@ -150,23 +167,25 @@ def run(args: argparse.Namespace) -> int:
         test_set = f"{args.states} X_GT draws, seed {1000 + args.seed} (no BVP: no equilibrium cost)"
     check_test_set_game(dataset, game)
     value_policy = None if args.value_policy is None else load_value_policy(args.value_policy, game)
-    opponent = make_opponent(args.opponent, game, value_policy) if args.algo == "sac" else "idle"
-    opponent_name = (f"value:{args.value_policy}" if args.opponent == "value" else args.opponent) \
-        if args.algo == "sac" else None
+    single = settings.vector == "single"
+    opponent = make_opponent(args.opponent, game, value_policy) if single else "idle"
+    opponent_name = (f"value:{args.value_policy}" if args.opponent == "value" else args.opponent) if single else None
     record_path = args.out / "run.json"
     previous = json.loads(record_path.read_text()) if record_path.is_file() else None
-    wanted = json.loads(json.dumps({**dataclasses.asdict(settings), "types": settings.types and list(settings.types)}))
+    wanted = settings.record()
     if previous is not None and previous["settings"] == wanted and not args.retrain \
             and previous.get("opponent") == opponent_name:
         model, record = baselines.load(args.out)
         print(f"reusing the trained model in {args.out} (pass --retrain to train again)")
     else:
-        model, record = baselines.train(settings, args.out, opponent, opponent_name, progress=True)
+        model, record = baselines.train(settings, args.out, opponent, opponent_name, progress=True,
+                                        checkpoint_every=args.checkpoint_every)
     agent = RLController(model, game, baselines.scaling_for(game))
     agent.learner = settings.learner
 
     results = {name: evaluate_match(match, dataset).metrics
-               for name, match in matches(args.algo, game, agent, opponent, args.opponent, value_policy).items()}
+               for name, match in matches(args.algo, game, agent, opponent, args.opponent if single else None,
+                                          value_policy).items()}
     report = {"test_set": test_set, "value_policy": args.value_policy, "run": record, "matches": results}
     baselines.write_json(args.out / f"{args.evaluation_name}.json", report)
     table = summary_table(results)

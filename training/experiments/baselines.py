@@ -1,16 +1,21 @@
-"""RL baselines on the same games: SB3 PPO with parameter sharing (both players as slots) and SAC on one player.
+"""RL baselines on the same games: SB3 PPO and SAC with parameter sharing (both players as slots), or SAC on one player.
 
-PPO: ``2 * copies`` vector slots in learner units (:class:`hjgames_env.scaling.Scaling`, ``normalize=True``), slot
-``2 b + i`` player i of game b: by default the batched simulator's SB3 VecEnv (``vector="simulator"``,
-:func:`hjgames_env.sb3_vector.simulator_vec_env`, ``copies`` games in lock-step), or the PettingZoo parallel env
-through ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` (``vector="supersuit"``,
-:func:`hjgames_env.sb3.sb3_vec_env`); the two give the same observations, rewards and episode ends, and differ in
-their random draws. One policy acts for both players (ego-first observations, a player flag in asymmetric games).
-SAC: :class:`hjgames_env.single_agent.SingleAgentEnv` (one learner, a fixed opponent).
+Both algorithms train one policy for both players on ``2 * copies`` vector slots in learner units
+(:class:`hjgames_env.scaling.Scaling`, ``normalize=True``), slot ``2 b + i`` player i of game b: by default the
+batched simulator's SB3 VecEnv (``vector="simulator"``, :func:`hjgames_env.sb3_vector.simulator_vec_env`, ``copies``
+games in lock-step). PPO can also run on the PettingZoo parallel env through ``pettingzoo_env_to_vec_env_v1`` +
+``concat_vec_envs_v1`` (``vector="supersuit"``, :func:`hjgames_env.sb3.sb3_vec_env`: the same observations, rewards
+and episode ends, other random draws); SAC on :class:`hjgames_env.single_agent.SingleAgentEnv` (``vector="single"``:
+one learner, a fixed opponent). Observations are ego-first with a player flag in asymmetric games.
+PPO's rollout defaults to one whole episode of every slot (``n_steps`` = the horizon's steps), split into
+``ppo_minibatches`` minibatches for ``ppo_epochs`` epochs. SAC on the simulator takes ``sac_gradient_steps``
+gradient steps per vector step (one transition per slot).
 Rewards are ``-reward_scale * cost`` (default 0.01: collision penalties reach 1e4 per second).
-``steps`` counts SB3 timesteps = agent transitions (a PPO joint env step gives two, one per player).
+``steps`` counts SB3 timesteps = agent transitions (a joint step of a game gives two, one per player).
+:func:`train` checkpoints every ``checkpoint_every`` timesteps (:mod:`training.experiments.baseline_checkpoint`) and
+resumes from the last checkpoint of the same settings.
 
->>> result = train(BaselineSettings(algo="ppo", steps=100_000), "runs/ppo")
+>>> result = train(BaselineSettings(algo="ppo", steps=1_000_000), "runs/ppo")
 """
 
 from __future__ import annotations
@@ -26,51 +31,77 @@ from typing import Any
 import numpy as np
 
 from hjgames_env.env import GameEnv
-from hjgames_env.games import AGENTS
+from hjgames_env.games import AGENTS, make_game
 from hjgames_env.scaling import REWARD_SCALE, Scaling
+from hjgames_env.env import steps_to_horizon
 from hjgames_env.single_agent import SingleAgentEnv
 
 ALGORITHMS = ("ppo", "sac")
-#: PPO's vector envs: the batched simulator's SB3 VecEnv, or SuperSuit's copies of the parallel env.
-VECTOR_ENVS = ("simulator", "supersuit")
+#: per algorithm, the envs it trains on: the batched simulator's SB3 VecEnv (one policy for both players),
+#: SuperSuit's copies of the parallel env (PPO), or the single-agent view against a fixed opponent (SAC).
+VECTOR_ENVS = {"ppo": ("simulator", "supersuit"), "sac": ("simulator", "single")}
 
 
 @dataclasses.dataclass(frozen=True)
 class BaselineSettings:
     """One RL baseline run: algorithm, game, budget, seed and the few hyperparameters that matter."""
 
-    algo: str = "ppo"  # "ppo" (parameter sharing on the parallel env) or "sac" (single-agent view)
+    algo: str = "ppo"  # one of ALGORITHMS
     game: str = "intersection"  # a name of hjgames_env.games.GAMES
     types: tuple[str, str] | None = None  # intersection player types, e.g. ("a", "na"); None = game default
     steps: int = 100_000  # SB3 timesteps = agent transitions
     seed: int = 0  # seeds torch, the envs and the opponent's random draws
     reward_scale: float = REWARD_SCALE  # reward = -reward_scale * cost (0.01, the normalised views' default)
     dt: float = 0.02  # control period (s), as the value policies' closed loop
-    copies: int = 8  # PPO: games (2 agent slots each)
-    vector: str = "simulator"  # PPO: one of VECTOR_ENVS
-    learner: str = "player_0"  # SAC: who learns; the other is the opponent
+    copies: int = 64  # games in lock-step (2 agent slots each) on the simulator and SuperSuit envs
+    vector: str = "simulator"  # one of VECTOR_ENVS[algo]
+    learner: str = "player_0"  # SAC on the single-agent view: who learns; the other is the opponent
     hidden: tuple[int, ...] = (64, 64)  # policy and value/critic hidden layers
     learning_rate: float = 3e-4
     gamma: float = 0.995  # episodes are 150-200 steps; costs are undiscounted, so discount little
-    ppo_rollout: int = 256  # PPO n_steps per slot (x 2 copies slots per update)
-    batch_size: int = 256
-    sac_buffer: int = 100_000
+    ppo_rollout: int | None = None  # PPO n_steps per slot; None = the horizon's steps (one episode per slot)
+    ppo_minibatches: int = 4  # PPO minibatches per epoch: batch = slots * n_steps / ppo_minibatches
+    ppo_epochs: int = 5  # PPO passes over each rollout
+    batch_size: int = 256  # SAC minibatch
+    sac_buffer: int = 1_000_000
     sac_learning_starts: int = 1_000
+    sac_gradient_steps: int = 1  # SAC gradient steps per vector step (one transition per slot)
 
     def __post_init__(self) -> None:
         if self.algo not in ALGORITHMS:
             raise ValueError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
-        if self.steps < 1 or self.copies < 1:
-            raise ValueError(f"steps and copies must be positive, got {self.steps}, {self.copies}")
+        counts = (self.steps, self.copies, self.ppo_minibatches, self.ppo_epochs, self.batch_size,
+                  self.sac_gradient_steps, self.ppo_rollout or 1)
+        if min(counts) < 1:
+            raise ValueError(f"steps, copies, batch and epoch counts must be positive, got {counts}")
         if not (np.isfinite(self.reward_scale) and self.reward_scale > 0):
             raise ValueError(f"reward_scale must be positive, got {self.reward_scale}")
-        if self.vector not in VECTOR_ENVS:
-            raise ValueError(f"vector must be one of {VECTOR_ENVS}, got {self.vector!r}")
+        if self.vector not in VECTOR_ENVS[self.algo]:
+            raise ValueError(f"vector must be one of {VECTOR_ENVS[self.algo]} for {self.algo}, got {self.vector!r}")
         if self.learner not in AGENTS:
             raise ValueError(f"learner must be one of {list(AGENTS)}, got {self.learner!r}")
 
     def game_kwargs(self) -> dict:
         return {} if self.types is None else {"types": tuple(self.types)}
+
+    @property
+    def slots(self) -> int:
+        """Vector slots: both players of every game, or the one learner of the single-agent view."""
+        return 1 if self.vector == "single" else 2 * self.copies
+
+    def rollout_steps(self) -> int:
+        """PPO ``n_steps`` per slot: ``ppo_rollout``, or the horizon's steps at ``dt``."""
+        if self.ppo_rollout is not None:
+            return self.ppo_rollout
+        return steps_to_horizon(make_game(self.game, **self.game_kwargs()).horizon, self.dt)
+
+    def ppo_batch(self) -> int:
+        """PPO minibatch size: the rollout (slots x n_steps) over ``ppo_minibatches``, at least 2."""
+        return max(2, self.slots * self.rollout_steps() // self.ppo_minibatches)
+
+    def record(self) -> dict:
+        """JSON-ready fields (types as a list), as run records store them."""
+        return json.loads(json.dumps({**dataclasses.asdict(self), "types": self.types and list(self.types)}))
 
 
 def scaling_for(game) -> Scaling:
@@ -84,7 +115,7 @@ def scaled_parallel_env(settings: BaselineSettings) -> GameEnv:
                    **settings.game_kwargs())
 
 
-def ppo_vec_env(settings: BaselineSettings):
+def shared_vec_env(settings: BaselineSettings):
     """``2 * copies`` SB3 vector slots with parameter sharing, built as ``settings.vector`` says."""
     if settings.vector == "simulator":
         from hjgames_env.sb3_vector import simulator_vec_env
@@ -100,6 +131,15 @@ def sac_env(settings: BaselineSettings, opponent: Any = "idle") -> SingleAgentEn
     """The single-agent view for SAC: ``settings.learner`` against ``opponent`` in learner units."""
     return SingleAgentEnv(settings.game, opponent=opponent, learner=settings.learner, normalize=True,
                           reward_scale=settings.reward_scale, dt=settings.dt, **settings.game_kwargs())
+
+
+def training_env(settings: BaselineSettings, opponent: Any = "idle"):
+    """The SB3 vector env of a run: the shared-policy slots, or the single-agent view in a ``DummyVecEnv``."""
+    if settings.vector != "single":
+        return shared_vec_env(settings)
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    return DummyVecEnv([lambda: sac_env(settings, opponent)])
 
 
 class EpisodeAccumulator:
@@ -122,61 +162,23 @@ class EpisodeAccumulator:
         self.collided[dones] = False
 
 
-def _episode_log():
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class EpisodeLog(BaseCallback):
-        """Feeds an :class:`EpisodeAccumulator` from SB3's rollout loop; an optional tqdm bar."""
-
-        def __init__(self, reward_scale: float, total: int, progress: bool) -> None:
-            super().__init__()
-            self.reward_scale, self.total, self.progress = reward_scale, total, progress
-            self.bar = None
-            self.start = time.perf_counter()
-
-        @property
-        def rows(self) -> list:
-            return self.episodes.rows
-
-        def _on_training_start(self) -> None:
-            self.episodes = EpisodeAccumulator(self.training_env.num_envs, self.reward_scale)
-            if self.progress:
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=self.total, unit="step", desc="training")
-
-        def _on_training_end(self) -> None:
-            if self.bar is not None:
-                self.bar.close()
-
-        def _on_step(self) -> bool:
-            collisions = [bool(info.get("collision", False)) for info in self.locals["infos"]]
-            self.episodes.update(self.num_timesteps, time.perf_counter() - self.start, self.locals["rewards"],
-                                 self.locals["dones"], collisions)
-            if self.bar is not None:
-                self.bar.update(self.training_env.num_envs)
-            return True
-
-    return EpisodeLog
-
-
 def build_model(settings: BaselineSettings, opponent: Any = "idle"):
     """The untrained SB3 model with its training env (seeded)."""
     from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
     policy_kwargs = {"net_arch": list(settings.hidden)}
-    if settings.algo == "ppo":
-        env = ppo_vec_env(settings)
-        env.seed(settings.seed)
-        return PPO("MlpPolicy", env, learning_rate=settings.learning_rate, n_steps=settings.ppo_rollout,
-                   batch_size=settings.batch_size, gamma=settings.gamma, seed=settings.seed, device="cpu",
-                   policy_kwargs={**policy_kwargs, "log_std_init": -0.5}, verbose=0)
-    env = DummyVecEnv([lambda: sac_env(settings, opponent)])
+    env = training_env(settings, opponent)
     env.seed(settings.seed)
+    if settings.algo == "ppo":
+        return PPO("MlpPolicy", env, learning_rate=settings.learning_rate, n_steps=settings.rollout_steps(),
+                   batch_size=settings.ppo_batch(), n_epochs=settings.ppo_epochs, gamma=settings.gamma,
+                   seed=settings.seed, device="cpu", policy_kwargs={**policy_kwargs, "log_std_init": -0.5},
+                   verbose=0)
+    gradient_steps = 1 if settings.vector == "single" else settings.sac_gradient_steps
     return SAC("MlpPolicy", env, learning_rate=settings.learning_rate, buffer_size=settings.sac_buffer,
                learning_starts=min(settings.sac_learning_starts, settings.steps), batch_size=settings.batch_size,
-               gamma=settings.gamma, seed=settings.seed, device="cpu", policy_kwargs=policy_kwargs, verbose=0)
+               gamma=settings.gamma, train_freq=1, gradient_steps=gradient_steps, seed=settings.seed, device="cpu",
+               policy_kwargs=policy_kwargs, verbose=0)
 
 
 def write_json(path: Path, payload: dict) -> None:
@@ -189,39 +191,50 @@ def write_json(path: Path, payload: dict) -> None:
 
 
 def train(settings: BaselineSettings, out: str | os.PathLike, opponent: Any = "idle",
-          opponent_name: str | None = None, progress: bool = False) -> tuple[Any, dict]:
-    """Train, save ``out/model.zip``, ``out/curve.csv`` and ``out/run.json`` (settings, seed, budget, time)."""
+          opponent_name: str | None = None, progress: bool = False,
+          checkpoint_every: int = 1_000_000) -> tuple[Any, dict]:
+    """Train (resuming ``out``'s checkpoint of the same run), save ``out/model.zip``, ``curve.csv``, ``run.json``."""
     import stable_baselines3
     import torch
+
+    from training.experiments import baseline_checkpoint
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("run.json", "evaluation.json"):  # never leave a record that describes another model
         (out / stale).unlink(missing_ok=True)
-    model = build_model(settings, opponent)
-    log = _episode_log()(settings.reward_scale, settings.steps, progress)
+    opponent_label = None if settings.vector != "single" else opponent_name if opponent_name is not None \
+        else opponent if isinstance(opponent, str) else type(opponent).__name__
+    identity = {"settings": settings.record(), "opponent": opponent_label}
+    resumed = baseline_checkpoint.resume(out, identity, lambda: training_env(settings, opponent))
+    if resumed is None:
+        model, state = build_model(settings, opponent), baseline_checkpoint.TrainingState()
+    else:
+        model, state = resumed
+    log = baseline_checkpoint.training_log()(settings.reward_scale, settings.steps, progress, out, identity, state,
+                                             checkpoint_every)
     start, cpu_start = time.perf_counter(), time.process_time()
-    model.learn(total_timesteps=settings.steps, callback=log)
-    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    model.learn(total_timesteps=settings.steps - model.num_timesteps, callback=log,
+                reset_num_timesteps=resumed is None)
+    wall = state.wall_s + time.perf_counter() - start
+    cpu = state.cpu_s + time.process_time() - cpu_start
     model.save(out / "model.zip")
     curve = np.array(log.rows, dtype=np.float64).reshape(-1, 4)
-    np.savetxt(out / "curve.csv", curve, delimiter=",", header="timesteps,wall_s,episode_cost,collided",
-               comments="")
+    baseline_checkpoint.write_curve(out / "curve.csv", curve)
     from hjgames_env.games import game_parameters
 
     record = {
-        "settings": {**dataclasses.asdict(settings), "types": settings.types and list(settings.types)},
-        "game": game_parameters(model.get_env().get_attr("game")[0] if settings.algo == "sac"
-                                else GameEnv(settings.game, **settings.game_kwargs()).game),
-        "opponent": None if settings.algo == "ppo" else opponent_name if opponent_name is not None
-        else opponent if isinstance(opponent, str) else type(opponent).__name__,
+        **identity,
+        "game": game_parameters(make_game(settings.game, **settings.game_kwargs())),
         "timesteps": int(model.num_timesteps), "episodes": int(len(curve)), "train_wall_s": wall,
-        "train_cpu_s": cpu,
+        "train_cpu_s": cpu, "resumed_at": state.resumed_at, "ppo_batch": settings.ppo_batch(),
+        "ppo_rollout_steps": settings.rollout_steps(),
         "torch_threads": torch.get_num_threads(), "versions": {"stable_baselines3": stable_baselines3.__version__,
                                                                "torch": torch.__version__},
         "model": "model.zip", "curve": "curve.csv",
     }
     write_json(out / "run.json", record)
+    baseline_checkpoint.remove(out)
     return model, record
 
 
@@ -235,5 +248,5 @@ def load(out: str | os.PathLike) -> tuple[Any, dict]:
     return algorithm.load(out / "model.zip", device="cpu"), record
 
 
-__all__ = ["ALGORITHMS", "VECTOR_ENVS", "BaselineSettings", "EpisodeAccumulator", "build_model", "load", "ppo_vec_env",
-           "sac_env", "scaled_parallel_env", "scaling_for", "train", "write_json"]
+__all__ = ["ALGORITHMS", "VECTOR_ENVS", "BaselineSettings", "EpisodeAccumulator", "build_model", "load", "shared_vec_env",
+           "sac_env", "scaled_parallel_env", "scaling_for", "train", "training_env", "write_json"]
