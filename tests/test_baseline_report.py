@@ -91,3 +91,23 @@ def test_a_campaign_rerun_skips_finished_runs(tmp_path, capsys):
     assert (tmp_path / "intersection" / "ppo_300_tiny" / "seed0" / "run.json").is_file()
     assert baseline_campaign.main(arguments) == 0
     assert "training" not in capsys.readouterr().out
+
+
+def test_a_run_is_scored_as_the_benchmark_scores_it_against_itself_and_both_ways_against_hl(tmp_path):
+    from hjgames_env.games import make_game
+    from training.benchmark.score import score
+    from training.experiments import baseline_scores
+    from training.experiments.baselines import train
+
+    train(BaselineSettings(steps=300, copies=1, hidden=(8, 8), ppo_minibatches=2), tmp_path)
+    game = make_game("intersection")
+    shipped = baseline_scores.Reference.shipped(game)
+    first = baseline_scores.Reference(shipped.states.take(slice(0, 6)), shipped.description)
+    result = baseline_scores.score_run(tmp_path, first)
+    assert set(result["matches"]) == {"rl vs rl", "rl vs hl", "hl vs rl"}
+    assert json.loads((tmp_path / "scores.json").read_text())["matches"].keys() == result["matches"].keys()
+    mixed = result["matches"]["rl vs hl"]
+    benchmark = score(game, str(tmp_path / "model.zip"), "pretrained:hl", first=6)
+    assert mixed["agents"]["player_1"]["spec"] == "pretrained:hl" and mixed["states"] == benchmark["states"]
+    assert mixed["avoidable_collisions"] == benchmark["avoidable_collisions"]
+    np.testing.assert_allclose(mixed["cost_gap_mean"], benchmark["cost_gap_mean"])
