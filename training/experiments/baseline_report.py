@@ -145,9 +145,9 @@ def selection_section(probe: Path, chosen: list[Group]) -> list[str]:
     one the campaign's ``chosen`` groups share their recipe with."""
     cases = load_groups(probe)
     lines = ["## How the PPO recipe was chosen", "",
-             "Probe runs (one seed, intersection or as named), each scored on a validation set, never on the test "
+             "Probe runs, one seed each on the case named, 1M steps, scored on a validation set, never on the test "
              "sets. Final training cost and collision fraction: the mean over the episodes of the last rollout "
-             "(stochastic policy, both players); validation: deterministic self-play.", "",
+             "(stochastic policy, both players); validation: deterministic self-play, the benchmark protocol.", "",
              "| case | group | settings | final training cost | final training collisions "
              "| validation avoidable collision rate | validation cost gaps | wall min | CPU min |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -199,31 +199,33 @@ def final_episodes(group: Group) -> tuple[float, float]:
 
 
 def setup_lines(cases: dict[str, list[Group]]) -> list[str]:
-    """The recipes actually run, read off the run records."""
-    seen, lines = set(), []
+    """The recipes actually run, read off the run records (one line per algorithm and recipe)."""
+    recipes: dict[tuple, list[Group]] = {}
     for groups in cases.values():
         for group in groups:
-            settings, record = group.settings, group.records[0]
-            key = (group.algo, recipe_text(group))
-            if key in seen:
-                continue
-            seen.add(key)
-            if group.algo == "ppo":
-                lines.append(f"- **PPO**, one policy for both players on the batched simulator "
-                             f"(`vector={settings['vector']}`): {settings['copies']} games = "
-                             f"{2 * settings['copies']} slots, n_steps = one episode "
-                             f"({record.get('ppo_rollout_steps')} steps on {group.case}), minibatch "
-                             f"{record.get('ppo_batch')} ({settings['ppo_minibatches']} per epoch), "
-                             f"{settings['ppo_epochs']} epochs, lr {settings['learning_rate']:g}, gamma "
-                             f"{settings['gamma']}, {settings['hidden']} tanh MLPs, log-std starting at -0.5.")
-            else:
-                view = ("one policy for both players on the batched simulator" if settings["vector"] == "simulator"
-                        else f"the single-agent view against {record.get('opponent')}")
-                lines.append(f"- **SAC**, {view}: {settings['copies']} games = {2 * settings['copies']} slots, "
-                             f"{settings['sac_gradient_steps']} gradient step(s) of minibatch "
-                             f"{settings['batch_size']} per vector step, buffer {settings['sac_buffer']:,}, "
-                             f"{settings['sac_learning_starts']:,} random steps first, lr "
-                             f"{settings['learning_rate']:g}, gamma {settings['gamma']}, {settings['hidden']} MLPs.")
+            recipes.setdefault((group.algo, tuple(recipe(group).items())), []).append(group)
+    lines = []
+    for (algo, _), groups in recipes.items():
+        settings, record = groups[0].settings, groups[0].records[0]
+        if algo == "ppo":
+            lengths = sorted({group.records[0].get("ppo_rollout_steps") for group in groups})
+            batches = sorted({group.records[0].get("ppo_batch") for group in groups})
+            lines.append(f"- **PPO**, one policy for both players on the batched simulator "
+                         f"(`vector={settings['vector']}`): {settings['copies']} games = "
+                         f"{2 * settings['copies']} slots, n_steps = one episode "
+                         f"({' or '.join(map(str, lengths))} steps), minibatch {' or '.join(map(str, batches))} "
+                         f"({settings['ppo_minibatches']} per epoch), {settings['ppo_epochs']} epochs, lr "
+                         f"{settings['learning_rate']:g}, gamma {settings['gamma']}, {settings['hidden']} tanh MLPs, "
+                         f"log-std starting at -0.5, clip 0.2, GAE lambda 0.95 (SB3's defaults otherwise).")
+        else:
+            view = ("one policy for both players on the batched simulator" if settings["vector"] == "simulator"
+                    else f"the single-agent view against {record.get('opponent')}")
+            lines.append(f"- **SAC**, {view}: {settings['copies']} games = {2 * settings['copies']} slots, "
+                         f"{settings['sac_gradient_steps']} gradient step(s) of minibatch "
+                         f"{settings['batch_size']} per vector step (one transition per slot), buffer "
+                         f"{settings['sac_buffer']:,}, {settings['sac_learning_starts']:,} random steps first, lr "
+                         f"{settings['learning_rate']:g}, gamma {settings['gamma']}, {settings['hidden']} MLPs, "
+                         f"entropy coefficient tuned (SB3's defaults otherwise).")
     return lines
 
 
@@ -246,7 +248,10 @@ def report(campaign: str | Path, out: str | Path, probe: str | Path | None = Non
              "converged states; cost gap: each player's mean J_i - V_i(0, x0). `rl` is the trained policy (both "
              "players where it meets itself), `hl`/`sl` the shipped value networks, `idle` each player's "
              "zero-cost control. Timesteps are agent transitions (a joint step of a game gives two); wall "
-             "minutes are training only, torch on one thread.", "", "## Setup", "",
+             "minutes are training only, torch on one thread, on a 2-core machine shared with other jobs (CPU "
+             "minutes beside them). This file holds only runs of the recipes below: rows of an earlier recipe "
+             "(SuperSuit vector env, 16 slots, 200k-600k steps, one seed, partial test sets) were removed, not "
+             "carried over.", "", "## Setup", "",
              *setup_lines(cases), "",
              f"Verdicts: RL *reaches* a value policy when the pooled Wilson interval of its self-play avoidable "
              f"collision rate reaches down to the value policy's rate and no player's mean cost gap exceeds "

@@ -111,10 +111,13 @@ def case_game(case_folder: Path) -> Game:
 
 
 def score_campaign(campaign: Path, test_sets: dict[str, str], rescore: bool = False,
-                   partners: tuple[str, ...] = PARTNERS) -> list[Path]:
-    """Score every finished run of ``campaign`` lacking ``scores.json`` (all with ``rescore``); the files written."""
+                   partners: tuple[str, ...] = PARTNERS, cases: list[str] | None = None) -> list[Path]:
+    """Score every finished run of ``campaign`` (of ``cases`` only, if given) lacking ``scores.json`` (all with
+    ``rescore``); the files written. All runs of a case are scored on one load of its states."""
     written = []
     for case_folder in sorted(path for path in campaign.iterdir() if path.is_dir()):
+        if cases is not None and case_folder.name not in cases:
+            continue
         runs = [path.parent for path in sorted(case_folder.glob("*/seed*/run.json"))]
         if not runs:
             continue
@@ -149,10 +152,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rescore", action="store_true", help="score runs that already have scores.json")
     parser.add_argument("--partners", nargs="*", default=list(PARTNERS), metavar="SPEC",
                         help="value policies for mixed matches (none: self-play only)")
+    parser.add_argument("--cases", nargs="*", default=None, help="case folders to score (default: all)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    score_campaign(args.campaign, parse_test_sets(args.test_set), args.rescore, tuple(args.partners))
+    score_campaign(args.campaign, parse_test_sets(args.test_set), args.rescore, tuple(args.partners),
+                   args.cases)
     return 0
 
 
