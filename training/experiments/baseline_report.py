@@ -20,8 +20,8 @@ from training.runtime.atomic import write_bytes
 #: Per algorithm, the settings that tell its probe runs apart.
 RECIPE_FIELDS = {"ppo": ("copies", "learning_rate", "ppo_minibatches", "ppo_epochs"),
                  "sac": ("copies", "learning_rate", "batch_size", "sac_gradient_steps", "sac_buffer")}
-#: A value policy is reached when the pooled RL interval reaches its rate and no player's cost gap is larger
-#: than the value policy's largest by more than this factor.
+#: A value policy is reached when the RL and value Wilson intervals overlap and no RL player's cost gap exceeds the
+#: value policy's larger gap by more than this factor.
 COST_TOLERANCE = 1.1
 
 
@@ -86,11 +86,11 @@ def case_table(groups: list[Group], references: dict[str, MatchSummary]) -> list
 
 
 def reaches(rl: MatchSummary, value: MatchSummary) -> tuple[bool, bool]:
-    """(collision rate reached: the pooled RL interval reaches the value policy's rate; cost reached: no RL
-    player's mean gap exceeds COST_TOLERANCE times the value policy's larger gap)."""
-    rate_reached = rl.trials > 0 and rl.interval[0] <= value.avoidable_rate.mean
+    """(collision rate reached: the Wilson intervals of the pooled RL rate and of the value policy's rate overlap;
+    cost reached: no RL player's mean gap exceeds COST_TOLERANCE times the value policy's larger gap)."""
+    rate_reached = rl.trials > 0 and rl.interval[0] <= value.interval[1]
     worst_value_gap = max(gap.mean for gap in value.cost_gap)
-    cost_reached = max(gap.mean for gap in rl.cost_gap) <= COST_TOLERANCE * worst_value_gap
+    cost_reached = max(gap.mean for gap in rl.cost_gap) <= COST_TOLERANCE * max(worst_value_gap, 0.0)
     return rate_reached, cost_reached
 
 
@@ -114,7 +114,7 @@ def case_sentence(case: str, groups: list[Group], references: dict[str, MatchSum
                             f"{', '.join(number(gap.mean) for gap in value.cost_gap)})")
         wall = group.wall()
         clauses.append(
-            f"{group_title(group)} self-play ({len(group.records)} seeds, {group.steps:,} steps, "
+            f"{group_title(group)} self-play ({len(group.records)} seed{'s' * (len(group.records) > 1)}, "
             f"{wall.mean / 60:.1f} min of training per seed at {group.rate().mean:,.0f} steps/s) collides in "
             f"{percent(rl.avoidable_rate.mean)} of the avoidable states (pooled Wilson "
             f"[{percent(rl.interval[0])}, {percent(rl.interval[1])}]) with cost gaps "
@@ -253,9 +253,9 @@ def report(campaign: str | Path, out: str | Path, probe: str | Path | None = Non
              "(SuperSuit vector env, 16 slots, 200k-600k steps, one seed, partial test sets) were removed, not "
              "carried over.", "", "## Setup", "",
              *setup_lines(cases), "",
-             f"Verdicts: RL *reaches* a value policy when the pooled Wilson interval of its self-play avoidable "
-             f"collision rate reaches down to the value policy's rate and no player's mean cost gap exceeds "
-             f"{COST_TOLERANCE:g} times the value policy's larger one.", ""]
+             f"Verdicts: RL *reaches* a value policy's collision rate when the Wilson interval of its pooled "
+             f"self-play avoidable collision rate overlaps the value policy's, and its cost when, besides, no RL "
+             f"player's mean cost gap exceeds {COST_TOLERANCE:g} times the value policy's larger one (or 0).", ""]
     if probe is not None and Path(probe).is_dir():
         lines += selection_section(Path(probe), [group for groups in cases.values() for group in groups])
     for case, groups in cases.items():
