@@ -12,7 +12,8 @@ pair (theta_1, theta_2), and keep ``beliefs (B, 2)``: ``beliefs[:, i] = Pr(theta
 2. Boltzmann action model (paper eq. decision, in costs): over the grid U = {-5, -4, ..., 10},
    q_i^{pair}(u) = exp(-H_i(x, p_i^{pair}, u) / T) / sum_{u' in U} exp(-H_i(x, p_i^{pair}, u') / T), H_i of
    ``hjgames_env.games.hamiltonian`` with the hypothesised pair's game and the other player's observed control
-   (its terms cancel in the ratio). The paper writes e^{h}, h = p.f - l, i.e. temperature T = 1 cost unit: since
+   (its terms and the penalty, which depends on x alone, cancel in the ratio, so only
+   ``hjgames_env.games.control_hamiltonian`` is evaluated). The paper writes e^{h}, h = p.f - l, i.e. temperature T = 1 cost unit: since
    H_i = (u - u_i*)^2 + const, that is a Gaussian-shaped choice model of standard deviation 1/sqrt(2) m/s^2.
    An observed action off the grid (the greedy controls are continuous) is scored by the same formula
    (numerator at the observed u, denominator over U); on the grid this is exactly the discrete Boltzmann law.
@@ -36,7 +37,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.special import expit
 
-from hjgames_env.games import TYPE_FACTORS, TYPE_PAIRS, Game, Intersection, hamiltonian, state_dim
+from hjgames_env.games import TYPE_FACTORS, TYPE_PAIRS, Game, Intersection, control_hamiltonian, state_dim
 
 from .belief_rules import RULES, Decision, map_pairs
 from .fast import FastValueFunction
@@ -109,21 +110,22 @@ def type_indices(types) -> np.ndarray:
 
 def action_log_likelihoods(games: Sequence[Game], state: np.ndarray, costates: np.ndarray, controls: np.ndarray,
                            actions: np.ndarray, temperature: float) -> np.ndarray:
-    """log q_i^{pair}(u_i) for each pair and player: ``(B, n), (B, P, 2, n), (B, 2, 1) -> (B, P, 2)``."""
+    """log q_i^{pair}(u_i) for each pair and player: ``(B, n), (B, P, 2, n), (B, 2, 1) -> (B, P, 2)``.
+
+    The pairs' games differ only in the penalty (the types set its boxes), which cancels in q, so one
+    :func:`control_hamiltonian` call scores every pair."""
     batch, n = state.shape
     count = len(actions)
     # candidates[b, i, k]: player i plays action k (k = count: its observed action), the other its observed one
     candidates = np.broadcast_to(controls[:, None, None, :, :], (batch, 2, count + 1, 2, 1)).copy()
     for player in range(2):
         candidates[:, player, :count, player, 0] = actions
-    points = np.broadcast_to(state[:, None, None, :], (batch, 2, count + 1, n))
-    result = np.empty((batch, len(games), 2))
-    for index, game in enumerate(games):
-        costate = np.broadcast_to(costates[:, index, None, None], (batch, 2, count + 1, 2, n))
-        energy = hamiltonian(game, points, costate, candidates)  # (B, 2 hypotheses, K + 1, 2 players)
-        logits = -np.stack([energy[:, 0, :, 0], energy[:, 1, :, 1]], axis=1) / temperature  # (B, 2, K + 1)
-        result[:, index] = logits[..., count] - logsumexp(logits[..., :count], axis=-1)
-    return result
+    points = np.broadcast_to(state[:, None, None, None, :], (batch, 1, 2, count + 1, n))
+    costate = costates[:, : len(games), None, None]  # (B, P, 1, 1, 2, n): over hypotheses and candidates
+    energy = control_hamiltonian(games[0], points, costate, candidates[:, None])  # (B, P, 2 hypotheses, K + 1, 2)
+    players = np.arange(2)
+    logits = energy[:, :, players, :, players] / -temperature  # (2 players, B, P, K + 1): own hypothesis
+    return np.moveaxis(logits[..., count] - logsumexp(logits[..., :count], axis=-1), 0, -1)
 
 
 def update_beliefs(beliefs: np.ndarray, log_likelihoods: np.ndarray, true_types: np.ndarray, prior: np.ndarray,
@@ -270,8 +272,8 @@ class BeliefAgents:
                                                       player)
             return controls
         # the closed-form argmin does not depend on the types (only the penalty does, and not on u)
-        every = np.stack([game.optimal_control(state, costates[:, index]) for index, game in enumerate(self.games)],
-                         axis=1)  # (B, 4, 2, m)
+        every = self.games[0].optimal_control(np.broadcast_to(state[:, None], costates.shape[:2] + state.shape[1:]),
+                                              costates)  # (B, 4, 2, m)
         decision = Decision(state, costates, every, self.beliefs, self.true_types, self.games)
         return RULES[self.settings.rule](decision, self.settings)
 
@@ -284,9 +286,8 @@ class BeliefAgents:
         energy = np.empty((len(state), count))
         for index in np.unique(pairs):
             rows = pairs == index
-            energy[rows] = hamiltonian(self.games[index], points[rows],
-                                       np.broadcast_to(costate[rows, None], (rows.sum(), count) + costate.shape[1:]),
-                                       candidates[rows])[..., player]
+            energy[rows] = control_hamiltonian(self.games[index], points[rows], costate[rows, None],
+                                               candidates[rows])[..., player]
         logits = -energy / self.settings.temperature
         probabilities = np.exp(logits - logsumexp(logits, axis=1, keepdims=True))
         draws = (probabilities.cumsum(1) < self.rng.random((len(state), 1))).sum(1)

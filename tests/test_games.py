@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from hjgames_env.games import (
-    GAMES, Intersection, clip_control, collided, control_dim, game_from_parameters, game_parameters, hamiltonian,
+    GAMES, Intersection, clip_control, collided, control_dim, control_hamiltonian, game_from_parameters, game_parameters, hamiltonian,
     make_game, running_cost, sample_states, state_dim, step, swap_players,
 )
 
@@ -61,6 +61,20 @@ def test_optimal_control_minimises_hamiltonian_by_brute_force(game):
             assert best <= values.min() + 1e-9 * max(1.0, abs(values.min()))
             spacing = (high - low) / (points - 1)
             assert np.all(np.abs(grid[values.argmin()] - optimum[player]) <= spacing + 1e-12)
+
+
+def test_control_hamiltonian_is_the_hamiltonian_less_the_penalty(game):
+    """control cost + p . f = H_i - penalty_i(x), for every game, in numpy and torch."""
+    rng = np.random.default_rng(1)
+    n, m = state_dim(game), control_dim(game)
+    x = sample_states(game, "hj", 9, rng)
+    low, high = np.array(game.control_low), np.array(game.control_high)
+    u = low + (high - low) * rng.random((9, 2, m))
+    p = rng.normal(scale=30.0, size=(9, 2, n))
+    expected = hamiltonian(game, x, p, u) - game.penalty(x)
+    np.testing.assert_allclose(control_hamiltonian(game, x, p, u), expected, rtol=1e-9, atol=1e-6)
+    as_torch = [torch.as_tensor(array) for array in (x, p, u)]
+    np.testing.assert_allclose(control_hamiltonian(game, *as_torch).numpy(), expected, rtol=1e-9, atol=1e-6)
 
 
 def test_zero_control_keeps_velocity_constant():

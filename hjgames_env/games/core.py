@@ -177,6 +177,15 @@ def hamiltonian(game: Game, x: Array, costate: Array, u: Array) -> Array:
     return running_cost(game, x, u) + (costate * f[..., None, :]).sum(-1)
 
 
+def control_hamiltonian(game: Game, x: Array, costate: Array, u: Array) -> Array:
+    """H_i less the penalty, control cost + p_i . f(x, u): the part of H_i that depends on u, ``(..., 2)``.
+
+    Comparisons of controls at one state (argmin, Boltzmann likelihoods) need only this part: the penalty depends
+    on x alone, and dropping it keeps the differences exact where it is large."""
+    f = game.dynamics(x, u)
+    return game.control_cost(u) + (costate * f[..., None, :]).sum(-1)
+
+
 def collided(game: Game, x: Array) -> Array:
     """Boolean ``(...)``: x lies in the physical collision set (collision margin < 0)."""
     return game.collision_margin(x) < 0
