@@ -26,6 +26,7 @@ COST_TOLERANCE = 1.1
 
 
 def percent(value: float) -> str:
+    """A fraction as ``12.3 %`` (``n/a`` for NaN)."""
     return "n/a" if value != value else f"{100 * value:.1f} %"
 
 
@@ -37,15 +38,17 @@ def spread_cell(spread: Spread, show=percent) -> str:
 
 
 def number(value: float) -> str:
+    """Three significant digits (``n/a`` for NaN)."""
     return "n/a" if value != value else f"{value:.3g}"
 
 
 def budget(steps: int) -> str:
+    """Timesteps as ``1M`` or ``200k``."""
     return f"{steps / 1e6:g}M" if steps >= 10**6 else f"{steps / 1e3:g}k"
 
 
 def group_title(group: Group) -> str:
-    """``PPO 1M`` (plus the variant for probe groups)."""
+    """The algorithm and budget, e.g. ``PPO 1M``."""
     return f"{group.algo.upper()} {budget(group.steps)}"
 
 

@@ -102,6 +102,7 @@ class Group:
 
 
 def read_json(path: Path) -> dict | None:
+    """The JSON at ``path``, or None where there is no file."""
     return json.loads(path.read_text()) if path.is_file() else None
 
 
