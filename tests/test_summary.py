@@ -60,6 +60,17 @@ def test_a_checkpoint_without_selection_says_it_was_chosen_on_the_test_set(tmp_p
     assert "| 1 seed | test set (no validation set) |" in row
 
 
+def test_the_selection_sentence_names_the_checkpoints_chosen_on_validation():
+    seeds = [{"seed": s, "test": {"gt": _test(0.0)}} for s in range(3)]
+    chosen = {"game": {"name": "lane_change"}, "method": "hl", "selection": {"set": "validation", "seed": 2000},
+              "seeds": seeds}
+    other = {"game": {"name": "intersection", "types": ["a", "na"]}, "method": "sl"}
+    assert summary.selection_sentence([chosen, other]) == (
+        "Selection: lane change HL: the seed of 3 chosen on a validation set; the others: one seed each, chosen on "
+        "the test set.")
+    assert summary.selection_sentence([other]) == "Selection: all: one seed each, chosen on the test set."
+
+
 def test_the_command_rewrites_only_the_generated_block(tmp_path, monkeypatch):
     from controllers import pretrained
 

@@ -152,12 +152,35 @@ def legend() -> list[str]:
         "method and activation (intersection: HL, Table 2)."]
 
 
+def checkpoint_name(metadata: dict) -> str:
+    """``intersection (a,a) HL``, ``lane change SL``: a shipped checkpoint as a sentence names it."""
+    row = cells(metadata)
+    types = f" ({row['types']})" if row["types"] != "-" else ""
+    return f"{row['game']}{types} {row['method']}"
+
+
+def selection_sentence(metadatas: list[dict]) -> str:
+    """Which shipped checkpoints are a seed chosen on a validation set, and which are one seed chosen on the test."""
+    chosen = [metadata for metadata in metadatas if metadata.get("selection")]
+    rest = [metadata for metadata in metadatas if not metadata.get("selection")]
+    parts = []
+    if chosen:
+        seeds = sorted({len(metadata.get("seeds", [])) for metadata in chosen})
+        counts = "/".join(str(count) for count in seeds)
+        parts.append(f"{', '.join(checkpoint_name(metadata) for metadata in chosen)}: the seed of {counts} chosen "
+                     f"on a validation set")
+    if rest:
+        parts.append(f"{'the others' if chosen else 'all'}: one seed each, chosen on the test set")
+    return "Selection: " + "; ".join(parts) + "."
+
+
 def summary_lines(metadatas: list[dict], compact: bool = False) -> list[str]:
     """The generated block: legend and table (``compact``: the README's narrow table)."""
     if compact:
         return ["Col.: the paper's collision rate (closed-loop collisions / test states whose equilibrium is "
                 "collision-free). Full table, with raw rates, excluded states, seeds and selection: "
-                "[results/README.md](results/README.md).", "", *compact_table(metadatas)]
+                "[results/README.md](results/README.md). " + selection_sentence(metadatas), "",
+                *compact_table(metadatas)]
     return [*legend(), "", *summary_table(metadatas)]
 
 
