@@ -145,3 +145,19 @@ def test_a_dataset_without_recorded_hashes_loads_and_is_checked_against_its_stat
     np.savez(shard, **moved)
     with pytest.raises(DatasetError, match="holds other initial states"):
         Dataset.load(dataset)
+
+
+def test_a_manifest_from_before_a_new_solver_setting_resumes_and_other_settings_are_refused(dataset, game, states):
+    """A settings field added later counts as its default (the old data was solved that way); a changed one does
+    not."""
+    manifest = dataset / "manifest.json"
+    metadata = json.loads(manifest.read_text())["metadata"]
+    del metadata["settings"]["branches"]
+    manifest.write_text(json.dumps({"metadata": metadata}))
+    (dataset / "shard_00001.npz").unlink()
+    make(game, states, dataset)  # completes the missing shard
+    assert np.array_equal(Dataset.load(dataset).x0, states)
+    metadata["settings"]["branches"] = True
+    manifest.write_text(json.dumps({"metadata": metadata}))
+    with pytest.raises(DatasetError, match="holds a different dataset"):
+        make(game, states, dataset)

@@ -172,7 +172,7 @@ def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: B
                 "states_sha256": states_hash(states),
                 "shard_states_sha256": [states_hash(states[start:stop]) for _, start, stop in ranges]}
     with exclusive_folder(directory, "generated"):
-        _check_or_write_manifest(directory, manifest, states)
+        _check_or_write_manifest(directory, manifest, states, dataclasses.asdict(type(settings)()))
         todo = [(k, start, stop) for k, start, stop in ranges
                 if not _keep_shard(directory, k, start, stop, manifest["shard_states_sha256"][k])]
         jobs = [(manifest["game"], manifest["settings"], states[start:stop], start, str(_shard_path(directory, k)))
@@ -255,12 +255,16 @@ def _read_states(directory: Path) -> np.ndarray:
                            "and rerun the `hjgames data` command that made it") from None
 
 
-def _check_or_write_manifest(directory: Path, manifest: dict, states: np.ndarray) -> None:
+def _check_or_write_manifest(directory: Path, manifest: dict, states: np.ndarray, defaults: dict) -> None:
+    """Write the folder's manifest, or check that the one there describes the same dataset. A settings field that
+    the stored manifest lacks (added to the solver later) counts as its default, ``defaults``."""
     path = directory / "manifest.json"
     if path.exists():
         old = read_manifest(directory)
         same = {k: old.get(k) for k in ("game", "settings", "count", "shard_size")}
         same["game"] = canonical_parameters(same["game"]) if same["game"] else None
+        if isinstance(same["settings"], dict):
+            same["settings"] = {**json.loads(json.dumps(defaults)), **same["settings"]}
         if same != json.loads(json.dumps({k: manifest[k] for k in same})):
             raise DatasetError(f"{directory} holds a different dataset (game/settings/count/shard size); "
                                "use a new --out directory")
