@@ -26,6 +26,10 @@ LIMITS: dict[str, tuple[float, bool]] = {
 }
 
 
+#: norms of the boundary losses (training.learning.losses.reduce)
+BOUNDARY_NORMS = ("l1", "l2")
+
+
 def _check_limit(name: str, value) -> None:
     least, inclusive = LIMITS[name]
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or (
@@ -60,6 +64,9 @@ class Common:
         if not self.hidden or any(isinstance(width, bool) or not isinstance(width, int) or width < 1
                                   for width in self.hidden):
             raise ValueError(f"hidden (--hidden) must be one or more layer widths >= 1, got {self.hidden!r}")
+        norm = getattr(self, "boundary_norm", "l1")
+        if norm not in BOUNDARY_NORMS:
+            raise ValueError(f"boundary_norm (--boundary-norm) must be one of {BOUNDARY_NORMS}, got {norm!r}")
 
     def learning_rate_at(self, iteration: int, total: int) -> float:
         """Learning rate of ``iteration`` out of ``total`` under the schedule."""
@@ -110,18 +117,6 @@ class SupervisedSettings(Common):
 
 
 @dataclasses.dataclass(frozen=True)
-class BranchSettings(SupervisedSettings):
-    """Branch SL: a head per interaction class on its BVP trajectories, feasibility BCE, initial-state order hinge."""
-
-    method: typing.ClassVar[str] = "branch"
-    structure: str | None = "joint"  # each head's structure (a class head is not player-symmetric)
-    feasibility_hidden: tuple[int, ...] = (32, 32)  # hidden widths of the feasibility network
-    feasibility_weight: float = 1.0  # C_f
-    order_weight: float = 0.0  # C_o of the hinge max(0, T_selected - T_other + order_margin) at initial states
-    order_margin: float = 0.0  # cost units
-
-
-@dataclasses.dataclass(frozen=True)
 class PinnSettings(Common):
     """Vanilla PINN (DeepReach curriculum): boundary pretraining, then the tau-window grows from 0 to T."""
 
@@ -158,6 +153,28 @@ class HybridSettings(Common):
     boundary_weight: float = 1.0
     residual_weight: float = 0.01  # weight of the L1 HJI residual next to the supervised terms
     boundary_norm: str = "l1"
+
+
+@dataclasses.dataclass(frozen=True)
+class BranchSettings(SupervisedSettings):
+    """Branch SL: a head per interaction class on its BVP trajectories, feasibility BCE, initial-state order hinge;
+    with ``residual_weight > 0`` an HL phase: after ``pretrain_iterations``, each head's HJI residual (weighted by
+    its class's feasibility) and boundary loss join on collocation points (the fields and defaults of HL's)."""
+
+    method: typing.ClassVar[str] = "branch"
+    structure: str | None = "joint"  # each head's structure (a class head is not player-symmetric)
+    feasibility_hidden: tuple[int, ...] = (32, 32)  # hidden widths of the feasibility network
+    feasibility_weight: float = 1.0  # C_f
+    order_weight: float = 0.0  # C_o of the hinge max(0, T_selected - T_other + order_margin) at initial states
+    order_margin: float = 0.0  # cost units
+    # HL phase (off by default: residual_weight 0 is pure branch SL; total steps pretrain_iterations + iterations)
+    pretrain_iterations: int = 0  # supervised-only steps before the residual starts (--init a branch SL run: 0)
+    residual_weight: float = 0.0  # weight of each head's feasibility-weighted L1 HJI residual (HL: 0.01)
+    growth_fraction: float = HybridSettings.growth_fraction
+    collocation_size: int = HybridSettings.collocation_size
+    collocation_domain: str = HybridSettings.collocation_domain
+    boundary_weight: float = HybridSettings.boundary_weight  # C1 of every head's V_k(x, 0) = g(x)
+    boundary_norm: str = HybridSettings.boundary_norm
 
 
 @dataclasses.dataclass(frozen=True)
