@@ -4,6 +4,11 @@ Loss = sum_k [ |V_k - V^k| + C2 ||dV_k/dx - lambda^k|| ] on points of class-k eq
 --branches``) + C_f BCE(feasibility logits, labels) + C_o mean max(0, T_s - T_o + margin) over initial states where
 the selected class s and another class o both have equilibria (T = the heads' predicted totals V_k,1 + V_k,2).
 
+HL phase (``residual_weight > 0``, after ``pretrain_iterations``): + sum_k [ C_r mean_b w_k(b) mean_i |r_k,i(b)|
++ C1 phi(V_k(x, 0) - g(x)) ] on collocation points (tau in the growing window [0, tau_max], x in
+``collocation_domain``), r_k the HJI residual of head k and w_k = p_k / mean_b p_k, p_k = sigmoid(feasibility logit
+k) detached: the PDE is enforced where class k exists, at HL's weight scale (mean weight 1).
+
 Feasibility labels: at an initial state (tau = T) every class is labelled by whether its equilibrium converged;
 along a class-k trajectory class k is feasible, and a class infeasible from the trajectory's initial state stays
 infeasible along it; other (point, class) pairs carry no label.
@@ -16,9 +21,9 @@ import torch
 
 from controllers.branch import BranchValueNetwork, classes_of
 from hjgames_env.games import Game
-from training.learning.losses import supervised_losses
+from training.learning.losses import boundary_loss, hji_residual, supervised_losses
 from training.groundtruth.dataset import Dataset
-from training.learning.methods.common import supervised_weights
+from training.learning.methods.common import sample_collocation, supervised_weights, window
 from training.learning.settings import BranchSettings
 from training.learning.trainer import Trainer
 
@@ -109,14 +114,45 @@ class BranchPoints:
         return tuple(part[index] for part in self.order)
 
 
+def feasibility_weights(network: BranchValueNetwork, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+    """w_k = p_k / mean_b p_k, p_k = sigmoid(feasibility logit k), no gradient: ``(B,), (B, n) -> (B, C)``."""
+    with torch.no_grad():
+        probability = torch.sigmoid(network.feasibility_logits(time_to_go, state))
+    return probability / probability.mean(0, keepdim=True).clamp(min=1e-12)
+
+
+def weighted_residual(game: Game, head: torch.nn.Module, time_to_go: torch.Tensor, state: torch.Tensor,
+                      weight: torch.Tensor) -> torch.Tensor:
+    """mean_b w_b mean_i |r_i| of the head's HJI residual r (hji_residual): ``(B,), (B, n), (B,) -> ()``."""
+    return (weight[:, None] * hji_residual(game, head, time_to_go, state).abs()).mean()
+
+
+def residual_terms(game: Game, network: BranchValueNetwork, time_to_go: torch.Tensor, state: torch.Tensor,
+                   boundary_norm: str = "l1") -> dict[str, torch.Tensor]:
+    """``residual_k`` (head k's feasibility-weighted L1 HJI residual) and ``boundary_k`` (phi(V_k(x, 0) - g(x))) of
+    every head on collocation points ``(B,), (B, n)``."""
+    weights = feasibility_weights(network, time_to_go, state)
+    terms = {}
+    for k, head in enumerate(network.heads):
+        terms[f"residual_{k}"] = weighted_residual(game, head, time_to_go, state, weights[:, k])
+        terms[f"boundary_{k}"] = boundary_loss(game, head, state, boundary_norm)
+    return terms
+
+
 def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Dataset) -> None:
-    """Minibatch Adam on every head's supervised loss, the feasibility BCE and the order hinge."""
+    """Minibatch Adam on every head's supervised loss, the feasibility BCE and the order hinge for
+    ``pretrain_iterations + iterations`` steps; with ``residual_weight > 0`` the last ``iterations`` add
+    :func:`residual_terms` (HL's loop: the tau-window grows over ``growth_fraction`` of them)."""
     network: BranchValueNetwork = trainer.modules["value"]
     points = BranchPoints(dataset, game)
     supervised = supervised_weights(settings)
-    weights = {f"{name}_{k}": weight for k in range(len(network.heads)) for name, weight in supervised.items()}
+    heads = range(len(network.heads))
+    weights = {f"{name}_{k}": weight for k in heads for name, weight in supervised.items()}
     weights.update(feasibility=settings.feasibility_weight, order=settings.order_weight)
-    for _ in trainer.iterations(settings.iterations):
+    weights.update({f"residual_{k}": settings.residual_weight for k in heads})
+    weights.update({f"boundary_{k}": settings.boundary_weight for k in heads})
+    start = settings.pretrain_iterations
+    for iteration in trainer.iterations(start + settings.iterations):
         terms = {}
         for k, head in enumerate(network.heads):
             batch = points.sample_head(k, settings.batch_size, trainer.generator)
@@ -137,4 +173,9 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
             rows = torch.arange(len(winners))
             margin = settings.order_margin
             terms["order"] = torch.relu(totals[rows, winners] - totals[rows, losers] + margin).mean()
+        if settings.residual_weight > 0 and iteration >= start:
+            tau_max = window(iteration, start, settings.iterations, settings.growth_fraction, game.horizon)
+            time_to_go, state = sample_collocation(game, settings.collocation_size, tau_max, trainer.generator,
+                                                   settings.collocation_domain)
+            terms.update(residual_terms(game, network, time_to_go, state, settings.boundary_norm))
         trainer.step(terms, weights)
