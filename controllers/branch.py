@@ -65,6 +65,12 @@ class BranchValueNetwork(nn.Module):
         self.feasibility_hidden = [int(width) for width in feasibility_hidden]
         self.feasibility = MLP(1 + state_dim(game), classes, self.feasibility_hidden, "tanh")
 
+    @property
+    def architecture(self) -> dict:
+        """The heads' architecture (one for all) with the class count and the feasibility widths (for --init)."""
+        return {**dict(self.heads[0].architecture), "classes": len(self.heads),
+                "feasibility_hidden": list(self.feasibility_hidden)}
+
     def head_values(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """V_k (B, C, 2) of every class."""
         return torch.stack([head(time_to_go, state) for head in self.heads], dim=1)

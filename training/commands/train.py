@@ -42,7 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "--checkpoint-every and --log-every may change)")
     parser.add_argument("--overwrite", action="store_true", help="start afresh where OUT already holds a run")
     parser.add_argument("--init", default=None,
-                        help="start from this value-network checkpoint's weights (EL: its B network)")
+                        help="start from this value-network checkpoint's weights (EL: its B network; branch: a branch "
+                             "checkpoint, every head and the feasibility network)")
     parser.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_settings_arguments(parser)

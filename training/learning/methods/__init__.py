@@ -50,8 +50,8 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset: Data
     Returns the trainer.
 
     ``init``: a value-network checkpoint whose weights start the run (e.g. HL's supervised phase taken from an SL
-    run: ``--init sl.pt --pretrain-iterations 0``; for EL it starts the B network, the cost-to-go); its metadata is
-    kept under ``init``.
+    run: ``--init sl.pt --pretrain-iterations 0``; for EL it starts the B network, the cost-to-go; for branch a
+    branch checkpoint starts every head and the feasibility network); its metadata is kept under ``init``.
     """
     import torch
 
@@ -67,14 +67,7 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset: Data
     modules = module.networks(game, settings)
     initial = None
     if init is not None and not resume:
-        from controllers.checkpoint import load
-
-        network, initial = load(init, game=game)
-        target = modules["b" if method == "el" else "value"]
-        if network.architecture != target.architecture:
-            raise ValueError(f"--init {init} has the architecture {network.architecture}, but this run builds "
-                             f"{target.architecture}; pass the same --hidden/--activation/... as that run")
-        target.load_state_dict(network.state_dict())
+        initial = _start_from(init, method, game, modules)
     metadata = {"method": method, "seed": seed, "game": game_parameters(game), "data_path": data_path,
                 "data_seconds": data_seconds, "torch_threads": torch.get_num_threads(),
                 "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
@@ -88,6 +81,33 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset: Data
                       seed=seed, minutes=minutes, resume=resume, progress=progress)
     module.train(game, settings, trainer, dataset)
     return trainer
+
+
+def _start_from(init: str, method: str, game: Game, modules: dict) -> dict:
+    """Load checkpoint ``init``'s weights into the run's network (EL: B; branch: a branch checkpoint, all of it);
+    return its metadata. Another architecture, or a branch checkpoint for a smooth run (and back), is refused."""
+    from controllers import branch as branch_checkpoint
+
+    if not pathlib.Path(init).is_file():
+        raise FileNotFoundError(f"--init {init}: no such checkpoint file")
+    if method == "branch":
+        if not branch_checkpoint.is_branch(init):
+            raise ValueError(f"--init {init} is not a branch value checkpoint ({branch_checkpoint.FORMAT!r}): a "
+                             "branch run starts from a branch run's checkpoint")
+        loaded = branch_checkpoint.load(init, game=game)
+        network, metadata = loaded.network, loaded.metadata
+    elif branch_checkpoint.is_branch(init):
+        raise ValueError(f"--init {init} is a branch value checkpoint: only --method branch can start from it")
+    else:
+        from controllers.checkpoint import load
+
+        network, metadata = load(init, game=game)
+    target = modules["b" if method == "el" else "value"]
+    if network.architecture != target.architecture:
+        raise ValueError(f"--init {init} has the architecture {network.architecture}, but this run builds "
+                         f"{target.architecture}; pass the same --hidden/--activation/... as that run")
+    target.load_state_dict(network.state_dict())
+    return metadata
 
 
 def _data_summary(dataset: Dataset) -> dict:
