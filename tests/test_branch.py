@@ -5,19 +5,21 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
+from typing import ClassVar
 
 import numpy as np
 import pytest
 import torch
 
 from dataset_fixtures import FAST
+from scalar_lq import ExactValue, ScalarLQ
 from controllers import BeliefAgents, ValuePolicy
 from controllers.branch import BranchValueFunction, BranchValueNetwork, select_branch
 from hjgames_env.games import make_game, sample_states
 from training.groundtruth.data import generate
 from training.groundtruth.dataset import Dataset
-from training.learning.methods import fit
-from training.learning.methods.branch import BranchPoints
+from training.learning.methods import METHODS, fit
+from training.learning.methods.branch import BranchPoints, feasibility_weights, residual_terms, weighted_residual
 from training.learning.settings import BranchSettings
 
 GAME = make_game("intersection", types=("a", "a"))
@@ -121,12 +123,21 @@ def test_branch_models_plug_into_value_policy_and_belief_agents(tmp_path):
         ValuePolicy.load(tmp_path / "a_a.pt", make_game("intersection", types=("na", "na")))
 
 
-def test_a_dataset_with_branches_round_trips_and_old_ones_still_load(tmp_path):
+@pytest.fixture(scope="module")
+def bvp_data(tmp_path_factory):
+    """Two (na,na) states solved by the BVP (fast settings), with and without branches: ``{"plain", "branches"}``."""
     game = make_game("intersection", types=("na", "na"))
     states = sample_states(game, "gt", 2, np.random.default_rng(5))
-    plain = Dataset.load(generate(game, states, tmp_path / "plain", FAST, workers=1, progress=False))
-    dataset = Dataset.load(generate(game, states, tmp_path / "branches", dataclasses.replace(FAST, branches=True),
-                                    workers=1, progress=False))
+    folder = tmp_path_factory.mktemp("bvp")
+    return {"plain": generate(game, states, folder / "plain", FAST, workers=1, progress=False),
+            "branches": generate(game, states, folder / "branches", dataclasses.replace(FAST, branches=True),
+                                 workers=1, progress=False)}
+
+
+def test_a_dataset_with_branches_round_trips_and_old_ones_still_load(tmp_path, bvp_data):
+    game = make_game("intersection", types=("na", "na"))
+    plain = Dataset.load(bvp_data["plain"])
+    dataset = Dataset.load(bvp_data["branches"])
     branches = dataset.extras
     assert not plain.extras
     assert dataset.metadata["settings"]["branches"] is True
@@ -146,9 +157,9 @@ def test_a_dataset_with_branches_round_trips_and_old_ones_still_load(tmp_path):
 
     model = tmp_path / "branch.pt"
     assert main(["train", "--game", "intersection", "--types", "na,na", "--method", "branch", "--data",
-                 str(tmp_path / "branches"), "--out", str(model), "--iterations", "4", "--batch-size", "8",
+                 str(bvp_data["branches"]), "--out", str(model), "--iterations", "4", "--batch-size", "8",
                  "--hidden", "8,8", "--quiet"]) == 0
-    assert main(["evaluate", "--checkpoint", str(model), "--test-set", str(tmp_path / "plain"), "--out",
+    assert main(["evaluate", "--checkpoint", str(model), "--test-set", str(bvp_data["plain"]), "--out",
                  str(tmp_path / "report")]) == 0
     metrics = json.loads((tmp_path / "report" / "metrics.json").read_text())
     assert metrics["initial_value_mae"] >= 0 and metrics["n_states"] == 2
@@ -169,3 +180,110 @@ def test_the_side_of_passage_on_the_narrow_road(offset):
     path[:, 0] = path[:, 4] = 10.0 + 20.0 * times  # head-on: they meet at px1 = R - px2, i.e. t = 1.25 s
     path[:, 1], path[:, 5] = 3.0, 3.0 + offset * (1.0 - np.abs(times - 1.25) / 3.0)
     assert game.interaction_class(times, path) == (0 if offset > 0 else 1)
+
+
+# --- the HL phase (residual_weight > 0) -----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class TwoClassLQ(ScalarLQ):
+    """The scalar LQ game (known value) declaring two interaction classes, so that it has branch networks."""
+
+    interaction_classes: ClassVar[tuple] = ("first", "second")
+
+
+def logged_terms(trainer) -> dict[int, set]:
+    """iteration -> the loss terms logged at it."""
+    rows = np.genfromtxt(trainer.log_path, delimiter=",", names=True, dtype=None, encoding=None)
+    terms: dict[int, set] = {}
+    for iteration, term in zip(rows["iteration"], rows["term"]):
+        terms.setdefault(int(iteration), set()).add(str(term))
+    return terms
+
+
+def test_residual_weight_zero_trains_only_the_old_terms_and_the_hl_fields_are_inert(tmp_path):
+    dataset = jump_dataset(count=40)
+    old = {"value_0", "costate_0", "value_1", "costate_1", "feasibility", "total"}
+    settings = BranchSettings(iterations=6, batch_size=16, hidden=(8, 8), feasibility_hidden=(4,), log_every=1)
+    assert (settings.residual_weight, settings.pretrain_iterations) == (0.0, 0)
+    plain = fit(GAME, "branch", settings, tmp_path / "plain.pt", dataset, progress=False)
+    assert plain.total == 6 and set(plain.last_terms) == old
+    assert all(terms == old for terms in logged_terms(plain).values())
+    other = dataclasses.replace(settings, boundary_weight=3.0, collocation_size=7, growth_fraction=0.1,
+                                collocation_domain="xp", boundary_norm="l2")  # no effect without the residual
+    fit(GAME, "branch", other, tmp_path / "other.pt", dataset, progress=False)
+    for first, second in zip(ValuePolicy.load(tmp_path / "plain.pt").value_function.network.parameters(),
+                             ValuePolicy.load(tmp_path / "other.pt").value_function.network.parameters()):
+        assert torch.equal(first, second)  # same RNG stream and steps: the same weights, bit for bit
+    hybrid = fit(GAME, "branch", dataclasses.replace(settings, residual_weight=0.01, pretrain_iterations=2),
+                 tmp_path / "hybrid.pt", dataset, progress=False)
+    phases = logged_terms(hybrid)
+    assert hybrid.total == 8 and phases[1] == phases[2] == old
+    assert phases[3] == phases[8] == old | {"residual_0", "boundary_0", "residual_1", "boundary_1"}
+
+
+def test_feasibility_weights_are_the_detached_probabilities_over_their_mean():
+    network = untrained()
+    states = torch.as_tensor(sample_states(GAME, "hj", 32, np.random.default_rng(6)))
+    time_to_go = torch.linspace(0.0, GAME.horizon, 32, dtype=torch.float64)
+    weights = feasibility_weights(network, time_to_go, states)
+    probability = torch.sigmoid(network.feasibility_logits(time_to_go, states))
+    assert weights.shape == (32, 2) and not weights.requires_grad
+    torch.testing.assert_close(weights.mean(0), torch.ones(2, dtype=torch.float64))
+    torch.testing.assert_close(weights, probability.detach() / probability.detach().mean(0))
+
+
+def test_a_head_solving_the_hji_pde_has_zero_weighted_residual_and_boundary_loss():
+    game = TwoClassLQ()
+    torch.manual_seed(0)
+    network = BranchValueNetwork(game, hidden=(8, 8), feasibility_hidden=(4,)).double()
+    network.heads[1] = ExactValue(game)  # V_i = P(tau) y_i^2 solves dV_i/dtau = H_i exactly
+    generator = torch.Generator().manual_seed(0)
+    time_to_go = torch.rand(64, generator=generator, dtype=torch.float64) * game.horizon
+    state = (torch.rand(64, 2, generator=generator, dtype=torch.float64) - 0.5) * 4
+    terms = residual_terms(game, network, time_to_go, state)
+    assert set(terms) == {"residual_0", "boundary_0", "residual_1", "boundary_1"}
+    assert terms["residual_1"] < 1e-10 and terms["boundary_1"] < 1e-12
+    assert terms["residual_0"] > 1e-3  # the untrained head does not solve it
+
+
+def test_the_weighted_residual_is_the_weighted_mean_of_the_hand_computed_residual():
+    """V_i = P(-tau) y_i^2 (time run backwards): dV_i/dtau = -(1 - P^2) y_i^2 and H_i = (1 - P^2) y_i^2 at the
+    minimising u_i = -P y_i, so r_i = -2 (1 - P(-tau)^2) y_i^2."""
+    game = ScalarLQ()
+    time_to_go = torch.tensor([0.1, 0.5, 0.9], dtype=torch.float64)
+    state = torch.tensor([[1.0, -0.5], [0.3, 2.0], [-1.5, 0.2]], dtype=torch.float64)
+    weight = torch.tensor([0.5, 2.0, 0.5], dtype=torch.float64)
+    riccati = game.riccati(-time_to_go)
+    by_hand = (-2.0 * (1.0 - riccati**2)[:, None] * state**2).abs()
+    expected = sum(float(weight[b]) * float(by_hand[b].mean()) for b in range(3)) / 3
+    result = weighted_residual(game, ExactValue(game, sign=-1.0), time_to_go, state, weight)
+    assert abs(float(result.detach()) - expected) < 1e-10 and expected > 0.1
+
+
+def test_the_hl_phase_from_a_branch_checkpoint_on_the_command_line(tmp_path, bvp_data):
+    from controllers.branch import read
+    from training.cli import main
+
+    common = ["train", "--game", "intersection", "--types", "na,na", "--data", str(bvp_data["branches"]),
+              "--batch-size", "8", "--hidden", "8,8", "--feasibility-hidden", "8", "--quiet"]
+    assert main([*common, "--method", "branch", "--out", str(tmp_path / "sl.pt"), "--iterations", "4"]) == 0
+    still = ["--learning-rate", "1e-12", "--final-learning-rate", "1e-12"]  # steps that move nothing: init kept
+    assert main([*common, "--method", "branch", "--out", str(tmp_path / "hl.pt"), "--init", str(tmp_path / "sl.pt"),
+                 "--pretrain-iterations", "0", "--iterations", "4", "--residual-weight", "0.01",
+                 "--collocation-size", "16", *still]) == 0
+    started, reference = read(tmp_path / "hl.pt"), read(tmp_path / "sl.pt")
+    assert started["metadata"]["init"]["path"] == str(tmp_path / "sl.pt")
+    assert started["metadata"]["settings"]["residual_weight"] == 0.01 and started["metadata"]["completed"]
+    for part, name in [(started["feasibility"], reference["feasibility"])] + list(zip(started["heads"],
+                                                                                          reference["heads"])):
+        for key, tensor in part["state_dict"].items():
+            torch.testing.assert_close(tensor, name["state_dict"][key], atol=1e-6, rtol=0)
+    with pytest.raises(ValueError, match="architecture"):  # another head width: refused, not loaded
+        fit(make_game("intersection", types=("na", "na")), "branch",
+            dataclasses.replace(BranchSettings.tiny(), hidden=(16, 16), feasibility_hidden=(8,)), tmp_path / "x.pt",
+            Dataset.load(bvp_data["branches"]), progress=False, init=str(tmp_path / "sl.pt"))
+    with pytest.raises(ValueError, match="only --method branch"):  # a branch checkpoint into a smooth run
+        fit(make_game("intersection", types=("na", "na")), "hl", dataclasses.replace(
+            METHODS["hl"].SETTINGS.tiny(), hidden=(8, 8)), tmp_path / "y.pt", Dataset.load(bvp_data["plain"]),
+            progress=False, init=str(tmp_path / "sl.pt"))
