@@ -2,12 +2,13 @@
 
     python -m training.experiments.belief_mechanism passing TEST_SET [TEST_SET ...]
     python -m training.experiments.belief_mechanism beliefs TEST_SET --true na,na --prior a [--method hl]
-        [--non-empathetic] [--recover N]
+        [--non-empathetic] [--rule map|expected|cautious] [--recover N]
     python -m training.experiments.belief_mechanism solve --types a,na --count 100 --seed 21 --penalty-boxes shared
 
 ``passing``: for each BVP test set, the share of equilibria in which player 2 leaves the aggressive box first, and
 the share in which the order of passage reverses the constant-speed arrival order (one player overtakes the other's
-turn). ``beliefs``: rolls the belief agents (shipped checkpoints, the paper's settings: dt 0.05 s, priors 0.8 / 0.2)
+turn). ``beliefs``: rolls the belief agents (shipped checkpoints, the paper's settings: dt 0.05 s, priors 0.8 / 0.2; the
+decision rule of ``--rule`` with its default settings)
 from the test states and prints, for the colliding and the other counted states, the arrival gap at x0 and the step
 at which both players first act on the true type pair; ``--recover N`` then takes, for up to N colliding runs, the
 state at that step and reports whether any controls still avoid the collision from it (and from which step on none
@@ -23,6 +24,7 @@ import argparse
 
 import numpy as np
 
+from controllers.belief_rules import RULES
 from hjgames_env.games import game_from_parameters
 from training.experiments.near_ties import arrival_gap, arrival_times, exit_order
 from training.groundtruth.dataset import Dataset
@@ -111,7 +113,7 @@ def physically_avoidable(game, state: np.ndarray, dt: float) -> bool:
 
 
 def beliefs(test_set: str, true_types: tuple[str, str], prior: str, method: str, empathetic: bool,
-            recover: int = 0) -> None:
+            recover: int = 0, rule: str = "map") -> None:
     """Roll the belief agents from ``test_set``'s states and print where (arrival gap, switch step) they collide."""
     from controllers import ValuePolicy, pretrained
     from controllers.belief import TYPE_PAIRS, BeliefAgents, BeliefSettings
@@ -122,7 +124,7 @@ def beliefs(test_set: str, true_types: tuple[str, str], prior: str, method: str,
     x0 = dataset.x[used][:, 0]
     counted = ~dataset.collision[used].astype(bool)
     agents = BeliefAgents({pair: ValuePolicy.load(pretrained.path("intersection", pair, method)) for pair in TYPE_PAIRS},
-                          BeliefSettings(empathetic=empathetic))
+                          BeliefSettings(empathetic=empathetic, rule=rule))
     confident = 0.8 if prior == "a" else 0.2
     agents.reset(true_types=true_types, prior=(confident, confident), count=len(x0))
     game = agents.game(true_types)
@@ -134,7 +136,7 @@ def beliefs(test_set: str, true_types: tuple[str, str], prior: str, method: str,
     gap = arrival_gap(game, x0)
     if recover:
         recoverable(game, result, switch, collided, method, true_types, recover)
-    print(f"{method} {'empathetic' if empathetic else 'non-empathetic'}, prior {prior}, true {true_types}: "
+    print(f"{method} {'empathetic' if empathetic else 'non-empathetic'} {rule}, prior {prior}, true {true_types}: "
           f"{100 * collided[counted].mean():.2f} % of {counted.sum()} counted states collide")
     for name, rows in (("colliding", collided), ("others", counted & ~collided)):
         print(f"  {name}: {rows.sum()} states, {(gap[rows] < GAP).sum()} with an arrival gap < {GAP} s at x0; both on "
@@ -166,6 +168,7 @@ def main() -> None:
     parser.add_argument("--prior", default="a", choices=("a", "na"))
     parser.add_argument("--method", default="hl")
     parser.add_argument("--non-empathetic", action="store_true")
+    parser.add_argument("--rule", default="map", choices=sorted(RULES))
     parser.add_argument("--recover", type=int, default=0, help="check this many colliding runs' switch states")
     parser.add_argument("--types", default="a,na")
     parser.add_argument("--count", type=int, default=100)
@@ -184,7 +187,7 @@ def main() -> None:
     else:
         for path in args.test_sets:
             beliefs(path, tuple(args.true.split(",")), args.prior, args.method, not args.non_empathetic,
-                    args.recover)
+                    args.recover, args.rule)
 
 
 if __name__ == "__main__":
