@@ -287,3 +287,31 @@ def test_the_hl_phase_from_a_branch_checkpoint_on_the_command_line(tmp_path, bvp
         fit(make_game("intersection", types=("na", "na")), "hl", dataclasses.replace(
             METHODS["hl"].SETTINGS.tiny(), hidden=(8, 8)), tmp_path / "y.pt", Dataset.load(bvp_data["plain"]),
             progress=False, init=str(tmp_path / "sl.pt"))
+
+
+def test_the_selection_report_splits_the_initial_error_by_the_selected_class(bvp_data):
+    """A stand-in value function: exact values plus 10 at the initial state of the one state it sends to the wrong
+    class, plus 2 at every later point."""
+    from training.experiments.branch_diagnostics import selection_report
+
+    dataset = Dataset.load(bvp_data["plain"])
+    game = make_game("intersection", types=("na", "na"))
+    kept = dataset.converged.astype(bool) & ~dataset.collision.astype(bool)
+    x, values = dataset.x[kept], dataset.value[kept]
+    truth = game.interaction_class(dataset.t[0] if dataset.t.ndim > 1 else dataset.t, x)
+    assert len(x) == 2
+
+    class StandIn:
+        def selected(self, time_to_go, state):
+            return np.where(np.arange(len(state)) == 0, 1 - truth, truth)
+
+        def value_and_costate(self, time_to_go, state):
+            exact = values.reshape(-1, 2)
+            offset = np.where(np.isclose(time_to_go, game.horizon), 0.0, 2.0)
+            offset[0] = 10.0  # state 0 at tau = T: the wrong class
+            return exact + offset[:, None], np.zeros(state.shape[:1] + (2, state.shape[1]))
+
+    report = selection_report(StandIn(), dataset)
+    assert (report.states, report.wrong) == (2, 1)
+    assert (report.initial_mae, report.right_mae, report.wrong_mae, report.wrong_share) == (5.0, 0.0, 10.0, 1.0)
+    np.testing.assert_allclose(report.mae_by_time[1:], 2.0)
