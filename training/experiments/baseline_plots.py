@@ -44,10 +44,17 @@ def plot_curves(runs: dict, path: str | os.PathLike, window: int = 100, title: s
         axis.ticklabel_format(axis="x", style="sci", scilimits=(3, 3))
     if title:
         figure.suptitle(title)
+    return save_figure(figure, path, dpi=110)
+
+
+def save_figure(figure, path: str | os.PathLike, dpi: int) -> Path:
+    """Lay ``figure`` out, write it to ``path`` (folders made) and close it."""
+    import matplotlib.pyplot as plt
+
     figure.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=110)
+    figure.savefig(path, dpi=dpi)
     plt.close(figure)
     return path
 
@@ -92,9 +99,4 @@ def plot_campaign(cases: dict, path: str | os.PathLike, x: str = "timesteps") ->
         axis.tick_params(labelsize=7)
         if x == "timesteps":
             axis.ticklabel_format(axis="x", style="sci", scilimits=(6, 6))
-    figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=72)
-    plt.close(figure)
-    return path
+    return save_figure(figure, path, dpi=72)
