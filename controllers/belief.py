@@ -13,8 +13,9 @@ pair (theta_1, theta_2), and keep ``beliefs (B, 2)``: ``beliefs[:, i] = Pr(theta
    q_i^{pair}(u) = exp(-H_i(x, p_i^{pair}, u) / T) / sum_{u' in U} exp(-H_i(x, p_i^{pair}, u') / T), H_i of
    ``hjgames_env.games.hamiltonian`` with the hypothesised pair's game and the other player's observed control
    (its terms and the penalty, which depends on x alone, cancel in the ratio, so only
-   ``hjgames_env.games.control_hamiltonian`` is evaluated). The paper writes e^{h}, h = p.f - l, i.e. temperature T = 1 cost unit: since
-   H_i = (u - u_i*)^2 + const, that is a Gaussian-shaped choice model of standard deviation 1/sqrt(2) m/s^2.
+   ``hjgames_env.games.control_hamiltonian`` is evaluated). The paper writes e^{h}, h = p.f - l, i.e. temperature
+   T = 1 cost unit: since H_i = (u - u_i*)^2 + const, that is a Gaussian-shaped choice model of standard deviation
+   1/sqrt(2) m/s^2.
    An observed action off the grid (the greedy controls are continuous) is scored by the same formula
    (numerator at the observed u, denominator over U); on the grid this is exactly the discrete Boltzmann law.
 3. Bayes update of the belief about each player i from its observed action u_i (paper eqs. 9-10):
@@ -121,7 +122,7 @@ def action_log_likelihoods(games: Sequence[Game], state: np.ndarray, costates: n
     for player in range(2):
         candidates[:, player, :count, player, 0] = actions
     points = np.broadcast_to(state[:, None, None, None, :], (batch, 1, 2, count + 1, n))
-    costate = costates[:, : len(games), None, None]  # (B, P, 1, 1, 2, n): over hypotheses and candidates
+    costate = costates[:, :, None, None]  # (B, P, 1, 1, 2, n): broadcast over hypotheses and candidates
     energy = control_hamiltonian(games[0], points, costate, candidates[:, None])  # (B, P, 2 hypotheses, K + 1, 2)
     players = np.arange(2)
     logits = energy[:, :, players, :, players] / -temperature  # (2 players, B, P, K + 1): own hypothesis
