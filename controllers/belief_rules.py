@@ -13,6 +13,8 @@ common belief, also what i believes about j). Pair indices follow ``TYPE_PAIRS``
   decision under a type of probability >= ``caution``, comes closer than ``clearance`` to the collision set; then
   take the first candidate that is safe under every such type (the other type's pair control, full braking, full
   acceleration), or the one with the largest worst-case collision margin.
+- ``priority``: ``cautious`` with a right of way where ``map`` is unsafe: the player who passes first when both
+  hold their speed accelerates fully, the other takes the ``cautious`` fallback.
 """
 
 from __future__ import annotations
@@ -104,10 +106,10 @@ def predicted_margins(game: Game, state: np.ndarray, own: np.ndarray, other: np.
     return held_margin(game, points, controls, lookahead, samples)
 
 
-def cautious_rule(decision: Decision, settings) -> np.ndarray:
-    """``map`` unless its control comes within ``settings.clearance`` of the collision set within the lookahead
-    under a type of the other of probability >= ``settings.caution``; then the first candidate safe under all such
-    types, else the least unsafe one."""
+def _cautious_margins(decision: Decision, settings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each player's candidates ``(B, 2, C, m)`` (its control under the other's most likely type, under the other
+    type, full braking, full acceleration), their worst predicted margin over the plausible types of the other
+    ``(B, 2, C)`` and whether that clears ``settings.clearance`` ``(B, 2, C)``."""
     state, controls, game = decision.state, decision.controls, decision.games[0]
     batch = len(state)
     likely = likely_types(decision.beliefs)
@@ -123,9 +125,45 @@ def cautious_rule(decision: Decision, settings) -> np.ndarray:
     plausible = hypothesis_probabilities(decision.beliefs) >= settings.caution  # (B, 2, 2)
     np.put_along_axis(plausible, guess, True, axis=-1)  # the most likely type always counts
     worst = np.where(plausible[:, :, None, :], margins, np.inf).min(-1)  # (B, 2, C)
-    safe = worst >= settings.clearance
-    pick = np.where(safe.any(-1), safe.argmax(-1), worst.argmax(-1))  # (B, 2)
+    return candidates, worst, worst >= settings.clearance
+
+
+def _chosen(candidates: np.ndarray, pick: np.ndarray) -> np.ndarray:
+    """candidates[b, i, pick[b, i]]: ``(B, 2, C, m), (B, 2) -> (B, 2, m)``."""
     return np.take_along_axis(candidates, pick[..., None, None], axis=2)[:, :, 0]
+
+
+def _fallback(worst: np.ndarray, safe: np.ndarray) -> np.ndarray:
+    """The first candidate safe under every plausible type, else the one of largest worst-case margin: ``(B, 2)``."""
+    return np.where(safe.any(-1), safe.argmax(-1), worst.argmax(-1))
+
+
+def cautious_rule(decision: Decision, settings) -> np.ndarray:
+    """``map`` unless its control comes within ``settings.clearance`` of the collision set within the lookahead
+    under a type of the other of probability >= ``settings.caution``; then the first candidate safe under all such
+    types, else the least unsafe one."""
+    candidates, worst, safe = _cautious_margins(decision, settings)
+    return _chosen(candidates, _fallback(worst, safe))
+
+
+def right_of_way(game: Game, state: np.ndarray) -> np.ndarray:
+    """Which player passes first if both hold their speed, ``(B, n) -> (B, 2)`` bool: the game's interaction class
+    of the one-point trajectory at ``state``, whose exit times are extrapolated at constant speed."""
+    first = game.interaction_class(np.zeros(1), state[:, None, :])
+    return first[:, None] == np.arange(2)[None, :]
+
+
+def priority_rule(decision: Decision, settings) -> np.ndarray:
+    """``cautious`` with a right of way: where ``map``'s control is unsafe, the player who passes first at constant
+    speeds takes full acceleration and the other the ``cautious`` fallback, so a conflict the two see alike is
+    resolved in the same order by both (the order depends on the state alone, which both observe)."""
+    candidates, worst, safe = _cautious_margins(decision, settings)
+    kept = safe[:, :, 0]
+    if kept.all():  # no conflict: map's controls (the right of way is not needed)
+        return candidates[:, :, 0]
+    accelerate = candidates.shape[2] - 1
+    first = right_of_way(decision.games[0], decision.state)
+    return _chosen(candidates, np.where(kept, 0, np.where(first, accelerate, _fallback(worst, safe))))
 
 
 #: decision rules by name (``BeliefSettings.rule``)
@@ -133,4 +171,5 @@ RULES: dict[str, Callable[[Decision, object], np.ndarray]] = {
     "map": map_rule,
     "expected": expected_rule,
     "cautious": cautious_rule,
+    "priority": priority_rule,
 }

@@ -7,7 +7,8 @@ import pytest
 from belief_values import quadratic_values
 
 from controllers.belief import TYPE_PAIRS, BeliefAgents, BeliefSettings
-from controllers.belief_rules import RULES, Decision, cautious_rule, map_rule, predicted_margins
+from controllers.belief_rules import (RULES, Decision, _cautious_margins, cautious_rule, map_rule, predicted_margins, priority_rule,
+                                     right_of_way)
 from hjgames_env.games import hamiltonian, held_margin, make_game, step
 from hjgames_env.simulator import rollout
 
@@ -128,7 +129,32 @@ def test_cautious_rule_keeps_safe_map_controls_and_otherwise_takes_the_safest_ca
     assert kept > 10 and fallbacks > 10  # both branches were exercised
 
 
-@pytest.mark.parametrize("rule", ["expected", "cautious"])
+def test_right_of_way_is_the_earlier_exit_at_constant_speed():
+    exit_edge = GAME.box_edges(1.0)[1]
+    # player 1 exits at (exit - 20) / 20, player 2 at (exit - 25) / 15: who is first depends on both
+    state = np.array([[20.0, 20.0, 25.0, 15.0], [30.0, 20.0, 20.0, 15.0], [exit_edge + 1, 5.0, 30.0, 25.0]])
+    first = [int((exit_edge - 25.0) / 15.0 < (exit_edge - 20.0) / 20.0), 0, 0]
+    np.testing.assert_array_equal(right_of_way(GAME, state), np.eye(2, dtype=bool)[first])
+
+
+def test_priority_rule_is_cautious_except_that_the_first_player_accelerates_out_of_a_conflict():
+    rng = np.random.default_rng(6)
+    settings = BeliefSettings(rule="priority")
+    decision = random_decision(rng, 400, near_box=True)
+    chosen, cautious, mapped = (rule(decision, settings) for rule in (priority_rule, cautious_rule, map_rule))
+    first = right_of_way(GAME, decision.state)
+    overruled = ~_cautious_margins(decision, settings)[2][:, :, 0]  # map's control fails the prediction
+    changed = np.any(chosen != cautious, axis=-1)  # (B, 2)
+    accelerating = np.all(cautious == np.asarray(GAME.control_high), axis=-1)
+    # a player differs from cautious exactly where it has the right of way and map's control was overruled
+    np.testing.assert_array_equal(changed, first & overruled & ~accelerating)
+    np.testing.assert_array_equal(chosen[first & overruled], np.broadcast_to(GAME.control_high, (np.sum(
+        first & overruled), 1)))
+    np.testing.assert_array_equal(chosen[~overruled], mapped[~overruled])
+    assert changed.sum() > 10  # the right of way was exercised
+
+
+@pytest.mark.parametrize("rule", ["expected", "cautious", "priority"])
 def test_batched_rules_equal_one_state_at_a_time(rule):
     rng = np.random.default_rng(5)
     x0 = np.column_stack([rng.uniform(15, 20, 4), rng.uniform(18, 25, 4), rng.uniform(15, 20, 4),
@@ -164,10 +190,13 @@ def test_selection_chooses_on_the_validation_figures():
     candidates = [Candidate(0.1, 1.0, 0.0, 2.0, 5.0, 0.2), Candidate(0.2, 1.0, 0.0, 1.5, 6.0, 0.3),
                   Candidate(0.3, 1.0, 0.5, 1.5, 4.0, 0.1)]
     assert choose(candidates) == candidates[2]
-    assert "| 0.3 **(chosen)** | 1 | 0.5 |" in report(candidates, candidates[2], "cmd", "draws")
+    assert "| `cautious` **(chosen)** | 0.3 | 1 | 0.5 |" in report(candidates, candidates[2], "cmd", "draws")
     x0 = np.array([[17.0, 20.0, 16.0, 19.0], [16.0, 19.0, 16.0, 19.0]])
     states = {kind: TestStates(x0, np.ones(2, bool), "hand-made") for kind in ("a", "na")}
     coarse = BeliefExperimentSettings(dt=0.25, samples=10)
-    found = evaluate_candidates({"quadratic": quadratic_values()}, states, [0.1, 0.5], [0.5], [0.0], coarse)
-    assert [(c.caution, c.lookahead, c.clearance) for c in found] == [(0.1, 0.5, 0.0), (0.5, 0.5, 0.0)]
+    found = evaluate_candidates({"quadratic": quadratic_values()}, states, [0.1, 0.5], [0.5], [0.0], coarse,
+                                rules=("cautious", "priority"))
+    assert [(c.rule, c.caution, c.lookahead, c.clearance) for c in found] == [
+        ("cautious", 0.1, 0.5, 0.0), ("cautious", 0.5, 0.5, 0.0), ("priority", 0.1, 0.5, 0.0),
+        ("priority", 0.5, 0.5, 0.0)]
     assert all(0.0 <= c.mean_collision <= c.worst_collision <= 100.0 for c in found)

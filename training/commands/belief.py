@@ -59,7 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rule", default=defaults.rule,
                         help="decision rule(s), comma-separated: map (the paper's: act on the most likely type), "
                              "expected (best response in expectation over the belief), cautious (map unless a "
-                             "short prediction collides under a plausible type); controllers/belief_rules.py")
+                             "short prediction collides under a plausible type), priority (cautious, and in a "
+                             "conflict the player who passes first at constant speeds accelerates); "
+                             "controllers/belief_rules.py")
     parser.add_argument("--caution", type=probability, default=defaults.caution,
                         help="cautious rule: least probability of a type of the other that the prediction checks")
     parser.add_argument("--lookahead", type=positive_float, default=defaults.lookahead,

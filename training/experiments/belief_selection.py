@@ -1,10 +1,13 @@
-"""Choose the cautious rule's settings on validation draws, never on the test sets.
+"""Choose the cautious rules' settings (and between ``cautious`` and ``priority``) on validation draws, never on
+the test sets.
 
     python -m training.experiments.belief_selection --out results/intersection/belief_selection.md
+    python -m training.experiments.belief_selection --rules cautious,priority --cautions 0.2 --lookaheads 0.75 \
+        --clearances 0.5 --out results/intersection/belief_selection_rule.md
 
 Validation states: ``--count`` uniform X_GT draws per true type from seed ``--seed`` (2000, disjoint from the test
 seed 1000), with no BVP solve, so every state counts and the figure is the raw collision fraction. Each candidate
-(caution, lookahead) runs the whole Table 4 grid for every method; the chosen one has the lowest mean collision
+(rule, caution, lookahead, clearance) runs the whole Table 4 grid for every method; the chosen one has the lowest mean collision
 fraction over the grid's cells, ties broken by the smaller worst cost change against the complete-information
 loop. The report lists every candidate.
 """
@@ -25,7 +28,7 @@ from training.runtime.atomic import write_bytes
 
 @dataclasses.dataclass(frozen=True)
 class Candidate:
-    """One setting of the cautious rule and its validation figures."""
+    """One setting of a cautious rule and its validation figures."""
 
     caution: float
     lookahead: float
@@ -33,23 +36,24 @@ class Candidate:
     mean_collision: float  # mean over the grid's cells of the collision fraction (%)
     worst_collision: float  # the largest cell (%)
     worst_cost_change: float  # the largest mean-cost change against the complete-information loop (fraction)
+    rule: str = "cautious"  # the decision rule (controllers.belief_rules.RULES)
 
 
 def evaluate_candidates(value_sets: dict, states: dict, cautions, lookaheads, clearances=(0.0,),
-                        settings: BeliefExperimentSettings = BeliefExperimentSettings(), progress=None
-                        ) -> list[Candidate]:
-    """Every (caution, lookahead, clearance) over the grid on the validation ``states`` (true type -> TestStates)."""
+                        settings: BeliefExperimentSettings = BeliefExperimentSettings(), progress=None,
+                        rules=("cautious",)) -> list[Candidate]:
+    """Every (rule, caution, lookahead, clearance) over the grid on the validation ``states`` (true type ->
+    TestStates)."""
     references = {(method, truth): complete_information(values, states[truth], truth, method, settings)
                   for method, values in value_sets.items() for truth in states}
     candidates = []
-    for caution, lookahead, clearance in itertools.product(cautions, lookaheads, clearances):
-        ruled = dataclasses.replace(settings, rule="cautious", caution=caution, lookahead=lookahead,
-                                    clearance=clearance)
+    for rule, caution, lookahead, clearance in itertools.product(rules, cautions, lookaheads, clearances):
+        ruled = dataclasses.replace(settings, rule=rule, caution=caution, lookahead=lookahead, clearance=clearance)
         results = run_experiment(value_sets, states, ruled)
         rates = [r.collision_rate for r in results]
         changes = [cost_change(r, references[(r.method, r.row[2])]) for r in results]
         candidates.append(Candidate(caution, lookahead, clearance, float(np.mean(rates)), float(np.max(rates)),
-                                    float(np.max(changes))))
+                                    float(np.max(changes)), rule))
         if progress is not None:
             progress(candidates[-1])
     return candidates
@@ -62,16 +66,16 @@ def choose(candidates: list[Candidate]) -> Candidate:
 
 def report(candidates: list[Candidate], chosen: Candidate, command: str, source: str) -> str:
     """The selection as markdown: every candidate, the chosen one marked."""
-    lines = ["# Cautious rule: settings chosen on validation draws", "", f"Command: `{command}`", "",
+    lines = ["# Cautious rules: settings chosen on validation draws", "", f"Command: `{command}`", "",
              f"Validation states: {source}. Rows: the Table 4 grid (8 cells) for each method; collision fraction "
              "over all draws (no BVP, so no state is excluded).", "",
-             "| caution | lookahead (s) | clearance (m) | mean Col.% | worst cell Col.% | worst cost change vs "
-             "complete |",
-             "|---|---|---|---|---|---|"]
+             "| rule | caution | lookahead (s) | clearance (m) | mean Col.% | worst cell Col.% | worst cost change "
+             "vs complete |",
+             "|---|---|---|---|---|---|---|"]
     for c in candidates:
         mark = " **(chosen)**" if c == chosen else ""
-        lines.append(f"| {c.caution:g}{mark} | {c.lookahead:g} | {c.clearance:g} | {c.mean_collision:.2f} | "
-                     f"{c.worst_collision:.2f} | {100 * c.worst_cost_change:+.1f} % |")
+        lines.append(f"| `{c.rule}`{mark} | {c.caution:g} | {c.lookahead:g} | {c.clearance:g} | "
+                     f"{c.mean_collision:.2f} | {c.worst_collision:.2f} | {100 * c.worst_cost_change:+.1f} % |")
     return "\n".join(lines) + "\n"
 
 
@@ -81,12 +85,14 @@ def main(argv=None) -> int:
 
     from tqdm import tqdm
 
+    from controllers.belief_rules import RULES
     from training.commands.belief import _value_sets
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--methods", default="hl,sl")
     parser.add_argument("--count", type=int, default=400, help="validation draws per true type")
     parser.add_argument("--seed", type=int, default=2000, help="seed of the validation draws")
+    parser.add_argument("--rules", default="cautious", help="comma-separated rules to compare (cautious, priority)")
     parser.add_argument("--cautions", default="0.1,0.2,0.3")
     parser.add_argument("--lookaheads", default="0.75,1.0,1.5")
     parser.add_argument("--clearances", default="0")
@@ -98,9 +104,13 @@ def main(argv=None) -> int:
     cautions = [float(v) for v in args.cautions.split(",")]
     lookaheads = [float(v) for v in args.lookaheads.split(",")]
     clearances = [float(v) for v in args.clearances.split(",")]
-    bar = tqdm(total=len(cautions) * len(lookaheads) * len(clearances), desc="cautious settings")
+    rules = args.rules.split(",")
+    unknown = [rule for rule in rules if rule not in RULES]
+    if unknown:
+        raise SystemExit(f"unknown rule {unknown[0]!r}; choose from {sorted(RULES)}")
+    bar = tqdm(total=len(rules) * len(cautions) * len(lookaheads) * len(clearances), desc="cautious settings")
     candidates = evaluate_candidates(value_sets, states, cautions, lookaheads, clearances,
-                                     progress=lambda _: bar.update())
+                                     progress=lambda _: bar.update(), rules=rules)
     bar.close()
     chosen = choose(candidates)
     command = "python -m training.experiments.belief_selection " + shlex.join(sys.argv[1:] if argv is None else argv)
@@ -109,7 +119,7 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     write_bytes(out, text.encode())
     print(text, end="")
-    print(f"chosen: caution {chosen.caution:g}, lookahead {chosen.lookahead:g} s, clearance {chosen.clearance:g} m; "
+    print(f"chosen: rule {chosen.rule}, caution {chosen.caution:g}, lookahead {chosen.lookahead:g} s, clearance {chosen.clearance:g} m; "
           f"wrote {out}")
     return 0
 
