@@ -13,8 +13,9 @@ common belief, also what i believes about j). Pair indices follow ``TYPE_PAIRS``
   decision under a type of probability >= ``caution``, comes closer than ``clearance`` to the collision set; then
   take the first candidate that is safe under every such type (the other type's pair control, full braking, full
   acceleration), or the one with the largest worst-case collision margin.
-- ``priority``: ``cautious`` with a right of way where ``map`` is unsafe: the player who passes first when both
-  hold their speed accelerates fully, the other takes the ``cautious`` fallback.
+- ``priority``: ``cautious`` with a right of way: the player who passes first when both hold their speed acts on
+  the bolder of its two hypotheses where the prediction allows it (else on ``map``'s, else full acceleration); the
+  other player acts as under ``cautious``.
 """
 
 from __future__ import annotations
@@ -154,16 +155,18 @@ def right_of_way(game: Game, state: np.ndarray) -> np.ndarray:
 
 
 def priority_rule(decision: Decision, settings) -> np.ndarray:
-    """``cautious`` with a right of way: where ``map``'s control is unsafe, the player who passes first at constant
-    speeds takes full acceleration and the other the ``cautious`` fallback, so a conflict the two see alike is
-    resolved in the same order by both (the order depends on the state alone, which both observe)."""
+    """``cautious`` with a right of way by the passing order at constant speeds (which depends on the state alone, so
+    both players see it alike): the player who passes first acts on the bolder of its two hypotheses of the other's
+    type (the larger acceleration, the control's first component) where that passes the prediction, else on
+    ``map``'s; if neither passes it accelerates fully. The other player acts as under ``cautious``."""
     candidates, worst, safe = _cautious_margins(decision, settings)
-    kept = safe[:, :, 0]
-    if kept.all():  # no conflict: map's controls (the right of way is not needed)
-        return candidates[:, :, 0]
-    accelerate = candidates.shape[2] - 1
     first = right_of_way(decision.games[0], decision.state)
-    return _chosen(candidates, np.where(kept, 0, np.where(first, accelerate, _fallback(worst, safe))))
+    bolder = candidates[:, :, :2, 0].argmax(-1)  # (B, 2): which hypothesis control accelerates more
+    preferred = np.where(first, bolder, 0)
+    kept = np.take_along_axis(safe, preferred[..., None], axis=-1)[..., 0]
+    accelerate = candidates.shape[2] - 1
+    fallback = np.where(safe[:, :, 0], 0, np.where(first, accelerate, _fallback(worst, safe)))
+    return _chosen(candidates, np.where(kept, preferred, fallback))
 
 
 #: decision rules by name (``BeliefSettings.rule``)

@@ -137,21 +137,21 @@ def test_right_of_way_is_the_earlier_exit_at_constant_speed():
     np.testing.assert_array_equal(right_of_way(GAME, state), np.eye(2, dtype=bool)[first])
 
 
-def test_priority_rule_is_cautious_except_that_the_first_player_accelerates_out_of_a_conflict():
+def test_priority_rule_is_cautious_for_the_second_player_and_bolder_for_the_first():
     rng = np.random.default_rng(6)
     settings = BeliefSettings(rule="priority")
     decision = random_decision(rng, 400, near_box=True)
     chosen, cautious, mapped = (rule(decision, settings) for rule in (priority_rule, cautious_rule, map_rule))
+    candidates, _, safe = _cautious_margins(decision, settings)
     first = right_of_way(GAME, decision.state)
-    overruled = ~_cautious_margins(decision, settings)[2][:, :, 0]  # map's control fails the prediction
-    changed = np.any(chosen != cautious, axis=-1)  # (B, 2)
-    accelerating = np.all(cautious == np.asarray(GAME.control_high), axis=-1)
-    # a player differs from cautious exactly where it has the right of way and map's control was overruled
-    np.testing.assert_array_equal(changed, first & overruled & ~accelerating)
-    np.testing.assert_array_equal(chosen[first & overruled], np.broadcast_to(GAME.control_high, (np.sum(
-        first & overruled), 1)))
-    np.testing.assert_array_equal(chosen[~overruled], mapped[~overruled])
-    assert changed.sum() > 10  # the right of way was exercised
+    np.testing.assert_array_equal(chosen[~first], cautious[~first])
+    # the first player: its bolder hypothesis control where that is predicted safe, else map's, else full throttle
+    bolder = np.where(candidates[:, :, 0, 0] >= candidates[:, :, 1, 0], 0, 1)
+    bold_safe = np.take_along_axis(safe, bolder[..., None], -1)[..., 0]
+    expected = np.where(bold_safe[..., None], np.take_along_axis(candidates, bolder[..., None, None], 2)[:, :, 0],
+                        np.where(safe[:, :, :1], mapped, np.asarray(GAME.control_high)))
+    np.testing.assert_array_equal(chosen[first], expected[first])
+    assert np.any(first & bold_safe & (bolder == 1)) and np.any(first & ~safe[:, :, 0])  # both cases exercised
 
 
 @pytest.mark.parametrize("rule", ["expected", "cautious", "priority"])

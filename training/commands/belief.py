@@ -59,8 +59,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rule", default=defaults.rule,
                         help="decision rule(s), comma-separated: map (the paper's: act on the most likely type), "
                              "expected (best response in expectation over the belief), cautious (map unless a "
-                             "short prediction collides under a plausible type), priority (cautious, and in a "
-                             "conflict the player who passes first at constant speeds accelerates); "
+                             "short prediction collides under a plausible type), priority (cautious, and the player "
+                             "who passes first at constant speeds acts on the bolder type of the other); "
                              "controllers/belief_rules.py")
     parser.add_argument("--caution", type=probability, default=defaults.caution,
                         help="cautious rule: least probability of a type of the other that the prediction checks")
