@@ -3,7 +3,7 @@
 #   data: 1,000 X_GT states, 1,000 near-tie states (arrival gap < 0.05 s) and 1,000 more (< 0.02 s)
 #   SL:   SL 100k on the collision-free equilibria
 #   HL:   HL 10k from that SL (costate weight 1, residual weight 0.01)
-# Two jobs at a time, one torch thread each; the BVP data is made (or completed) where missing.
+# The seeds side by side, one torch thread each; the BVP data is made (or completed) where missing.
 #   bash results/intersection/seeds_na_na.sh   (DATA=..., RUNS=..., HJGAMES=..., PYTHON=..., SEEDS="0 1 2")
 set -e
 cd "$(dirname "$0")/../.."
@@ -30,12 +30,10 @@ TRAIN="$D/intersection_na_na_train $D/intersection_na_na_train_near_ties_1 $D/in
 COMMON="--game intersection --types na,na --data $TRAIN --collision-free-only --activation tanh --threads 1 --quiet"
 SL="--method sl --iterations 100000 --learning-rate 2e-3"
 HL="--method hl --pretrain-iterations 0 --iterations 10000 --learning-rate 5e-4 --residual-weight 0.01"
-set -- $SEEDS
-while [ $# -gt 0 ]; do  # two seeds at a time
-    $H train $COMMON $SL --seed $1 --out $R/sl_s$1.pt $(again $R/sl_s$1.pt) &
-    [ $# -gt 1 ] && $H train $COMMON $SL --seed $2 --out $R/sl_s$2.pt $(again $R/sl_s$2.pt) &
-    wait; shift; [ $# -gt 0 ] && shift
+for seed in $SEEDS; do
+    $H train $COMMON $SL --seed $seed --out $R/sl_s$seed.pt $(again $R/sl_s$seed.pt) &
 done
+wait
 for seed in $SEEDS; do
     $H train $COMMON $HL --init $R/sl_s$seed.pt --seed $seed --out $R/hl_s$seed.pt $(again $R/hl_s$seed.pt) &
 done
