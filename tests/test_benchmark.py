@@ -212,4 +212,12 @@ def test_the_table_compares_a_shipped_checkpoint_with_its_evaluation_row(tmp_pat
     result = score(make_game("intersection", types=("a", "na")), "pretrained:hl", first=50)
     (tmp_path / "hl.json").write_text(json.dumps(result))
     line = [line for line in write_table(tmp_path).read_text().splitlines() if "pretrained:hl" in line]
-    assert len(line) == 1 and line[0].endswith("| 0.40 % (2/500), raw 66/600 (intersection_a_na_test_gt_v4) |")
+    # the last column is the shipped checkpoint's own X_GT test row, from its metadata
+    from controllers.checkpoint import read
+    from controllers.pretrained import path
+
+    row = read(path("intersection", ("a", "na"), "hl"))["metadata"]["metrics"]["gt"]
+    free, collided = row["n_collision_free_equilibria"], round(row["collision_rate"] * row["n_collision_free_equilibria"])
+    expected = (f"| {100 * row['collision_rate']:.2f} % ({collided}/{free}), raw {row['n_closed_loop_collision']}/"
+                f"{row['n_states']} ({row['test_set']}) |")
+    assert len(line) == 1 and line[0].endswith(expected)
