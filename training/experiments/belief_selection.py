@@ -7,9 +7,9 @@ the test sets.
 
 Validation states: ``--count`` uniform X_GT draws per true type from seed ``--seed`` (2000, disjoint from the test
 seed 1000), with no BVP solve, so every state counts and the figure is the raw collision fraction. Each candidate
-(rule, caution, lookahead, clearance) runs the whole Table 4 grid for every method; the chosen one has the lowest mean collision
-fraction over the grid's cells, ties broken by the smaller worst cost change against the complete-information
-loop. The report lists every candidate.
+(rule, caution, lookahead, clearance) runs the whole Table 4 grid for every method; the chosen one has the lowest
+mean collision fraction over the grid's cells, ties broken by the smaller worst cost change against the
+complete-information loop. The report lists every candidate.
 """
 
 from __future__ import annotations
