@@ -7,8 +7,8 @@ import pytest
 from belief_values import quadratic_values
 
 from controllers.belief import TYPE_PAIRS, BeliefAgents, BeliefSettings
-from controllers.belief_rules import (RULES, Decision, _cautious_margins, cautious_rule, map_rule, predicted_margins, priority_rule,
-                                     right_of_way)
+from controllers.belief_rules import (RULES, Decision, _cautious_margins, cautious_rule, map_rule, predicted_margins,
+                                     priority_rule, right_of_way)
 from hjgames_env.games import hamiltonian, held_margin, make_game, step
 from hjgames_env.simulator import rollout
 

@@ -217,7 +217,8 @@ def test_the_table_compares_a_shipped_checkpoint_with_its_evaluation_row(tmp_pat
     from controllers.pretrained import path
 
     row = read(path("intersection", ("a", "na"), "hl"))["metadata"]["metrics"]["gt"]
-    free, collided = row["n_collision_free_equilibria"], round(row["collision_rate"] * row["n_collision_free_equilibria"])
+    free = row["n_collision_free_equilibria"]
+    collided = round(row["collision_rate"] * free)
     expected = (f"| {100 * row['collision_rate']:.2f} % ({collided}/{free}), raw {row['n_closed_loop_collision']}/"
                 f"{row['n_states']} ({row['test_set']}) |")
     assert len(line) == 1 and line[0].endswith(expected)

@@ -119,7 +119,8 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     write_bytes(out, text.encode())
     print(text, end="")
-    print(f"chosen: rule {chosen.rule}, caution {chosen.caution:g}, lookahead {chosen.lookahead:g} s, clearance {chosen.clearance:g} m; "
+    print(f"chosen: rule {chosen.rule}, caution {chosen.caution:g}, lookahead {chosen.lookahead:g} s, "
+          f"clearance {chosen.clearance:g} m; "
           f"wrote {out}")
     return 0
 
