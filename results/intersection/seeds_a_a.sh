@@ -6,14 +6,8 @@
 #   bash results/intersection/seeds_a_a.sh      (DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2", RECIPES="sl hl")
 set -e
 cd "$(dirname "$0")/../.."
-H=${HJGAMES:-hjgames}
-D=${DATA:-data}
 R=${RUNS:-runs/seeds_a_a}
-SEEDS=${SEEDS:-0 1 2}
-RECIPES=${RECIPES:-sl hl}
-has() { [[ " $RECIPES " == *" $1 "* ]]; }
-mkdir -p "$R"
-again() { [ -f "$1.train.pt" ] && echo --resume || echo --overwrite; }  # a rerun continues an interrupted run
+source results/seeds_common.sh
 data() { $H data --game intersection --types a,a "$@" --workers 2 --quiet; }
 data --n 1000 --domain gt --seed 0 --out $D/intersection_a_a_train
 SL="--game intersection --types a,a --method sl --data $D/intersection_a_a_train --iterations 100000

@@ -8,13 +8,9 @@
 #   bash results/intersection/seeds_mixed.sh   (DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2", PAIRS="a,na na,a")
 set -e
 cd "$(dirname "$0")/../.."
-H=${HJGAMES:-hjgames}
-D=${DATA:-data}
 R=${RUNS:-runs/seeds_mixed}
-SEEDS=${SEEDS:-0 1 2}
 PAIRS=${PAIRS:-a,na na,a}
-mkdir -p "$R"
-again() { [ -f "$1.train.pt" ] && echo --resume || echo --overwrite; }  # a rerun continues an interrupted run
+source results/seeds_common.sh
 swap() { [ "$1" = "na,a" ] && echo --swap-players || true; }
 data() { $H data --game intersection --types a,na "$@" --workers 2 --quiet; }
 data --n 1000 --domain gt --seed 0 --out $D/intersection_a_na_train

@@ -7,13 +7,9 @@
 #   bash results/intersection/seeds_na_na.sh   (DATA=..., RUNS=..., HJGAMES=..., PYTHON=..., SEEDS="0 1 2")
 set -e
 cd "$(dirname "$0")/../.."
-H=${HJGAMES:-hjgames}
-P=${PYTHON:-python}
-D=${DATA:-data}
 R=${RUNS:-runs/seeds_na_na}
-SEEDS=${SEEDS:-0 1 2}
-mkdir -p "$R"
-again() { [ -f "$1.train.pt" ] && echo --resume || echo --overwrite; }  # a rerun continues an interrupted run
+P=${PYTHON:-python}
+source results/seeds_common.sh
 data() { $H data --game intersection --types na,na "$@" --workers 2 --quiet; }
 near_ties() {  # near_ties NAME COUNT GAP SEED: BVP data on states whose arrival times differ by less than GAP
     [ -f $D/$1.npy ] || $P -m training.experiments.near_ties --states $D/$1.npy --types na,na --count $2 --gap $3 --seed $4

@@ -6,14 +6,8 @@
 #   bash results/lane_change/seeds.sh      (DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2", RECIPES="sl hl")
 set -e
 cd "$(dirname "$0")/../.."
-H=${HJGAMES:-hjgames}
-D=${DATA:-data}
 R=${RUNS:-runs/seeds_lane_change}
-SEEDS=${SEEDS:-0 1 2}
-RECIPES=${RECIPES:-sl hl}
-has() { [[ " $RECIPES " == *" $1 "* ]]; }
-mkdir -p "$R"
-again() { [ -f "$1.train.pt" ] && echo --resume || echo --overwrite; }  # a rerun continues an interrupted run
+source results/seeds_common.sh
 data() { $H data --game lane_change "$@" --workers 2 --quiet; }
 data --n 1000 --domain gt --seed 0 --out $D/lane_change_train
 data --validation-set --domain gt --out $D/lane_change_validation_gt

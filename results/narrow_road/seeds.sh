@@ -7,15 +7,9 @@
 #                                          VALIDATION_N=200: fewer validation states; empty = the full 600)
 set -e
 cd "$(dirname "$0")/../.."
-H=${HJGAMES:-hjgames}
-D=${DATA:-data}
 R=${RUNS:-runs/seeds_narrow_road}
-SEEDS=${SEEDS:-0 1 2}
-RECIPES=${RECIPES:-sl hl}
 VALIDATION_N=${VALIDATION_N:-}
-has() { [[ " $RECIPES " == *" $1 "* ]]; }
-mkdir -p "$R"
-again() { [ -f "$1.train.pt" ] && echo --resume || echo --overwrite; }  # a rerun continues an interrupted run
+source results/seeds_common.sh
 data() { $H data --game narrow_road "$@" --workers 2 --quiet; }
 data --n 300 --domain gt --seed 0 --out $D/narrow_road_train
 data --validation-set ${VALIDATION_N:+--n $VALIDATION_N} --domain gt --out $D/narrow_road_validation_gt
