@@ -370,7 +370,7 @@ def test_importing_and_solving_leave_scipy_unpatched():
     game = make_game("intersection")
     assert solve_equilibrium(game, [18.0, 20.0, 17.0, 22.0], guess_levels=(2,)).converged
     assert (scipy_bvp.stacked_matmul, scipy_bvp.splu) == before and scipy_bvp.splu is not banded_lu
-    assert adaptations() == ("stacked_matmul", "splu")
+    assert adaptations() == ("stacked_matmul", "splu", "construct_global_jac")
 
 
 def test_adapted_solve_equals_the_stock_solve_to_rounding():
@@ -431,6 +431,40 @@ def test_banded_lu_solves_like_superlu_and_reports_singular_factors():
     coupled = dense.copy()
     coupled[-1, :] = rng.normal(size=dense.shape[0])  # a boundary row on every unknown: no band
     assert not isinstance(banded_lu(csc_matrix(coupled)), BandedLU)
+
+
+def test_collocation_blocks_factorise_like_the_sparse_jacobian():
+    """The Jacobian kept as blocks gives SciPy's sparse matrix and the same solves, through its own band."""
+    from scipy.integrate._bvp import compute_jac_indices, construct_global_jac
+    from scipy.sparse.linalg import splu
+
+    from training.groundtruth.banded_lu import BandedLU, banded_lu, collocation_jacobian
+
+    rng = np.random.default_rng(3)
+    width, nodes, start_rows = 6, 40, 4
+    h = rng.uniform(0.05, 0.2, nodes - 1)
+    df_dy, df_dy_middle = rng.normal(size=(width, width, nodes)), rng.normal(size=(width, width, nodes - 1))
+    df_dy[:, 2] = df_dy_middle[:, 2] = 0.0  # a column no right-hand side depends on (as the carried costs)
+    start, end = np.zeros((width, width)), np.zeros((width, width))
+    start[:start_rows] = rng.normal(size=(start_rows, width))
+    end[start_rows:] = rng.normal(size=(width - start_rows, width))
+    blocks = collocation_jacobian(width, nodes, h, df_dy, df_dy_middle, start, end)
+    rows, columns = compute_jac_indices(width, nodes, 0)
+    sparse = construct_global_jac(width, nodes, 0, rows, columns, h, df_dy, df_dy_middle, None, None, start, end,
+                                  None)
+    # SciPy multiplies the blocks by einsum, the blocks by np.matmul: equal to rounding
+    np.testing.assert_allclose(blocks.tocsc().toarray(), sparse.toarray(), rtol=1e-13, atol=1e-15)
+    rhs = rng.normal(size=blocks.shape[0])
+    lu = banded_lu(blocks)
+    assert isinstance(lu, BandedLU)
+    assert (lu.lower, lu.upper) == (banded_lu(sparse).lower, banded_lu(sparse).upper)
+    np.testing.assert_allclose(lu.solve(rhs), splu(sparse).solve(rhs), rtol=1e-9, atol=1e-9)
+    coupled = blocks._replace(end=blocks.end + 1.0)  # boundary rows on both ends: SuperLU's general LU
+    assert not isinstance(banded_lu(coupled), BandedLU)
+    np.testing.assert_allclose(banded_lu(coupled).solve(rhs), splu(coupled.tocsc()).solve(rhs), rtol=1e-9)
+    singular = blocks._replace(diagonal=blocks.diagonal * 0.0, off_diagonal=blocks.off_diagonal * 0.0)
+    with pytest.raises(RuntimeError, match="singular"):
+        banded_lu(singular)
 
 
 def test_solve_bvp_factorises_with_the_banded_lu():
