@@ -49,9 +49,11 @@ def tanh(z: Array) -> Array:
     term (the dropped terms are O(b^2)); sech(a)^2 = 4 e / (1 + e)^2 with e = exp(-2|a|) keeps its far tails
     (1 - tanh(a)^2 cancels to 0 beyond |a| = 19). Other complex inputs use the full complex tanh.
     """
-    if type(z) is np.ndarray and z.dtype.kind == "c" and np.max(np.abs(z.imag), initial=0.0) <= COMPLEX_STEP_LIMIT:
-        decay = np.exp(-2.0 * np.abs(z.real))
-        return np.tanh(z.real) + 1j * (z.imag * (4.0 * decay / (1.0 + decay) ** 2))
+    if type(z) is np.ndarray:
+        if z.dtype.kind == "c" and np.max(np.abs(z.imag), initial=0.0) <= COMPLEX_STEP_LIMIT:
+            decay = np.exp(-2.0 * np.abs(z.real))
+            return np.tanh(z.real) + 1j * (z.imag * (4.0 * decay / (1.0 + decay) ** 2))
+        return np.tanh(z)
     return namespace(z).tanh(z)
 
 
@@ -249,8 +251,8 @@ def held_margin(game: Game, x: Array, u: Array, dt: float, samples: int = 8) -> 
 
 
 def _least_margin(game: Game, points: Array) -> Array:
-    margin = game.collision_margin(points).min(0)
-    return margin if namespace(points) is np else margin.values
+    margin = game.collision_margin(points)
+    return np.minimum.reduce(margin, axis=0) if type(margin) is np.ndarray else margin.min(0).values
 
 
 def _held_points(game: Game, x: Array, u: Array, dt: float, samples: int) -> tuple[Array, Array, Array]:

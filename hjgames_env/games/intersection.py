@@ -20,6 +20,10 @@ TYPE_FACTORS = {"a": 1.0, "na": 5.0}
 TYPE_PAIRS = (("a", "a"), ("a", "na"), ("na", "a"), ("na", "na"))
 
 
+#: The position entry of each of the penalty's four soft boxes: d1, d2 for player 1, then d2, d1 for player 2.
+_PENALTY_POSITIONS = np.array([0, 2, 2, 0])
+
+
 def _check_types(types: tuple[str, str]) -> tuple[str, str]:
     types = tuple(types)
     if len(types) != 2 or any(kind not in TYPE_FACTORS for kind in types):
@@ -133,7 +137,7 @@ class Intersection:
         lower, upper = self._penalty_edges
         if xp is not np:
             lower = as_array_like(lower, x)
-        scaled = (0.5 * self.penalty_slope) * x[..., [0, 2, 2, 0]]
+        scaled = (0.5 * self.penalty_slope) * x[..., _PENALTY_POSITIONS]
         soft = (1.0 + tanh(scaled - lower)) * (1.0 + tanh(upper - scaled))  # 4 sigma(d, theta)
         return (self.penalty_weight / 16.0) * soft[..., 0::2] * soft[..., 1::2]
 
