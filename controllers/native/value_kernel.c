@@ -13,7 +13,7 @@
 
 #include <stdlib.h>
 #include <string.h>
-#if defined(__AVX512F__)
+#if defined(__AVX__)
 #include <immintrin.h>
 #endif
 
@@ -75,7 +75,8 @@ static void product(int rows, int K, int N, const float *X, int ldx, const float
 }
 
 /* tanh in float32: Eigen's rational approximation x P(x^2) / Q(x^2), clamped at |x| = 7.905 where it reaches
- * +-1 (NaN passes through); max error 3e-7. Vectors of 16; the AVX-512 build divides by rcp14 and a Newton step. */
+ * +-1 (NaN passes through); max error 3e-7. The AVX-512 and AVX builds divide by the hardware reciprocal (rcp14,
+ * rcp) and a Newton step. */
 #define TANH_BOUND 7.90531110763549805f
 #define TANH_ONE 9.0f /* float32 tanh is 1 (to rounding) from here on: h = +-1 exactly, 1 - h^2 = 0 */
 /* numerator P (odd part, times x) and denominator Q of the rational function, by Horner in x2 = x^2 */
@@ -105,6 +106,9 @@ static inline vf tanh_vector(vf input) {
     const vf x2 = x * x, q = (TANH_Q(x2));
 #if defined(__AVX512F__)
     vf r = (vf)_mm512_rcp14_ps((__m512)q); /* 1 / q to 14 bits, then one Newton step */
+    r = r * (2.0f - q * r);
+#elif defined(__AVX__)
+    vf r = (vf)_mm256_rcp_ps((__m256)q); /* 1 / q to 12 bits, then one Newton step (q >= 4.9e-3: no overflow) */
     r = r * (2.0f - q * r);
 #else
     const vf r = one / q;
