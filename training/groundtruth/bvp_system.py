@@ -176,9 +176,11 @@ class PontryaginSystem:
         return self._scipy_layout(partial, count)
 
     def _scipy_layout(self, partial: np.ndarray, count: int) -> np.ndarray:
-        jacobian = np.zeros((self.d, self.d, count))
-        jacobian[:, : partial.shape[0], :] = partial.transpose(2, 0, 1)
-        return jacobian
+        """``partial (J, m, d)`` ``[j, k, i] = dF_i/dy_j`` at node k -> SciPy's ``(d, d, m)`` ``[i, j, k]``: a view of a
+        node-major array, so that SciPy's own transpose to ``(m, d, d)`` is contiguous for its block products."""
+        jacobian = np.zeros((count, self.d, self.d))
+        jacobian[:, :, : partial.shape[0]] = partial.transpose(1, 2, 0)
+        return jacobian.transpose(1, 2, 0)
 
     def terminal_gradient(self, x: np.ndarray) -> np.ndarray:
         """dg_i/dx at a single state: ``(n,) -> (2, n)``."""
