@@ -16,6 +16,9 @@ common belief, also what i believes about j). Pair indices follow ``TYPE_PAIRS``
 - ``priority``: ``cautious`` with a right of way: the player who passes first when both hold their speed acts on
   the bolder of its two hypotheses where the prediction allows it (else on ``map``'s, else full acceleration); the
   other player acts as under ``cautious``.
+- ``order``: ``map`` with the passing order of a convention both players share (the player who passes first when
+  both hold their speed passes first): a map pair other than (a, a) gives way to the mixed pair in which that player
+  is the non-aggressive one, so both act on one equilibrium with the convention's order.
 """
 
 from __future__ import annotations
@@ -169,10 +172,28 @@ def priority_rule(decision: Decision, settings) -> np.ndarray:
     return _chosen(candidates, np.where(kept, preferred, fallback))
 
 
+#: the mixed pair in which player i is the non-aggressive player: (na, a) for player 1, (a, na) for player 2
+NON_AGGRESSIVE_FIRST = np.array([pair_index(1, 0), pair_index(0, 1)])
+
+
+def order_rule(decision: Decision, settings) -> np.ndarray:
+    """``map`` with a shared passing order: the player who passes first if both hold their speed
+    (:func:`right_of_way`, from the state alone) passes first. A player whose map pair is (a, a) acts on it; any
+    other map pair (a mixed one, whose equilibrium lets the non-aggressive player pass first whoever that is, or
+    (na, na)) is replaced by the mixed pair in which the first passer is the non-aggressive player, so both players
+    act on that pair's equilibrium, whose order is the convention's: ``-> (B, 2, m)``."""
+    pairs = map_pairs(decision.beliefs, decision.true_types)  # (B, 2)
+    first = right_of_way(decision.games[0], decision.state)[:, 1]  # (B,): index of the first passer
+    convention = NON_AGGRESSIVE_FIRST[first.astype(np.int64)][:, None]
+    pairs = np.where(pairs == pair_index(0, 0), pairs, convention)
+    return _player_controls(decision.controls, pairs[:, :, None], (0, 1))[:, :, 0]
+
+
 #: decision rules by name (``BeliefSettings.rule``)
 RULES: dict[str, Callable[[Decision, object], np.ndarray]] = {
     "map": map_rule,
     "expected": expected_rule,
     "cautious": cautious_rule,
     "priority": priority_rule,
+    "order": order_rule,
 }

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from belief_values import quadratic_values
 
 from controllers.belief import TYPE_PAIRS, BeliefAgents, BeliefSettings
-from controllers.belief_rules import (RULES, Decision, _cautious_margins, cautious_rule, map_rule, predicted_margins,
-                                     priority_rule, right_of_way)
+from controllers.belief_rules import (RULES, Decision, _cautious_margins, cautious_rule, map_rule, order_rule,
+                                     predicted_margins, priority_rule, right_of_way)
 from hjgames_env.games import hamiltonian, held_margin, make_game, step
 from hjgames_env.simulator import rollout
 
@@ -154,7 +156,29 @@ def test_priority_rule_is_cautious_for_the_second_player_and_bolder_for_the_firs
     assert np.any(first & bold_safe & (bolder == 1)) and np.any(first & ~safe[:, :, 0])  # both cases exercised
 
 
-@pytest.mark.parametrize("rule", ["expected", "cautious", "priority"])
+def test_order_rule_keeps_the_aggressive_pair_and_otherwise_lets_the_first_passer_be_non_aggressive():
+    rng = np.random.default_rng(8)
+    decision = random_decision(rng, 400, near_box=True)
+    chosen, mapped = order_rule(decision, None), map_rule(decision, None)
+    first = right_of_way(GAME, decision.state)
+    likely = (decision.beliefs < 0.5).astype(int)
+    for b in range(400):
+        leader = int(first[b, 1])
+        for player in (0, 1):
+            types = [likely[b, 0], likely[b, 1]]
+            types[player] = decision.true_types[b, player]  # the map pair: own true type, the other's likely one
+            if types == [0, 0]:
+                assert chosen[b, player] == mapped[b, player]
+            else:  # the mixed pair in which the first passer is non-aggressive and the other aggressive
+                pair = 2 * (leader == 0) + (leader == 1)
+                assert chosen[b, player] == decision.controls[b, pair, player]
+    # two aggressive players who both believe the other non-aggressive act on one pair: one equilibrium
+    wrong = dataclasses.replace(decision, true_types=np.zeros((400, 2), int), beliefs=np.full((400, 2), 0.2))
+    pair = np.where(first[:, 0], 2, 1)
+    np.testing.assert_array_equal(order_rule(wrong, None), decision.controls[np.arange(400), pair])
+
+
+@pytest.mark.parametrize("rule", ["expected", "cautious", "priority", "order"])
 def test_batched_rules_equal_one_state_at_a_time(rule):
     rng = np.random.default_rng(5)
     x0 = np.column_stack([rng.uniform(15, 20, 4), rng.uniform(18, 25, 4), rng.uniform(15, 20, 4),

@@ -60,7 +60,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="decision rule(s), comma-separated: map (the paper's: act on the most likely type), "
                              "expected (best response in expectation over the belief), cautious (map unless a "
                              "short prediction collides under a plausible type), priority (cautious, and the player "
-                             "who passes first at constant speeds acts on the bolder type of the other); "
+                             "who passes first at constant speeds acts on the bolder type of the other), order "
+                             "(map, with a pair other than (a, a) replaced by the mixed pair in which the player "
+                             "who passes first at constant speeds is the non-aggressive one); "
                              "controllers/belief_rules.py")
     parser.add_argument("--caution", type=probability, default=defaults.caution,
                         help="cautious rule: least probability of a type of the other that the prediction checks")

@@ -1,9 +1,10 @@
-"""Choose the cautious rules' settings (and between ``cautious`` and ``priority``) on validation draws, never on
-the test sets.
+"""Choose the cautious rules' settings (and between decision rules) on validation draws, never on the test sets.
 
     python -m training.experiments.belief_selection --out results/intersection/belief_selection.md
     python -m training.experiments.belief_selection --rules cautious,priority --cautions 0.2 --lookaheads 0.75 \
         --clearances 0.5 --out results/intersection/belief_selection_rule.md
+    python -m training.experiments.belief_selection --rules priority,order --cautions 0.2 --lookaheads 0.75 \
+        --clearances 0.5 --out results/intersection/belief_selection_order.md
 
 Validation states: ``--count`` uniform X_GT draws per true type from seed ``--seed`` (2000, disjoint from the test
 seed 1000), with no BVP solve, so every state counts and the figure is the raw collision fraction. Each candidate
@@ -92,7 +93,7 @@ def main(argv=None) -> int:
     parser.add_argument("--methods", default="hl,sl")
     parser.add_argument("--count", type=int, default=400, help="validation draws per true type")
     parser.add_argument("--seed", type=int, default=2000, help="seed of the validation draws")
-    parser.add_argument("--rules", default="cautious", help="comma-separated rules to compare (cautious, priority)")
+    parser.add_argument("--rules", default="cautious", help="comma-separated rules to compare (names of controllers.belief_rules.RULES)")
     parser.add_argument("--cautions", default="0.1,0.2,0.3")
     parser.add_argument("--lookaheads", default="0.75,1.0,1.5")
     parser.add_argument("--clearances", default="0")
