@@ -112,3 +112,9 @@ def test_passing_order_counts_who_leaves_the_box_first_and_reversals_by_hand():
     second = np.concatenate([15.0 + 25.0 * times, np.full_like(times, 25.0), held, np.full_like(times, 18.0)], -1)
     share_second_first, share_reversed = mechanism["passing_order"](game, np.concatenate([first, second]))
     assert share_second_first == 0.0 and share_reversed == 0.5
+    # the non-aggressive player 2 leads at constant speed only in the second trajectory, and stays in the box there
+    assert mechanism["convention_agreement"](game, times[0, :, 0], np.concatenate([first, second])) == (1, 0.0)
+    overtaken = second.copy()
+    overtaken[..., 2] = 25.0 + 18.0 * times[..., 0]  # now it passes first
+    assert mechanism["convention_agreement"](game, times[0, :, 0], np.concatenate([first, overtaken])) == (1, 1.0)
+    assert mechanism["convention_agreement"](make_game("intersection"), times[0, :, 0], first) is None

@@ -7,7 +7,8 @@
 
 ``passing``: for each BVP test set, the share of equilibria in which player 2 leaves the aggressive box first, and
 the share in which the order of passage reverses the constant-speed arrival order (one player overtakes the other's
-turn). ``beliefs``: rolls the belief agents (shipped checkpoints, the paper's settings: dt 0.05 s, priors 0.8 / 0.2; the
+turn); in a mixed pair also how often the non-aggressive player, where it passes first at constant speeds, passes
+first in the equilibrium (what the ``order`` rule relies on). ``beliefs``: rolls the belief agents (shipped checkpoints, the paper's settings: dt 0.05 s, priors 0.8 / 0.2; the
 decision rule of ``--rule`` with its default settings)
 from the test states and prints, for the colliding and the other counted states, the arrival gap at x0 and the step
 at which both players first act on the true type pair; ``--recover N`` then takes, for up to N colliding runs, the
@@ -38,6 +39,20 @@ def passing_order(game, x: np.ndarray) -> tuple[float, float]:
     times = arrival_times(game, x[:, 0])
     arrives_second_first = (times[:, 1] < times[:, 0]).astype(int)
     return float(second_first.mean()), float((second_first != arrives_second_first).mean())
+
+
+def convention_agreement(game, times: np.ndarray, x: np.ndarray) -> tuple[int, float] | None:
+    """In a mixed pair: among trajectories ``x (B, K, 4)`` at ``times (K,)`` whose non-aggressive player passes first
+    if both hold their speed (``belief_rules.right_of_way`` at x(0)), (how many, the share in which it passes first:
+    the game's interaction class); None if the pair is not mixed. The ``order`` rule relies on that share."""
+    from controllers.belief_rules import right_of_way
+
+    if game.types[0] == game.types[1]:
+        return None
+    gentle = game.types.index("na")
+    leads = right_of_way(game, x[:, 0])[:, gentle]
+    passes = game.interaction_class(times, x[leads]) == gentle
+    return int(leads.sum()), float(passes.mean()) if leads.any() else float("nan")
 
 
 def recoverable(game, result, switch, collided, method, true_types, count) -> None:
@@ -184,6 +199,11 @@ def main() -> None:
             first, reversed_share = passing_order(game, dataset.x[dataset.converged.astype(bool)])
             print(f"{path} {tuple(game.types)}: player 2 passes first in {100 * first:.1f} %, order of passage "
                   f"reverses the constant-speed arrival order in {100 * reversed_share:.1f} %")
+            converged = dataset.converged.astype(bool)
+            agreement = convention_agreement(game, dataset.t[converged][0], dataset.x[converged])
+            if agreement is not None:
+                print(f"  where the non-aggressive player passes first at constant speeds ({agreement[0]} "
+                      f"equilibria), it passes first in {100 * agreement[1]:.1f} %")
     else:
         for path in args.test_sets:
             beliefs(path, tuple(args.true.split(",")), args.prior, args.method, not args.non_empathetic,
