@@ -4,7 +4,8 @@
 
 One step = every type pair's costates at (tau, x) (batch-1 fast path), both players' decisions by the rule (map:
 the other's most likely type; expected: the belief-weighted costate; cautious: map plus a held-control prediction
-under each plausible type), the Boltzmann likelihoods of both actions under the four pairs (16 grid actions each),
+under each plausible type; priority: cautious plus the constant-speed passing order; order: map plus that order),
+the Boltzmann likelihoods of both actions under the four pairs (16 grid actions each),
 the Bayes update and the smoothing. Single thread, true types (na, na) with wrong priors. Also times a batched step
 over ``--batch`` states. Networks are randomly initialised (same architecture as the shipped ones) unless
 ``--pretrained METHOD`` loads the shipped checkpoints. Last line: ``belief_update_and_decisions_ms=<map, median>``,

@@ -9,7 +9,9 @@ pair (theta_1, theta_2), and keep ``beliefs (B, 2)``: ``beliefs[:, i] = Pr(theta
    0.5: u_i = argmin_u H_i(x, dV_i^{pair}/dx, u) (closed form) or, with ``action="boltzmann"``, a draw from the
    Boltzmann model below. ``expected`` best-responds to the belief in expectation; ``cautious`` falls back to a
    control that a short prediction finds safe under every plausible type of the other; ``priority`` is
-   ``cautious`` with a right of way: the player who passes first at constant speeds acts on the bolder hypothesis.
+   ``cautious`` with a right of way: the player who passes first at constant speeds acts on the bolder hypothesis;
+   ``order`` is ``map`` with that passing order shared: a pair other than (a, a) gives way to the mixed pair in which
+   the first passer is the non-aggressive player, so both act on one equilibrium.
 2. Boltzmann action model (paper eq. decision, in costs): over the grid U = {-5, -4, ..., 10},
    q_i^{pair}(u) = exp(-H_i(x, p_i^{pair}, u) / T) / sum_{u' in U} exp(-H_i(x, p_i^{pair}, u') / T), H_i of
    ``hjgames_env.games.hamiltonian`` with the hypothesised pair's game and the other player's observed control

@@ -239,14 +239,14 @@ def test_belief_command_writes_the_table_and_plots(tmp_path, monkeypatch):
     small_checkpoints(tmp_path)
     out = tmp_path / "results"
     assert main(["belief", "--methods", "hl", "--checkpoints", str(tmp_path), "--draws", "--count", "3",
-                 "--out", str(out), "--seed", "1", "--rule", "map,expected,cautious,priority", "--timing-steps",
+                 "--out", str(out), "--seed", "1", "--rule", "map,expected,cautious,priority,order", "--timing-steps",
                  "5"]) == 0
     report = (out / "belief.md").read_text()
     # the Table 4 analogue, the rules' table and the beliefs table: four (e,e) rows each
     assert "3 X_GT draws, seed 1" in report and report.count("| (e,e) |") == 3 * 4
     rules = report[report.index("## Decision rules"):report.index("## Beliefs")]
-    assert all(f"`{rule}` Col.%" in rules and f"`{rule}` cost vs complete" in rules for rule in ("map", "expected",
-                                                                                               "cautious", "priority"))
+    assert all(f"`{rule}` Col.%" in rules and f"`{rule}` cost vs complete" in rules
+               for rule in ("map", "expected", "cautious", "priority", "order"))
     assert "`map` +0.0 %" not in rules and "| +0.0 % |" in rules  # map with correct priors: the complete loop
     assert re.search(r"`cautious` [\d.]+ ms", rules)
     with pytest.raises(ValueError, match="--rule takes"):
@@ -280,7 +280,8 @@ def test_benchmark_prints_its_machine_readable_last_line():
     done = subprocess.run([sys.executable, str(root / "benchmarks" / "belief.py"), "--steps", "40", "--batch", "8"],
                           capture_output=True, text=True, check=True, cwd=root, timeout=300)
     assert re.fullmatch(r"belief_update_and_decisions_ms=[\d.]+ expected_ms=[\d.]+ expected_vs_map=[\d.]+ "
-                        r"cautious_ms=[\d.]+ cautious_vs_map=[\d.]+ priority_ms=[\d.]+ priority_vs_map=[\d.]+",
+                        r"cautious_ms=[\d.]+ cautious_vs_map=[\d.]+ priority_ms=[\d.]+ priority_vs_map=[\d.]+ "
+                        r"order_ms=[\d.]+ order_vs_map=[\d.]+",
                         done.stdout.strip().splitlines()[-1])
 
 
