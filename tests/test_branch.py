@@ -222,6 +222,26 @@ def test_residual_weight_zero_trains_only_the_old_terms_and_the_hl_fields_are_in
     assert phases[3] == phases[8] == old | {"residual_0", "boundary_0", "residual_1", "boundary_1"}
 
 
+def test_the_initial_weight_adds_each_heads_supervised_loss_on_its_initial_states(tmp_path):
+    from training.learning.methods.branch import BranchPoints
+
+    dataset = jump_dataset(count=40)
+    points = BranchPoints(dataset, GAME)
+    for k, (time_to_go, state, value, costate) in enumerate(points.initial):
+        rows = dataset.extras["branch_converged"][:, k].astype(bool)
+        np.testing.assert_allclose(time_to_go.numpy(), GAME.horizon - dataset.t[0, 0])
+        np.testing.assert_allclose(state.numpy(), dataset.extras["branch_x"][rows, k, 0], rtol=1e-6)
+        np.testing.assert_allclose(value.numpy(), dataset.extras["branch_value"][rows, k, 0], rtol=1e-6)
+    settings = BranchSettings(iterations=4, batch_size=16, hidden=(8, 8), feasibility_hidden=(4,), log_every=1,
+                              initial_weight=2.0)
+    trained = fit(GAME, "branch", settings, tmp_path / "initial.pt", dataset, progress=False)
+    assert set(trained.last_terms) == {"value_0", "costate_0", "value_1", "costate_1", "feasibility", "total",
+                                       "initial_value_0", "initial_costate_0", "initial_value_1",
+                                       "initial_costate_1"}
+    with pytest.raises(ValueError, match="initial_weight"):
+        BranchSettings(initial_weight=-1.0)
+
+
 def test_feasibility_weights_are_the_detached_probabilities_over_their_mean():
     network = untrained()
     states = torch.as_tensor(sample_states(GAME, "hj", 32, np.random.default_rng(6)))

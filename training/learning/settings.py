@@ -22,7 +22,7 @@ LIMITS: dict[str, tuple[float, bool]] = {
     "costate_reference": (0.0, False), "initial_slope": (0.0, False), "growth_fraction": (0.0, True),
     "value_weight": (0.0, True), "costate_weight": (0.0, True), "boundary_weight": (0.0, True),
     "residual_weight": (0.0, True), "constraint_weight": (0.0, True), "feasibility_weight": (0.0, True),
-    "order_weight": (0.0, True), "order_margin": (0.0, True),
+    "order_weight": (0.0, True), "order_margin": (0.0, True), "initial_weight": (0.0, True),
 }
 
 
@@ -167,6 +167,7 @@ class BranchSettings(SupervisedSettings):
     feasibility_weight: float = 1.0  # C_f
     order_weight: float = 0.0  # C_o of the hinge max(0, T_selected - T_other + order_margin) at initial states
     order_margin: float = 0.0  # cost units
+    initial_weight: float = 0.0  # C_0: each head's supervised loss again on its class's initial states (tau = T)
     # HL phase (off by default: residual_weight 0 is pure branch SL; total steps pretrain_iterations + iterations)
     pretrain_iterations: int = 0  # supervised-only steps before the residual starts (--init a branch SL run: 0)
     residual_weight: float = 0.0  # weight of each head's feasibility-weighted L1 HJI residual (HL: 0.01)

@@ -1,8 +1,9 @@
 """Branch SL: one value head per interaction class, supervised on that class's BVP trajectories, plus feasibility.
 
 Loss = sum_k [ |V_k - V^k| + C2 ||dV_k/dx - lambda^k|| ] on points of class-k equilibria (``hjgames data
---branches``) + C_f BCE(feasibility logits, labels) + C_o mean max(0, T_s - T_o + margin) over initial states where
-the selected class s and another class o both have equilibria (T = the heads' predicted totals V_k,1 + V_k,2).
+--branches``) + C_0 sum_k [the same on class k's initial states alone (tau = T)] + C_f BCE(feasibility logits,
+labels) + C_o mean max(0, T_s - T_o + margin) over initial states where the selected class s and another class o
+both have equilibria (T = the heads' predicted totals V_k,1 + V_k,2).
 
 HL phase (``residual_weight > 0``, after ``pretrain_iterations``): + sum_k [ C_r mean_b w_k(b) mean_i |r_k,i(b)|
 + C1 phi(V_k(x, 0) - g(x)) ] on collocation points (tau in the growing window [0, tau_max], x in
@@ -57,11 +58,13 @@ class BranchPoints:
         steps, n = x.shape[2], x.shape[3]
         tensor = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)  # noqa: E731
         time_to_go = np.broadcast_to(game.horizon - t, (len(x), steps))
-        self.heads = []
+        self.heads, self.initial = [], []
         for k in range(classes):
             rows = exists[:, k]
             self.heads.append((tensor(time_to_go[rows].reshape(-1)), tensor(x[rows, k].reshape(-1, n)),
                                tensor(value[rows, k].reshape(-1, 2)), tensor(costate[rows, k].reshape(-1, 2, n))))
+            self.initial.append((tensor(time_to_go[rows, 0]), tensor(x[rows, k, 0]), tensor(value[rows, k, 0]),
+                                 tensor(costate[rows, k, 0])))
         if not any(len(head[0]) for head in self.heads):
             raise ValueError("the dataset has no converged branch trajectory to learn from")
         # feasibility: initial states, all classes labelled; trajectory points, own class 1, infeasible-from-start 0
@@ -93,9 +96,11 @@ class BranchPoints:
             self.order = (tensor(np.full(len(rows), game.horizon)), tensor(x[rows, winners, 0]),
                           torch.as_tensor(winners), torch.as_tensor(losers))
 
-    def sample_head(self, k: int, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...] | None:
-        """A minibatch (tau, x, V, lambda) of class k's points, None where the class has none."""
-        points = self.heads[k]
+    def sample_head(self, k: int, count: int, generator: torch.Generator,
+                    initial: bool = False) -> tuple[torch.Tensor, ...] | None:
+        """A minibatch (tau, x, V, lambda) of class k's points (``initial``: of its initial states alone), None where
+        the class has none."""
+        points = (self.initial if initial else self.heads)[k]
         if not len(points[0]):
             return None
         index = torch.randint(len(points[0]), (count,), generator=generator)
@@ -148,6 +153,8 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
     supervised = supervised_weights(settings)
     heads = range(len(network.heads))
     weights = {f"{name}_{k}": weight for k in heads for name, weight in supervised.items()}
+    weights.update({f"initial_{name}_{k}": settings.initial_weight * weight for k in heads
+                    for name, weight in supervised.items()})
     weights.update(feasibility=settings.feasibility_weight, order=settings.order_weight)
     weights.update({f"residual_{k}": settings.residual_weight for k in heads})
     weights.update({f"boundary_{k}": settings.boundary_weight for k in heads})
@@ -162,6 +169,12 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
             for name, term in supervised_losses(head, time_to_go, state, value,
                                                 costate if settings.costate_loss else None).items():
                 terms[f"{name}_{k}"] = term
+            if settings.initial_weight > 0:
+                time_to_go, state, value, costate = points.sample_head(k, settings.batch_size, trainer.generator,
+                                                                       initial=True)
+                for name, term in supervised_losses(head, time_to_go, state, value,
+                                                    costate if settings.costate_loss else None).items():
+                    terms[f"initial_{name}_{k}"] = term
         time_to_go, state, labels, known = points.sample_feasibility(settings.batch_size, trainer.generator)
         logits = network.feasibility_logits(time_to_go, state)
         bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels, reduction="none")
