@@ -118,3 +118,16 @@ def test_passing_order_counts_who_leaves_the_box_first_and_reversals_by_hand():
     overtaken[..., 2] = 25.0 + 18.0 * times[..., 0]  # now it passes first
     assert mechanism["convention_agreement"](game, times[0, :, 0], np.concatenate([first, overtaken])) == (1, 1.0)
     assert mechanism["convention_agreement"](make_game("intersection"), times[0, :, 0], first) is None
+
+
+def test_without_interaction_the_costate_is_the_gradient_of_the_equilibrium_value():
+    """With no collision penalty each player solves its own problem (open loop = feedback), so lambda_i(0) =
+    dV_i/dx0; the central differences of the equilibrium value find that to the BVP's tolerance."""
+    from hjgames_env.games import make_game
+    from training.experiments.costate_gradient import report, value_gradient
+
+    game = make_game("intersection", penalty_weight=0.0)
+    gap = value_gradient(game, np.array([18.0, 21.0, 16.0, 19.0]))
+    assert gap is not None and gap.gap.max() < 1e-3
+    np.testing.assert_allclose(gap.gradient, gap.costate, rtol=1e-3, atol=1e-3)
+    assert f"| {game.interaction_classes[gap.interaction_class]} | 1 | 0.000 [" in report([gap], game, "cmd", "one")
