@@ -8,7 +8,8 @@
 ``passing``: for each BVP test set, the share of equilibria in which player 2 leaves the aggressive box first, and
 the share in which the order of passage reverses the constant-speed arrival order (one player overtakes the other's
 turn); in a mixed pair also how often the non-aggressive player, where it passes first at constant speeds, passes
-first in the equilibrium (what the ``order`` rule relies on). ``beliefs``: rolls the belief agents (shipped checkpoints, the paper's settings: dt 0.05 s, priors 0.8 / 0.2; the
+first in the equilibrium (what the ``order`` rule relies on). ``beliefs``: rolls the belief agents (shipped
+checkpoints, the paper's settings: dt 0.05 s, priors 0.8 / 0.2; the
 decision rule of ``--rule`` with its default settings)
 from the test states and prints, for the colliding and the other counted states, the arrival gap at x0 and the step
 at which both players first act on the true type pair; ``--recover N`` then takes, for up to N colliding runs, the

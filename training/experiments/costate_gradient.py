@@ -65,6 +65,12 @@ def value_gradient(game, x0: np.ndarray, step: float = 1e-2, **settings) -> Grad
     return GradientGap(np.asarray(x0), int(k), gradient, base.sample(start)["costate"][0])
 
 
+def _quartiles(values: np.ndarray) -> str:
+    """'median [25 %, 75 %] (max)' of ``values``."""
+    low, middle, high = np.percentile(values, [25, 50, 75])
+    return f"{middle:.3f} [{low:.3f}, {high:.3f}] ({values.max():.3f})"
+
+
 def report(gaps: list[GradientGap], game, command: str, source: str) -> str:
     """Markdown: the per-player gap (median, quartiles, max) over the states, by class and per state."""
     classes = game.interaction_classes
@@ -80,12 +86,7 @@ def report(gaps: list[GradientGap], game, command: str, source: str) -> str:
             continue
         gap = np.array([g.gap for g in members])  # (S, 2): player order
         leader, yielder = gap[:, k], gap[:, 1 - k]  # class k: player k passes first
-
-        def summary(values):
-            low, middle, high = np.percentile(values, [25, 50, 75])
-            return f"{middle:.3f} [{low:.3f}, {high:.3f}] ({values.max():.3f})"
-
-        lines.append(f"| {name} | {len(members)} | {summary(leader)} | {summary(yielder)} |")
+        lines.append(f"| {name} | {len(members)} | {_quartiles(leader)} | {_quartiles(yielder)} |")
     lines += ["", "| x0 | class | dV_1/dx0 | lambda_1(0) | dV_2/dx0 | lambda_2(0) | gaps |", "|---|---|---|---|---|---|---|"]
     fmt = lambda a: "(" + ", ".join(f"{v:.2f}" for v in a) + ")"  # noqa: E731
     for g in gaps:

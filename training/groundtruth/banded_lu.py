@@ -100,6 +100,20 @@ def _span(pattern: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
     return first, last
 
 
+def _row_order(first: np.ndarray, last: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int] | None:
+    """Rows ordered by first nonzero column, ties by last (y(a) rows before the first block): (order, each row's
+    position, lower and upper band widths), or None where the band would be wide (not worth a banded LU)."""
+    size = len(first)
+    order = np.lexsort((last, first))
+    position = np.empty(size, dtype=np.intp)
+    position[order] = np.arange(size)
+    lower = int(np.max(position - first, initial=0))
+    upper = int(np.max(last - position, initial=0))
+    if 2 * lower + upper + 1 > size // 4:
+        return None
+    return order, position, lower, upper
+
+
 def _factorise(band: np.ndarray, order: np.ndarray, lower: int, upper: int) -> BandedLU:
     """LAPACK's banded LU of a matrix in band storage ``(2 lower + upper + 1, size)``, rows in ``order``."""
     factors, pivots, info = lapack.dgbtrf(band, lower, upper)
@@ -140,13 +154,10 @@ def _band_plan(intervals: int, width: int, pattern_bytes: bytes, start_bytes: by
     shift = (size - width) * boundary
     first = np.concatenate([(offsets + block_first).ravel(), np.where(boundary, end_first + shift, start_first)])
     last = np.concatenate([(offsets + block_last).ravel(), np.where(boundary, end_last + shift, start_last)])
-    order = np.lexsort((last, first))  # by first nonzero column, ties by last, as banded_lu orders sparse rows
-    position = np.empty(size, dtype=np.intp)
-    position[order] = np.arange(size)
-    lower = int(np.max(position - first))
-    upper = int(np.max(last - position))
-    if 2 * lower + upper + 1 > size // 4:
+    layout = _row_order(first, last)
+    if layout is None:
         return None
+    order, position, lower, upper = layout
     row_in_block, column_in_block = np.nonzero(pattern)
     start_rows, start_columns = np.nonzero(on_start)
     end_rows, end_columns = np.nonzero(on_end)
@@ -186,7 +197,6 @@ def banded_lu(matrix):
             factors = _banded_blocks(matrix)
             if factors is not None:
                 return factors
-        matrix = matrix.tocsc()
     matrix = matrix.tocsc()
     size = matrix.shape[0]
     if matrix.dtype != np.float64 or matrix.shape != (size, size) or size < 8:
@@ -197,14 +207,11 @@ def banded_lu(matrix):
     first, last = np.full(size, size), np.full(size, -1)
     np.minimum.at(first, rows, columns)
     np.maximum.at(last, rows, columns)
-    order = np.lexsort((last, first))  # by first nonzero column, ties by last: y(a) rows before the first block
-    position = np.empty(size, dtype=np.intp)
-    position[order] = np.arange(size)
-    banded_rows = position[rows]
-    lower = int(np.max(banded_rows - columns, initial=0))
-    upper = int(np.max(columns - banded_rows, initial=0))
-    if 2 * lower + upper + 1 > size // 4:  # not usefully banded: general sparse LU
+    layout = _row_order(first, last)
+    if layout is None:  # not usefully banded: general sparse LU
         return splu(matrix)
+    order, position, lower, upper = layout
+    banded_rows = position[rows]
     band = np.zeros((2 * lower + upper + 1, size))  # LAPACK layout: band[lower + upper + i - j, j] = A[i, j]
     band[lower + upper + banded_rows - columns, columns] = matrix.data[stored]
     return _factorise(band, order, lower, upper)

@@ -159,22 +159,18 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
     weights.update({f"residual_{k}": settings.residual_weight for k in heads})
     weights.update({f"boundary_{k}": settings.boundary_weight for k in heads})
     start = settings.pretrain_iterations
+    sources = (("", False),) + ((("initial_", True),) if settings.initial_weight > 0 else ())  # (prefix, initial)
     for iteration in trainer.iterations(start + settings.iterations):
         terms = {}
         for k, head in enumerate(network.heads):
-            batch = points.sample_head(k, settings.batch_size, trainer.generator)
-            if batch is None:
-                continue
-            time_to_go, state, value, costate = batch
-            for name, term in supervised_losses(head, time_to_go, state, value,
-                                                costate if settings.costate_loss else None).items():
-                terms[f"{name}_{k}"] = term
-            if settings.initial_weight > 0:
-                time_to_go, state, value, costate = points.sample_head(k, settings.batch_size, trainer.generator,
-                                                                       initial=True)
+            for prefix, initial in sources:
+                batch = points.sample_head(k, settings.batch_size, trainer.generator, initial=initial)
+                if batch is None:  # the class has no trajectory, so no initial state either
+                    break
+                time_to_go, state, value, costate = batch
                 for name, term in supervised_losses(head, time_to_go, state, value,
                                                     costate if settings.costate_loss else None).items():
-                    terms[f"initial_{name}_{k}"] = term
+                    terms[f"{prefix}{name}_{k}"] = term
         time_to_go, state, labels, known = points.sample_feasibility(settings.batch_size, trainer.generator)
         logits = network.feasibility_logits(time_to_go, state)
         bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels, reduction="none")
