@@ -8,12 +8,15 @@ class (positive: class k has an equilibrium at (tau, x)). The game's value is
     V = V_k*,  k* = argmin over feasible k of V_k,1 + V_k,2     (lowest total cost, the BVP's rule)
 
 with every class feasible when none is. Both players evaluate the same k*, so they agree on the order by
-construction; controls come from the costate of V_k* through ``game.optimal_control``.
+construction; controls come from the costate p_k* of class k* through ``game.optimal_control``, where p_k is
+dV_k/dx (``control="gradient"``) or a :class:`~controllers.costate_network.CostateNetwork` per class fitted to the
+class's BVP costates (``control="costate"``: an open-loop costate is not the value's gradient).
 
 A checkpoint is a ``torch.save`` of a plain dict (``weights_only`` loadable)::
 
     {"format": FORMAT, "game": game_parameters(game), "heads": [{architecture, normalisation, state_dict}, ...],
-     "feasibility": {"hidden": [...], "state_dict": {...}}, "metadata": {...}}
+     "feasibility": {"hidden": [...], "state_dict": {...}}, "metadata": {...},
+     "costate_heads": [{architecture, state_dict}, ...]}      (the last with control="costate" only)
 """
 
 from __future__ import annotations
@@ -29,10 +32,12 @@ from torch import nn
 from hjgames_env.games import Game, canonical_parameters, game_from_parameters, game_parameters, state_dim
 
 from .checkpoint import plain, write_atomically
+from .costate_network import CostateNetwork
 from .fast import FastValueFunction
 from .network import MLP, ValueNetwork
 
 FORMAT = "hjgames-branch-value/1"
+CONTROLS = ("gradient", "costate")  # where a branch model's control costate comes from (module docstring)
 
 
 def select_branch(totals: np.ndarray | torch.Tensor, feasible: np.ndarray | torch.Tensor):
@@ -53,23 +58,40 @@ def classes_of(game: Game) -> int:
 
 
 class BranchValueNetwork(nn.Module):
-    """Per-class values ``(B,), (B, n) -> (B, C, 2)`` and feasibility logits ``(B, C)``; V = V_k* ``(B, 2)``."""
+    """Per-class values ``(B,), (B, n) -> (B, C, 2)`` and feasibility logits ``(B, C)``; V = V_k* ``(B, 2)``; with
+    ``control="costate"`` also per-class costates ``(B, C, 2, n)`` (``costate_heads``, same widths as the heads)."""
 
     def __init__(self, game: Game, hidden: Sequence[int] = (64, 64, 64), activation: str = "tanh",
-                 structure: str = "joint", feasibility_hidden: Sequence[int] = (32, 32), **network_options) -> None:
+                 structure: str = "joint", feasibility_hidden: Sequence[int] = (32, 32), control: str = "gradient",
+                 **network_options) -> None:
         super().__init__()
+        if control not in CONTROLS:
+            raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
         self.game = game
+        self.control = control
         classes = classes_of(game)
         self.heads = nn.ModuleList(ValueNetwork(game, hidden, activation, structure=structure, **network_options)
                                    for _ in range(classes))
         self.feasibility_hidden = [int(width) for width in feasibility_hidden]
         self.feasibility = MLP(1 + state_dim(game), classes, self.feasibility_hidden, "tanh")
+        self.costate_heads = nn.ModuleList()
+        if control == "costate":
+            options = {key: network_options[key] for key in ("adaptive", "input_frequency", "value_scale")
+                       if key in network_options}
+            self.costate_heads.extend(CostateNetwork(game, hidden, activation, **options) for _ in range(classes))
 
     @property
     def architecture(self) -> dict:
-        """The heads' architecture (one for all) with the class count and the feasibility widths (for --init)."""
+        """The heads' architecture (one for all) with the class count, the feasibility widths and the control
+        source (for --init)."""
         return {**dict(self.heads[0].architecture), "classes": len(self.heads),
-                "feasibility_hidden": list(self.feasibility_hidden)}
+                "feasibility_hidden": list(self.feasibility_hidden), "control": self.control}
+
+    def head_costates(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """p_k (B, C, 2, n) of every class: the costate heads' outputs, or dV_k/dx (``control="gradient"``)."""
+        if self.costate_heads:
+            return torch.stack([head(time_to_go, state) for head in self.costate_heads], dim=1)
+        return torch.stack([head.value_and_costate_torch(time_to_go, state)[1] for head in self.heads], dim=1)
 
     def head_values(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """V_k (B, C, 2) of every class."""
@@ -114,12 +136,18 @@ class BranchValueFunction:
         return (logits > 0).numpy()
 
     def branches(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every class's (V (B, C, 2), p (B, C, 2, n)) and feasibility (B, C) bool, float64."""
+        """Every class's (V (B, C, 2), p (B, C, 2, n)) and feasibility (B, C) bool, float64; p is dV_k/dx or, with
+        costate heads, their output."""
         time_to_go = np.asarray(time_to_go, dtype=np.float64).reshape(-1)
         state = np.asarray(state, dtype=np.float64)
         pairs = [head.value_and_costate(time_to_go, state) for head in self.heads]
-        return (np.stack([values for values, _ in pairs], 1), np.stack([costate for _, costate in pairs], 1),
-                self.feasible(time_to_go, state))
+        costate = np.stack([costate for _, costate in pairs], 1)
+        if self.network.costate_heads:
+            dtype = self.network.heads[0].center_first.dtype
+            with torch.no_grad():
+                costate = self.network.head_costates(torch.as_tensor(time_to_go, dtype=dtype),
+                                                     torch.as_tensor(state, dtype=dtype)).double().numpy()
+        return np.stack([values for values, _ in pairs], 1), costate, self.feasible(time_to_go, state)
 
     def selected(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """k* (B,) int."""
@@ -127,26 +155,31 @@ class BranchValueFunction:
         return select_branch(values.sum(-1), feasible)
 
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(V_k* (B, 2), dV_k*/dx (B, 2, n))."""
+        """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or class k*'s costate head."""
         values, costate, feasible = self.branches(time_to_go, state)
         rows = np.arange(values.shape[0])
         choice = select_branch(values.sum(-1), feasible)
         return values[rows, choice], costate[rows, choice]
 
 
+def _state_dict(module: nn.Module) -> dict:
+    return {key: value.detach().cpu().clone() for key, value in module.state_dict().items()}
+
+
 def _head_payload(network: ValueNetwork) -> dict:
     return {"architecture": dict(network.architecture), "normalisation": network.normalisation,
-            "state_dict": {key: value.detach().cpu().clone() for key, value in network.state_dict().items()}}
+            "state_dict": _state_dict(network)}
 
 
 def save(path: str | os.PathLike, network: BranchValueNetwork, metadata: dict | None = None) -> Path:
     """Write every head, the feasibility network and ``metadata`` atomically to ``path``."""
     payload = {"format": FORMAT, "game": game_parameters(network.game),
                "heads": [_head_payload(head) for head in network.heads],
-               "feasibility": {"hidden": network.feasibility_hidden,
-                               "state_dict": {key: value.detach().cpu().clone()
-                                              for key, value in network.feasibility.state_dict().items()}},
+               "feasibility": {"hidden": network.feasibility_hidden, "state_dict": _state_dict(network.feasibility)},
                "metadata": plain(dict(metadata or {}))}
+    if network.costate_heads:
+        payload["costate_heads"] = [{"architecture": dict(head.architecture), "state_dict": _state_dict(head)}
+                                    for head in network.costate_heads]
     return write_atomically(payload, path)
 
 
@@ -179,8 +212,9 @@ def load(path: str | os.PathLike, game: Game | None = None) -> BranchValueFuncti
         raise ValueError(f"checkpoint {path} is for another game: {payload['game']} vs {game_parameters(game)}")
     stored_game = game_from_parameters(stored)
     first = payload["heads"][0]["architecture"]
+    costate_heads = payload.get("costate_heads", [])
     network = BranchValueNetwork(stored_game, first["hidden"], first["activation"], first["structure"],
-                                 payload["feasibility"]["hidden"],
+                                 payload["feasibility"]["hidden"], "costate" if costate_heads else "gradient",
                                  **{key: first[key] for key in ("adaptive", "terminal_form", "value_scale",
                                                                 "input_frequency")})
     if len(payload["heads"]) != len(network.heads):
@@ -191,4 +225,10 @@ def load(path: str | os.PathLike, game: Game | None = None) -> BranchValueFuncti
             raise ValueError(f"checkpoint {path}: heads of different architectures are not supported")
         head.load_state_dict(stored_head["state_dict"])
     network.feasibility.load_state_dict(payload["feasibility"]["state_dict"])
+    if costate_heads and len(costate_heads) != len(network.heads):
+        raise ValueError(f"checkpoint {path} has {len(costate_heads)} costate heads for {len(network.heads)} classes")
+    for head, stored_head in zip(network.costate_heads, costate_heads):
+        if stored_head["architecture"] != head.architecture:
+            raise ValueError(f"checkpoint {path}: costate heads of another architecture than its value heads")
+        head.load_state_dict(stored_head["state_dict"])
     return BranchValueFunction(network, payload["metadata"])

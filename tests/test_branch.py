@@ -43,8 +43,10 @@ def test_an_infeasible_cheaper_class_never_wins():
     assert select_branch(totals, feasible).tolist() == [1, 0, 1]  # masked; none feasible: all compete; plain argmin
 
 
-def jump_dataset(count: int = 400, steps: int = 4) -> dict:
-    """Class 0 (V = 10, 1000) exists where d1 > d2, class 1 (V = 1000, 20) everywhere: V jumps at d1 = d2."""
+def jump_dataset(count: int = 400, steps: int = 4, costates: np.ndarray | None = None) -> dict:
+    """Class 0 (V = 10, 1000) exists where d1 > d2, class 1 (V = 1000, 20) everywhere: V jumps at d1 = d2; the
+    costates are 0, or class k's constant ``costates[k]`` (2, n): then, as in an open-loop equilibrium, not the
+    gradient of the class's value."""
     x0 = sample_states(GAME, "hj", count, np.random.default_rng(1))
     t = np.linspace(0.0, GAME.horizon, steps)
     exists = np.stack([x0[:, 0] > x0[:, 2], np.ones(count, bool)], 1)
@@ -54,6 +56,8 @@ def jump_dataset(count: int = 400, steps: int = 4) -> dict:
     value[~exists] = np.nan
     path[~exists] = np.nan
     costate = np.where(np.isnan(value[..., None]), np.nan, 0.0) * np.ones((1, 1, 1, 1, 4))
+    if costates is not None:
+        costate = costate + np.asarray(costates)[None, :, None]
     selected = np.where(exists[:, 0], 0, 1)
     rows = np.arange(count)
     chosen = lambda array: array[rows, selected]  # noqa: E731 - the selected class's arrays
@@ -78,9 +82,73 @@ def test_a_known_jump_is_fitted(tmp_path):
     assert np.median(error) < 5.0 and np.mean(error > 100) < 0.02  # a jump of 990 held on both sides
 
 
-def untrained(game=GAME) -> BranchValueNetwork:
+def test_costate_heads_fit_costates_that_are_not_the_values_gradient(tmp_path):
+    costates = np.array([[[2.0, -1.0, 0.5, 0.0], [0.0, 3.0, -2.0, 1.0]],
+                         [[-4.0, 0.0, 1.0, 2.0], [1.0, 1.0, 0.0, -3.0]]])  # (C, 2, n), values constant per class
+    dataset = jump_dataset(costates=costates)
+    settings = dataclasses.replace(BranchSettings.tiny(), iterations=300, batch_size=128, hidden=(16, 16),
+                                   feasibility_hidden=(16,), learning_rate=1e-2, final_learning_rate=1e-3,
+                                   control="costate", costate_weight=0.0)
+    trainer = fit(GAME, "branch", settings, tmp_path / "costate.pt", dataset, progress=False)
+    assert {"costate_head_0", "costate_head_1"} <= set(trainer.last_terms)
+    policy = ValuePolicy.load(tmp_path / "costate.pt")
+    assert policy.value_function.network.control == "costate"
+    probe = sample_states(GAME, "hj", 300, np.random.default_rng(2))
+    clear = np.abs(probe[:, 0] - probe[:, 2]) > 5.0
+    values, costate = policy.value_and_costate(np.full(len(probe), GAME.horizon), probe)
+    first = (probe[:, 0] > probe[:, 2])
+    expected_values = np.where(first[:, None], [10.0, 1000.0], [1000.0, 20.0])
+    expected_costate = np.where(first[:, None, None], costates[0], costates[1])
+    assert np.median(np.abs(values - expected_values)[clear]) < 5.0  # the jump is held with C2 = 0
+    assert np.median(np.abs(costate - expected_costate)[clear]) < 0.3  # and the controls' costates are the data's
+    controls = policy.controls(np.full(len(probe), GAME.horizon), probe)
+    np.testing.assert_allclose(controls, GAME.optimal_control(probe, costate))
+
+
+def test_a_costate_head_has_the_scale_of_a_value_gradient_and_checks_its_inputs():
+    from controllers.costate_network import CostateNetwork
+
     torch.manual_seed(0)
-    return BranchValueNetwork(game, hidden=(8, 8), feasibility_hidden=(4,), value_scale=50.0).double()
+    network = CostateNetwork(GAME, hidden=(8,), value_scale=50.0).double()
+    states = torch.as_tensor(sample_states(GAME, "hj", 5, np.random.default_rng(0)))
+    time_to_go = torch.full((5,), 1.5, dtype=torch.float64)
+    box = GAME.domains["hj"]
+    inputs = torch.cat([torch.zeros(5, 1, dtype=torch.float64), (states - torch.as_tensor(box.center))
+                        / torch.as_tensor(box.half_width)], 1)  # tau_hat = 0 at tau = T / 2
+    expected = 50.0 * network.mlp(inputs).reshape(5, 2, 4) / torch.as_tensor(box.half_width)
+    torch.testing.assert_close(network(time_to_go, states), expected)
+    with pytest.raises(ValueError, match="shape"):
+        network(time_to_go, states[:, :3])
+
+
+def untrained(game=GAME, control: str = "gradient") -> BranchValueNetwork:
+    torch.manual_seed(0)
+    return BranchValueNetwork(game, hidden=(8, 8), feasibility_hidden=(4,), value_scale=50.0,
+                              control=control).double()
+
+
+def test_a_costate_control_checkpoint_round_trips_and_acts_on_the_selected_costate_head(tmp_path):
+    from controllers.branch import load, save
+
+    network = untrained(control="costate")
+    assert len(network.costate_heads) == len(network.heads) and network.architecture["control"] == "costate"
+    loaded = load(save(tmp_path / "costate.pt", network, {"method": "branch"}), GAME)
+    assert loaded.network.control == "costate"
+    states = sample_states(GAME, "xp", 64, np.random.default_rng(3))
+    time_to_go = np.linspace(0.0, GAME.horizon, 64)
+    values, costate = loaded.value_and_costate(time_to_go, states)
+    tensors = torch.as_tensor(time_to_go), torch.as_tensor(states)
+    choice = network.selected(*tensors).numpy()
+    expected = network.head_costates(*tensors).detach().numpy()[np.arange(64), choice]
+    np.testing.assert_allclose(costate, expected, rtol=1e-4, atol=1e-6)  # the checkpoint is float32
+    np.testing.assert_allclose(values, network(*tensors).detach().numpy(), rtol=1e-4, atol=1e-4)
+    gradient = BranchValueFunction(untrained()).value_and_costate(time_to_go, states)[1]
+    assert not np.allclose(costate, gradient)  # the heads' costates, not the value heads' gradients
+    assert load(save(tmp_path / "gradient.pt", untrained()), GAME).network.control == "gradient"
+    with pytest.raises(ValueError, match="control"):
+        BranchSettings(control="value")
+    with pytest.raises(ValueError, match="control"):
+        BranchValueNetwork(GAME, control="value")
 
 
 def test_the_fast_path_equals_autograd_of_the_selected_head():

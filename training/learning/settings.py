@@ -23,6 +23,7 @@ LIMITS: dict[str, tuple[float, bool]] = {
     "value_weight": (0.0, True), "costate_weight": (0.0, True), "boundary_weight": (0.0, True),
     "residual_weight": (0.0, True), "constraint_weight": (0.0, True), "feasibility_weight": (0.0, True),
     "order_weight": (0.0, True), "order_margin": (0.0, True), "initial_weight": (0.0, True),
+    "costate_head_weight": (0.0, True),
 }
 
 
@@ -157,8 +158,8 @@ class HybridSettings(Common):
 
 @dataclasses.dataclass(frozen=True)
 class BranchSettings(SupervisedSettings):
-    """Branch SL: a head per interaction class on its BVP trajectories, feasibility BCE, initial-state order hinge;
-    with ``residual_weight > 0`` an HL phase: after ``pretrain_iterations``, each head's HJI residual (weighted by
+    """Branch SL: a head per interaction class on its BVP trajectories, feasibility BCE, initial-state order hinge
+    (``control="costate"``: a costate head per class on the same points, the controls' source); with ``residual_weight > 0`` an HL phase: after ``pretrain_iterations``, each head's HJI residual (weighted by
     its class's feasibility) and boundary loss join on collocation points (the fields and defaults of HL's)."""
 
     method: typing.ClassVar[str] = "branch"
@@ -168,6 +169,8 @@ class BranchSettings(SupervisedSettings):
     order_weight: float = 0.0  # C_o of the hinge max(0, T_selected - T_other + order_margin) at initial states
     order_margin: float = 0.0  # cost units
     initial_weight: float = 0.0  # C_0: each head's supervised loss again on its class's initial states (tau = T)
+    control: str = "gradient"  # the control costate: "gradient" (dV_k/dx) or "costate" (a costate head per class)
+    costate_head_weight: float = 1.0  # C_p of the costate heads' mean ||p_k - lambda^k|| (control "costate")
     # HL phase (off by default: residual_weight 0 is pure branch SL; total steps pretrain_iterations + iterations)
     pretrain_iterations: int = 0  # supervised-only steps before the residual starts (--init a branch SL run: 0)
     residual_weight: float = 0.0  # weight of each head's feasibility-weighted L1 HJI residual (HL: 0.01)
@@ -176,6 +179,13 @@ class BranchSettings(SupervisedSettings):
     collocation_domain: str = HybridSettings.collocation_domain
     boundary_weight: float = HybridSettings.boundary_weight  # C1 of every head's V_k(x, 0) = g(x)
     boundary_norm: str = HybridSettings.boundary_norm
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        from controllers.branch import CONTROLS
+
+        if self.control not in CONTROLS:
+            raise ValueError(f"control (--control) must be one of {CONTROLS}, got {self.control!r}")
 
 
 @dataclasses.dataclass(frozen=True)

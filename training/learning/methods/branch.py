@@ -1,7 +1,7 @@
 """Branch SL: one value head per interaction class, supervised on that class's BVP trajectories, plus feasibility.
 
-Loss = sum_k [ |V_k - V^k| + C2 ||dV_k/dx - lambda^k|| ] on points of class-k equilibria (``hjgames data
---branches``) + C_0 sum_k [the same on class k's initial states alone (tau = T)] + C_f BCE(feasibility logits,
+Loss = sum_k [ |V_k - V^k| + C2 ||dV_k/dx - lambda^k|| (+ C_p ||p_k - lambda^k|| with ``control="costate"``, p_k
+class k's costate head) ] on points of class-k equilibria (``hjgames data --branches``) + C_0 sum_k [the same on class k's initial states alone (tau = T)] + C_f BCE(feasibility logits,
 labels) + C_o mean max(0, T_s - T_o + margin) over initial states where the selected class s and another class o
 both have equilibria (T = the heads' predicted totals V_k,1 + V_k,2).
 
@@ -37,8 +37,8 @@ def networks(game: Game, settings: BranchSettings) -> dict:
     """One branch value network (a head per interaction class and the feasibility network)."""
     return {"value": BranchValueNetwork(game, settings.hidden, settings.activation, settings.structure or "joint",
                                         settings.feasibility_hidden, adaptive=settings.adaptive,
-                                        terminal_form=settings.terminal_form, value_scale=settings.value_scale,
-                                        input_frequency=settings.input_frequency)}
+                                        control=settings.control, terminal_form=settings.terminal_form,
+                                        value_scale=settings.value_scale, input_frequency=settings.input_frequency)}
 
 
 class BranchPoints:
@@ -155,6 +155,8 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
     weights = {f"{name}_{k}": weight for k in heads for name, weight in supervised.items()}
     weights.update({f"initial_{name}_{k}": settings.initial_weight * weight for k in heads
                     for name, weight in supervised.items()})
+    weights.update({f"{prefix}costate_head_{k}": scale * settings.costate_head_weight for k in heads
+                    for prefix, scale in (("", 1.0), ("initial_", settings.initial_weight))})
     weights.update(feasibility=settings.feasibility_weight, order=settings.order_weight)
     weights.update({f"residual_{k}": settings.residual_weight for k in heads})
     weights.update({f"boundary_{k}": settings.boundary_weight for k in heads})
@@ -171,6 +173,9 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
                 for name, term in supervised_losses(head, time_to_go, state, value,
                                                     costate if settings.costate_loss else None).items():
                     terms[f"{prefix}{name}_{k}"] = term
+                if network.costate_heads:
+                    error = network.costate_heads[k](time_to_go, state) - costate
+                    terms[f"{prefix}costate_head_{k}"] = torch.linalg.vector_norm(error, dim=-1).mean()
         time_to_go, state, labels, known = points.sample_feasibility(settings.batch_size, trainer.generator)
         logits = network.feasibility_logits(time_to_go, state)
         bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels, reduction="none")
