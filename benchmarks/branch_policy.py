@@ -1,10 +1,11 @@
 """Benchmark of a batched decision of a branch value model against the smooth value network it replaces.
 
-    python benchmarks/branch_policy.py [--states 4096] [--repeats 7] [--checkpoint branch.pt]
+    python benchmarks/branch_policy.py [--states 4096] [--repeats 7] [--checkpoint branch.pt] [--control costate]
 
 Both players' controls for a batch of states of the intersection's X_GT box at tau = T: the shipped (na,na) HL
 network (3x64 tanh, FastValueFunction) and a branch model (one 3x64 joint head per passing order plus the 32x32
-feasibility network; ``--checkpoint`` or an untrained one of that size: the cost does not depend on the weights),
+feasibility network, with ``--control costate`` also a 3x64 costate head per order; ``--checkpoint`` or an
+untrained one of that size: the cost does not depend on the weights),
 timed in turn on the same thread(s), medians. Last line: ``smooth_states_per_s=... branch_states_per_s=...
 branch_vs_smooth=...`` (the branch model's time per decision over the smooth network's; the target is <= 2).
 """
@@ -28,6 +29,8 @@ def main() -> None:
     parser.add_argument("--states", type=int, default=4096)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--checkpoint", default=None, help="a branch checkpoint (default: untrained, same sizes)")
+    parser.add_argument("--control", default="gradient", choices=("gradient", "costate"),
+                        help="the untrained model's control source (controllers.branch)")
     args = parser.parse_args()
     game = make_game("intersection", types=("na", "na"))
     smooth = ValuePolicy.pretrained(game, method="hl")
@@ -35,7 +38,7 @@ def main() -> None:
         branch = ValuePolicy.load(args.checkpoint, game)
     else:
         torch.manual_seed(0)
-        branch = ValuePolicy(BranchValueNetwork(game, value_scale=100.0))
+        branch = ValuePolicy(BranchValueNetwork(game, value_scale=100.0, control=args.control))
     states = sample_states(game, "gt", args.states, np.random.default_rng(0))
     time_to_go = np.full(args.states, game.horizon)
     policies = {"smooth": smooth, "branch": branch}

@@ -127,13 +127,23 @@ class BranchValueFunction:
         self.heads = [FastValueFunction(head) for head in network.heads]
         self.metadata = dict(metadata or {})
 
+    def _forward(self, function, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """``function(tau, x)`` of the network's modules as float64 numpy, in torch's inference mode on one thread
+        (the small matrices of a decision gain nothing from more, and torch's spinning threads lose many-fold on
+        a shared CPU)."""
+        dtype = self.network.heads[0].center_first.dtype
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            with torch.inference_mode():
+                output = function(torch.as_tensor(time_to_go, dtype=dtype), torch.as_tensor(state, dtype=dtype))
+        finally:
+            torch.set_num_threads(threads)
+        return output.numpy() if output.dtype == torch.bool else output.double().numpy()
+
     def feasible(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Whether each class has an equilibrium (feasibility logit > 0): ``(B,), (B, n) -> (B, C)`` bool."""
-        dtype = self.network.heads[0].center_first.dtype
-        with torch.no_grad():
-            logits = self.network.feasibility_logits(torch.as_tensor(time_to_go, dtype=dtype),
-                                                     torch.as_tensor(state, dtype=dtype))
-        return (logits > 0).numpy()
+        return self._forward(lambda tau, x: self.network.feasibility_logits(tau, x) > 0, time_to_go, state)
 
     def branches(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every class's (V (B, C, 2), p (B, C, 2, n)) and feasibility (B, C) bool, float64; p is dV_k/dx or, with
@@ -143,10 +153,7 @@ class BranchValueFunction:
         pairs = [head.value_and_costate(time_to_go, state) for head in self.heads]
         costate = np.stack([costate for _, costate in pairs], 1)
         if self.network.costate_heads:
-            dtype = self.network.heads[0].center_first.dtype
-            with torch.no_grad():
-                costate = self.network.head_costates(torch.as_tensor(time_to_go, dtype=dtype),
-                                                     torch.as_tensor(state, dtype=dtype)).double().numpy()
+            costate = self._forward(self.network.head_costates, time_to_go, state)
         return np.stack([values for values, _ in pairs], 1), costate, self.feasible(time_to_go, state)
 
     def selected(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -156,10 +163,21 @@ class BranchValueFunction:
 
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or class k*'s costate head."""
-        values, costate, feasible = self.branches(time_to_go, state)
-        rows = np.arange(values.shape[0])
-        choice = select_branch(values.sum(-1), feasible)
-        return values[rows, choice], costate[rows, choice]
+        if not self.network.costate_heads:
+            values, costate, feasible = self.branches(time_to_go, state)
+            rows = np.arange(values.shape[0])
+            choice = select_branch(values.sum(-1), feasible)
+            return values[rows, choice], costate[rows, choice]
+        time_to_go = np.asarray(time_to_go, dtype=np.float64).reshape(-1)
+        state = np.asarray(state, dtype=np.float64)
+        values = np.stack([head.value_and_costate(time_to_go, state)[0] for head in self.heads], 1)
+        choice = select_branch(values.sum(-1), self.feasible(time_to_go, state))
+        costate = np.empty((len(state), 2, state.shape[1]))
+        for k, head in enumerate(self.network.costate_heads):  # each row's selected costate head alone
+            rows = np.flatnonzero(choice == k)
+            if len(rows):
+                costate[rows] = self._forward(head, time_to_go[rows], state[rows])
+        return values[np.arange(len(state)), choice], costate
 
 
 def _state_dict(module: nn.Module) -> dict:

@@ -1,17 +1,24 @@
 #!/bin/bash
 # Branch value model of an intersection type pair over three training seeds, chosen on the validation sets and
 # reported on the test sets, beside the shipped smooth SL and HL on the same test sets:
-#   data:   1,000 X_GT states with every class's equilibrium (--branches); validation sets of VALIDATION_N states
-#   branch: a head per passing order (joint 64x64x64 tanh) + feasibility (32x32), SL 20k iterations, batch 512
+#   data:   TRAIN_N (1,000) X_GT states with every class's equilibrium (--branches); validation sets of VALIDATION_N
+#   branch: a head per passing order (joint 64x64x64 tanh) + feasibility (32x32), SL 20k iterations, batch 512,
+#           and OPTIONS (more `hjgames train` flags, e.g. "--control costate --costate-weight 0") under LABEL
 #   bash results/intersection/branch_seeds.sh   (TYPES=na,na, DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2",
-#                                                VALIDATION_N=200, TEST_SUFFIX=; (a,a): TYPES=a,a VALIDATION_N= TEST_SUFFIX=_v4)
+#                                                VALIDATION_N=200, TEST_SUFFIX=, TRAIN_N=, OPTIONS=, LABEL=,
+#                                                SHIP=--ship or empty; (a,a): TYPES=a,a VALIDATION_N= TEST_SUFFIX=_v4)
 set -e
 cd "$(dirname "$0")/../.."
 H=${HJGAMES:-hjgames}
 D=${DATA:-data}
 TYPES=${TYPES:-na,na}
 PAIR=${TYPES/,/_}
-R=${RUNS:-runs/branch_$PAIR}
+TRAIN_N=${TRAIN_N:-}  # empty: 1,000 states in intersection_<pair>_branches, else TRAIN_N in ..._branches_<TRAIN_N>
+TRAIN=$D/intersection_${PAIR}_branches${TRAIN_N:+_$TRAIN_N}
+OPTIONS=${OPTIONS:-}
+LABEL=${LABEL:-branch-tanh-20k-seeds}
+SHIP=${SHIP---ship}  # empty: record without shipping
+R=${RUNS:-runs/$LABEL/$PAIR}
 SEEDS=${SEEDS:-0 1 2}
 VALIDATION_N=${VALIDATION_N-200}  # empty: the full 600 + 500 validation states
 SIZE=${VALIDATION_N:+--n $VALIDATION_N}
@@ -19,9 +26,9 @@ TEST_SUFFIX=${TEST_SUFFIX:-}
 mkdir -p "$R"
 again() { [ -f "$1.train.pt" ] && echo --resume || echo --overwrite; }  # a rerun continues an interrupted run
 data() { $H data --game intersection --types $TYPES "$@" --workers 2 --quiet; }
-data --n 1000 --domain gt --seed 0 --branches --out $D/intersection_${PAIR}_branches
-BRANCH="--game intersection --types $TYPES --method branch --data $D/intersection_${PAIR}_branches
-    --iterations 20000 --learning-rate 2e-3 --activation tanh --threads 1 --quiet"
+data --n ${TRAIN_N:-1000} --domain gt --seed 0 --branches --out $TRAIN
+BRANCH="--game intersection --types $TYPES --method branch --data $TRAIN
+    --iterations 20000 --learning-rate 2e-3 --activation tanh $OPTIONS --threads 1 --quiet"
 for seed in $SEEDS; do
     $H train $BRANCH --seed $seed --out $R/branch_s$seed.pt $(again $R/branch_s$seed.pt) &
 done
@@ -32,9 +39,9 @@ data --test-set --domain gt --out $D/intersection_${PAIR}_test_gt$TEST_SUFFIX
 data --test-set --domain xp --out $D/intersection_${PAIR}_test_xp$TEST_SUFFIX
 TESTS="--test gt=$D/intersection_${PAIR}_test_gt$TEST_SUFFIX --test xp=$D/intersection_${PAIR}_test_xp$TEST_SUFFIX"
 VALIDATION="--validation gt=$D/intersection_${PAIR}_validation_gt --validation xp=$D/intersection_${PAIR}_validation_xp"
-$H record --checkpoint $(for s in $SEEDS; do echo $R/branch_s$s.pt; done) --label branch-tanh-20k-seeds \
-    --results results/intersection $TESTS $VALIDATION --ship \
-    --command "TYPES=$TYPES bash results/intersection/branch_seeds.sh (branch: $BRANCH)"
+$H record --checkpoint $(for s in $SEEDS; do echo $R/branch_s$s.pt; done) --label $LABEL \
+    --results results/intersection $TESTS $VALIDATION $SHIP \
+    --command "TYPES=$TYPES TRAIN_N=$TRAIN_N OPTIONS='$OPTIONS' bash results/intersection/branch_seeds.sh (branch: $BRANCH)"
 for method in sl hl; do  # the shipped smooth models on the same test sets
     $H record --checkpoint controllers/pretrained/intersection_${PAIR}_$method.pt --label shipped-$method-current-tests \
         --results results/intersection $TESTS --command "the shipped checkpoint, rescored on the current test sets"
