@@ -51,7 +51,8 @@ class Activation(nn.Module):
         return self.base_scale * (ADAPTIVE_FACTOR * self.slope if self.adaptive else 1.0)
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
-        z = self.scale() * z
+        if self.adaptive or self.base_scale != 1.0:
+            z = self.scale() * z
         if self.name == "tanh":
             return torch.tanh(z)
         if self.name == "relu":

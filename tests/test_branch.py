@@ -175,7 +175,8 @@ def test_branch_models_plug_into_value_policy_and_belief_agents(tmp_path):
     policies = {}
     for pair in TYPE_PAIRS:
         game = make_game("intersection", types=pair)
-        path = save(tmp_path / f"{'_'.join(pair)}.pt", untrained(game), {"method": "branch"})
+        control = "costate" if pair == ("a", "na") else "gradient"  # both control sources in one belief agent
+        path = save(tmp_path / f"{'_'.join(pair)}.pt", untrained(game, control), {"method": "branch"})
         policies[pair] = ValuePolicy.load(path, game)
     policy = policies[("a", "a")]
     assert policy.metadata["method"] == "branch"
