@@ -151,9 +151,8 @@ class BranchValueFunction:
         time_to_go = np.asarray(time_to_go, dtype=np.float64).reshape(-1)
         state = np.asarray(state, dtype=np.float64)
         pairs = [head.value_and_costate(time_to_go, state) for head in self.heads]
-        costate = np.stack([costate for _, costate in pairs], 1)
-        if self.network.costate_heads:
-            costate = self._forward(self.network.head_costates, time_to_go, state)
+        costate = (self._forward(self.network.head_costates, time_to_go, state) if self.network.costate_heads
+                   else np.stack([costate for _, costate in pairs], 1))
         return np.stack([values for values, _ in pairs], 1), costate, self.feasible(time_to_go, state)
 
     def selected(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
