@@ -33,7 +33,7 @@ from hjgames_env.games import Game, canonical_parameters, game_from_parameters, 
 
 from .checkpoint import plain, write_atomically
 from .costate_network import CostateNetwork
-from .fast import FastValueFunction
+from .fast import FastValueFunction, single_threaded_inference
 from .network import MLP, ValueNetwork
 
 FORMAT = "hjgames-branch-value/1"
@@ -128,17 +128,11 @@ class BranchValueFunction:
         self.metadata = dict(metadata or {})
 
     def _forward(self, function, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """``function(tau, x)`` of the network's modules as float64 numpy, in torch's inference mode on one thread
-        (the small matrices of a decision gain nothing from more, and torch's spinning threads lose many-fold on
-        a shared CPU)."""
+        """``function(tau, x)`` of the network's modules as float64 (or bool) numpy, on one torch thread
+        (:func:`~controllers.fast.single_threaded_inference`)."""
         dtype = self.network.heads[0].center_first.dtype
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
-            with torch.inference_mode():
-                output = function(torch.as_tensor(time_to_go, dtype=dtype), torch.as_tensor(state, dtype=dtype))
-        finally:
-            torch.set_num_threads(threads)
+        with single_threaded_inference():
+            output = function(torch.as_tensor(time_to_go, dtype=dtype), torch.as_tensor(state, dtype=dtype))
         return output.numpy() if output.dtype == torch.bool else output.double().numpy()
 
     def feasible(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:

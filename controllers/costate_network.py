@@ -23,7 +23,7 @@ from torch import nn
 
 from hjgames_env.games import Game, state_dim
 
-from .network import MLP
+from .network import MLP, checked_inputs, time_input
 
 
 class CostateNetwork(nn.Module):
@@ -47,14 +47,6 @@ class CostateNetwork(nn.Module):
 
     def forward(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """p(tau, x): ``(B,), (B, n) -> (B, 2, n)``."""
-        dtype, device = self.center.dtype, self.center.device
-        time_to_go = torch.as_tensor(time_to_go, dtype=dtype, device=device)
-        state = torch.as_tensor(state, dtype=dtype, device=device)
-        n = state_dim(self.game)
-        if state.ndim != 2 or state.shape[1] != n:
-            raise ValueError(f"state must have shape (B, {n}), got {tuple(state.shape)}")
-        if time_to_go.shape != state.shape[:1]:
-            raise ValueError(f"time_to_go must have shape ({state.shape[0]},), got {tuple(time_to_go.shape)}")
-        tau_hat = (2.0 / self.game.horizon) * time_to_go[:, None] - 1.0
-        inputs = torch.cat([tau_hat, (state - self.center) / self.half_width], dim=-1)
-        return self.value_scale * self.mlp(inputs).reshape(-1, 2, n) / self.half_width
+        time_to_go, state = checked_inputs(self.game, self.center, time_to_go, state)
+        inputs = torch.cat([time_input(self.game, time_to_go), (state - self.center) / self.half_width], dim=-1)
+        return self.value_scale * self.mlp(inputs).reshape(state.shape[0], 2, -1) / self.half_width

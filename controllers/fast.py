@@ -9,6 +9,7 @@ autograd).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -26,6 +27,20 @@ from .network import ValueNetwork
 
 
 MARGIN = 0.05  # the kernel is kept where it beats the torch path by this fraction (a near tie keeps torch)
+
+
+@contextlib.contextmanager
+def single_threaded_inference(one_thread: bool = True):
+    """torch's inference mode, on one thread where ``one_thread`` (the thread count is restored after): small
+    matrices gain nothing from more, and torch's spinning threads lose many-fold on a shared CPU."""
+    threads = torch.get_num_threads()
+    if one_thread:
+        torch.set_num_threads(1)
+    try:
+        with torch.inference_mode():
+            yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 class FastValueFunction:
@@ -188,14 +203,8 @@ class FastValueFunction:
 
     def _single_threaded(self, function, *arrays):
         """Run ``function`` with torch on one thread on a CPU (the chunks are shared by this object's threads)."""
-        threads = torch.get_num_threads()
-        if self.device.type == "cpu":
-            torch.set_num_threads(1)
-        try:
-            with torch.inference_mode():
-                return function(*arrays)
-        finally:
-            torch.set_num_threads(threads)
+        with single_threaded_inference(self.device.type == "cpu"):
+            return function(*arrays)
 
     def _chunk_value_and_costate(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple:
         """One chunk: float64 (C,), (C, n) in -> (V (C, 2), p (C, 2, n)) in ``dtype`` on ``device``."""

@@ -168,7 +168,7 @@ class ValueNetwork(nn.Module):
         """Player ``player``'s MLP input [tau_hat, normalised z_i, (role)] from physical ``(B,), (B, n)``."""
         name = "first" if (player == 0 or self.structure == "joint") else "second"
         normalised = (inputs - getattr(self, f"center_{name}")) / getattr(self, f"half_width_{name}")
-        tau_hat = (2.0 / self.game.horizon) * time_to_go[:, None] - 1.0
+        tau_hat = time_input(self.game, time_to_go)
         columns = [tau_hat, normalised]
         if self.structure == "player_input":
             columns.append(torch.full_like(tau_hat, 1.0 if player == 0 else -1.0))
@@ -244,15 +244,24 @@ class ValueNetwork(nn.Module):
         return values, costate
 
     def _check(self, time_to_go: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        dtype = self.center_first.dtype
-        time_to_go = torch.as_tensor(time_to_go, dtype=dtype, device=self.center_first.device)
-        state = torch.as_tensor(state, dtype=dtype, device=self.center_first.device)
-        n = state_dim(self.game)
-        if state.ndim != 2 or state.shape[1] != n:
-            raise ValueError(f"state must have shape (B, {n}), got {tuple(state.shape)}")
-        if time_to_go.shape != state.shape[:1]:
-            raise ValueError(f"time_to_go must have shape ({state.shape[0]},), got {tuple(time_to_go.shape)}")
-        return time_to_go, state
+        return checked_inputs(self.game, self.center_first, time_to_go, state)
+
+
+def time_input(game: Game, time_to_go: torch.Tensor) -> torch.Tensor:
+    """tau_hat = 2 tau / T - 1 in [-1, 1]: ``(B,) -> (B, 1)``."""
+    return (2.0 / game.horizon) * time_to_go[:, None] - 1.0
+
+
+def checked_inputs(game: Game, like: torch.Tensor, time_to_go, state) -> tuple[torch.Tensor, torch.Tensor]:
+    """(tau (B,), x (B, n)) as tensors of ``like``'s dtype and device; ValueError on other shapes."""
+    time_to_go = torch.as_tensor(time_to_go, dtype=like.dtype, device=like.device)
+    state = torch.as_tensor(state, dtype=like.dtype, device=like.device)
+    n = state_dim(game)
+    if state.ndim != 2 or state.shape[1] != n:
+        raise ValueError(f"state must have shape (B, {n}), got {tuple(state.shape)}")
+    if time_to_go.shape != state.shape[:1]:
+        raise ValueError(f"time_to_go must have shape ({state.shape[0]},), got {tuple(time_to_go.shape)}")
+    return time_to_go, state
 
 
 def game_label(game: Game) -> str:

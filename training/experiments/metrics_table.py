@@ -25,7 +25,8 @@ def row(label: str, metrics: dict) -> list[str]:
     return [label, pathlib.Path(str(metrics.get("test_set", "?"))).name,
             f"{avoidable} / {free} ({100 * metrics['collision_rate']:.2f} %)",
             f"{metrics['value_mae_collision_free']:.3g}",
-            f"{metrics['initial_value_mae_collision_free']:.3g} ({metrics['initial_value_error_median_collision_free']:.3g})",
+            f"{metrics['initial_value_mae_collision_free']:.3g} "
+            f"({metrics['initial_value_error_median_collision_free']:.3g})",
             f"{metrics['control_mae_collision_free']:.3g}"]
 
 

@@ -159,8 +159,9 @@ class HybridSettings(Common):
 @dataclasses.dataclass(frozen=True)
 class BranchSettings(SupervisedSettings):
     """Branch SL: a head per interaction class on its BVP trajectories, feasibility BCE, initial-state order hinge
-    (``control="costate"``: a costate head per class on the same points, the controls' source); with ``residual_weight > 0`` an HL phase: after ``pretrain_iterations``, each head's HJI residual (weighted by
-    its class's feasibility) and boundary loss join on collocation points (the fields and defaults of HL's)."""
+    (``control="costate"``: a costate head per class on the same points, the controls' source); with
+    ``residual_weight > 0`` an HL phase: after ``pretrain_iterations``, each head's HJI residual (weighted by its
+    class's feasibility) and boundary loss join on collocation points (the fields and defaults of HL's)."""
 
     method: typing.ClassVar[str] = "branch"
     structure: str | None = "joint"  # each head's structure (a class head is not player-symmetric)

@@ -1,9 +1,10 @@
 """Branch SL: one value head per interaction class, supervised on that class's BVP trajectories, plus feasibility.
 
 Loss = sum_k [ |V_k - V^k| + C2 ||dV_k/dx - lambda^k|| (+ C_p ||p_k - lambda^k|| with ``control="costate"``, p_k
-class k's costate head) ] on points of class-k equilibria (``hjgames data --branches``) + C_0 sum_k [the same on class k's initial states alone (tau = T)] + C_f BCE(feasibility logits,
-labels) + C_o mean max(0, T_s - T_o + margin) over initial states where the selected class s and another class o
-both have equilibria (T = the heads' predicted totals V_k,1 + V_k,2).
+class k's costate head) ] on points of class-k equilibria (``hjgames data --branches``) + C_0 sum_k [the same on
+class k's initial states alone (tau = T)] + C_f BCE(feasibility logits, labels) + C_o mean max(0, T_s - T_o +
+margin) over initial states where the selected class s and another class o both have equilibria (T = the heads'
+predicted totals V_k,1 + V_k,2).
 
 HL phase (``residual_weight > 0``, after ``pretrain_iterations``): + sum_k [ C_r mean_b w_k(b) mean_i |r_k,i(b)|
 + C1 phi(V_k(x, 0) - g(x)) ] on collocation points (tau in the growing window [0, tau_max], x in
