@@ -217,9 +217,9 @@ class GameEnv(ParallelEnv):
 
     def _observations(self, time_to_go: float) -> dict[str, np.ndarray]:
         both = ego_observations(time_to_go, self._state, np.float32)
-        if not (self.normalize or self.indicator):
-            return {AGENTS[0]: both[0], AGENTS[1]: both[1]}
-        return {agent: self.scaling.observation(both[index], index) for index, agent in enumerate(AGENTS)}
+        if self.normalize or self.indicator:
+            both = self.scaling.observations(both)
+        return {AGENTS[0]: both[0], AGENTS[1]: both[1]}
 
     def _controls(self, actions: Mapping) -> np.ndarray:
         """Validated joint control (2, m) in physical units, float64, before clipping."""
@@ -231,12 +231,17 @@ class GameEnv(ParallelEnv):
                 raise ValueError(f"unknown agent {unknown[0]!r} in actions; agents are {list(AGENTS)}")
             missing = [agent for agent in AGENTS if agent not in actions]
             raise ValueError(f"missing action for agent {missing[0]!r}")
-        controls = np.empty((2,) + self._action_shape)
-        for index, agent in enumerate(AGENTS):
-            action = real_array(actions[agent], f"action of {agent!r}")
-            if action.shape != self._action_shape:
-                raise ValueError(f"action of {agent!r} must have shape {self._action_shape}, got {action.shape}")
-            controls[index] = action
+        first, second = actions[AGENTS[0]], actions[AGENTS[1]]
+        if (type(first) is np.ndarray and type(second) is np.ndarray and first.dtype.kind == "f"
+                and second.dtype.kind == "f" and first.shape == self._action_shape == second.shape):
+            controls = np.array((first, second), dtype=np.float64)  # the common case, checked in one go
+        else:
+            controls = np.empty((2,) + self._action_shape)
+            for index, agent in enumerate(AGENTS):
+                action = real_array(actions[agent], f"action of {agent!r}")
+                if action.shape != self._action_shape:
+                    raise ValueError(f"action of {agent!r} must have shape {self._action_shape}, got {action.shape}")
+                controls[index] = action
         values = controls.ravel().tolist()
         if not all(map(math.isfinite, values)):
             bad = next(agent for agent, row in zip(AGENTS, controls) if not np.isfinite(row).all())

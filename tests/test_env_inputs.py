@@ -86,6 +86,20 @@ def test_integer_and_float_actions_are_accepted():
     assert infos["player_0"]["action"][0] == 1.5 and infos["player_1"]["action"][0] == 0.25
 
 
+@pytest.mark.parametrize("name", sorted(ENVS))
+def test_float32_array_actions_step_as_lists_do(name):
+    """The float-array fast path of the action check gives the same step as the general path (lists)."""
+    arrays, lists = ENVS[name].parallel_env(), ENVS[name].parallel_env()
+    action = arrays.action_space("player_0").sample()
+    results = []
+    for env, wrap in ((arrays, lambda a: a), (lists, lambda a: a.tolist())):
+        env.reset(seed=3)
+        results.append(env.step({"player_0": wrap(action), "player_1": wrap(-action)}))
+    for first, second in zip(*results):
+        for agent in first:
+            np.testing.assert_equal(first[agent], second[agent])
+
+
 @pytest.mark.parametrize(
     "name, parameters, match",
     [("intersection", {"penalty_weight": float("nan")}, "penalty_weight must be finite"),

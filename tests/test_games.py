@@ -190,6 +190,15 @@ def test_clip_control(game):
     np.testing.assert_array_equal(clip_control(game, u), np.broadcast_to(game.control_high, u.shape))
 
 
+def test_clip_control_keeps_the_dtype_and_agrees_with_torch(game):
+    u = np.random.default_rng(0).normal(scale=20.0, size=(5, 2, control_dim(game)))
+    clipped = clip_control(game, u.astype(np.float32))
+    assert clipped.dtype == np.float32
+    np.testing.assert_array_equal(clip_control(game, u), clip_control(game, torch.as_tensor(u)).numpy())
+    np.testing.assert_array_equal(clipped, np.clip(u.astype(np.float32), np.float32(game.control_low),
+                                                   np.float32(game.control_high)))
+
+
 def test_shared_penalty_boxes_are_the_authors_single_term_for_both_players():
     """penalty_boxes="shared": l_i = u_i^2 + b sigma(d_1, theta_1) sigma(d_2, theta_2) for both players (authors'
     code); "paper" (default): b sigma(d_i, theta_i) sigma(d_j, 1). Checked against the logistic formula by hand."""

@@ -208,16 +208,28 @@ def swap_players(x: Array) -> Array:
 def per_player(player_dynamics, x: Array, u: Array) -> Array:
     """Joint f(x, u) from one player's dynamics ``(..., n/2), (..., m) -> (..., n/2)`` applied to each."""
     # One call on the (..., 2, n/2) view: the player functions are batched over leading axes.
-    players = x.reshape(tuple(x.shape[:-1]) + (2, x.shape[-1] // 2))
-    return player_dynamics(players, u).reshape(tuple(x.shape))
+    return player_dynamics(x.reshape(*x.shape[:-1], 2, -1), u).reshape(x.shape)
 
 
 def clip_control(game: Game, u: Array) -> Array:
     """Clip controls ``(..., 2, m)`` to the game's bounds."""
+    if type(u) is np.ndarray:
+        low, high = _numpy_bounds(game.control_low, game.control_high, u.dtype)
+        return np.minimum(np.maximum(u, low), high)
     xp = namespace(u)
     low = as_array_like(game.control_low, u)
     high = as_array_like(game.control_high, u)
     return xp.minimum(xp.maximum(u, low), high)
+
+
+@functools.lru_cache(maxsize=64)
+def _numpy_bounds(low: tuple, high: tuple, dtype: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Read-only arrays of the bounds ``low``, ``high`` in ``dtype`` (float64 for a non-float dtype)."""
+    dtype = dtype if np.dtype(dtype).kind == "f" else np.float64
+    arrays = np.asarray(low, dtype=dtype), np.asarray(high, dtype=dtype)
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays
 
 
 class Step(NamedTuple):

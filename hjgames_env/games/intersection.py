@@ -147,8 +147,8 @@ class Intersection:
 
     def collision_margin(self, x: Array) -> Array:
         # Physical collision: both cars inside the aggressive (theta = 1) box at once.
-        edges = self._aggressive_box
-        return -namespace(x).minimum(_depth(x[..., 0], *edges), _depth(x[..., 2], *edges))
+        depth = _depth(x[..., 0::2], *self._aggressive_box)  # (..., 2): each car's depth in the box
+        return -namespace(x).minimum(depth[..., 0], depth[..., 1])
 
     def terminal_cost(self, x: Array) -> Array:
         position, speed = x[..., 0::2], x[..., 1::2]
