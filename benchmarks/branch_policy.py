@@ -1,11 +1,12 @@
 """Benchmark of a batched decision of a branch value model against the smooth value network it replaces.
 
     python benchmarks/branch_policy.py [--states 4096] [--repeats 7] [--checkpoint branch.pt] [--control costate]
+                                       [--hidden 128,128,128]
 
 Both players' controls for a batch of states of the intersection's X_GT box at tau = T: the shipped (na,na) HL
 network (3x64 tanh, FastValueFunction) and a branch model (one 3x64 joint head per passing order plus the 32x32
-feasibility network, with ``--control costate`` also a 3x64 costate head per order; ``--checkpoint`` or an
-untrained one of that size: the cost does not depend on the weights),
+feasibility network, with ``--control costate`` also a 3x64 costate head per order; ``--hidden`` other widths;
+``--checkpoint`` or an untrained one of that size: the cost does not depend on the weights),
 timed in turn on the same thread(s), medians. Last line: ``smooth_states_per_s=... branch_states_per_s=...
 branch_vs_smooth=...`` (the branch model's time per decision over the smooth network's; the target is <= 2).
 """
@@ -31,6 +32,7 @@ def main() -> None:
     parser.add_argument("--checkpoint", default=None, help="a branch checkpoint (default: untrained, same sizes)")
     parser.add_argument("--control", default="gradient", choices=("gradient", "costate"),
                         help="the untrained model's control source (controllers.branch)")
+    parser.add_argument("--hidden", default="64,64,64", help="the untrained model's head widths")
     args = parser.parse_args()
     game = make_game("intersection", types=("na", "na"))
     smooth = ValuePolicy.pretrained(game, method="hl")
@@ -38,7 +40,8 @@ def main() -> None:
         branch = ValuePolicy.load(args.checkpoint, game)
     else:
         torch.manual_seed(0)
-        branch = ValuePolicy(BranchValueNetwork(game, value_scale=100.0, control=args.control))
+        hidden = [int(width) for width in args.hidden.split(",")]
+        branch = ValuePolicy(BranchValueNetwork(game, hidden, value_scale=100.0, control=args.control))
     states = sample_states(game, "gt", args.states, np.random.default_rng(0))
     time_to_go = np.full(args.states, game.horizon)
     policies = {"smooth": smooth, "branch": branch}

@@ -33,7 +33,8 @@ from hjgames_env.games import Game, canonical_parameters, game_from_parameters, 
 
 from .checkpoint import plain, write_atomically
 from .costate_network import CostateNetwork
-from .fast import FastValueFunction, single_threaded_inference
+from .fast import FastMLP, FastValueFunction
+from .folded import FoldedWeights, fold_mlp
 from .network import MLP, ValueNetwork
 
 FORMAT = "hjgames-branch-value/1"
@@ -102,6 +103,13 @@ class BranchValueNetwork(nn.Module):
         time_to_go, state = self.heads[0]._check(time_to_go, state)
         return self.feasibility(self._normalised(time_to_go, state))
 
+    def feasibility_folded(self) -> FoldedWeights:
+        """The feasibility network folded on physical [tau, x] (float64, detached): logits (B, C)."""
+        with torch.no_grad():
+            first = self.heads[0]
+            return fold_mlp(self.feasibility, self.game.horizon, first.center_first, first.half_width_first,
+                            torch.ones(len(self.heads))).numpy()
+
     def _normalised(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """[tau_hat, x normalised by the hj box] ``(B, 1 + n)``: the first head's first-player input columns."""
         return self.heads[0]._mlp_inputs(time_to_go, state, 0)[:, :1 + state.shape[1]]
@@ -119,35 +127,39 @@ class BranchValueNetwork(nn.Module):
 
 
 class BranchValueFunction:
-    """A BranchValueNetwork behind the numpy value-function interface of ValuePolicy (heads on the fast path)."""
+    """A BranchValueNetwork behind the numpy value-function interface of ValuePolicy, on the fast paths: the value
+    heads as :class:`~controllers.fast.FastValueFunction`, the feasibility and costate heads as
+    :class:`~controllers.fast.FastMLP` on the backend the value heads chose (float32)."""
 
     def __init__(self, network: BranchValueNetwork, metadata: dict | None = None) -> None:
         self.network = network.eval()
         self.game = network.game
         self.heads = [FastValueFunction(head) for head in network.heads]
+        native = self.heads[0].backend == "native"
+        self.feasibility_function = FastMLP(network.feasibility_folded(), native)
+        self.costate_functions = [FastMLP(head.folded(), native) for head in network.costate_heads]
         self.metadata = dict(metadata or {})
-
-    def _forward(self, function, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """``function(tau, x)`` of the network's modules as float64 (or bool) numpy, on one torch thread
-        (:func:`~controllers.fast.single_threaded_inference`)."""
-        dtype = self.network.heads[0].center_first.dtype
-        with single_threaded_inference():
-            output = function(torch.as_tensor(time_to_go, dtype=dtype), torch.as_tensor(state, dtype=dtype))
-        return output.numpy() if output.dtype == torch.bool else output.double().numpy()
 
     def feasible(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Whether each class has an equilibrium (feasibility logit > 0): ``(B,), (B, n) -> (B, C)`` bool."""
-        return self._forward(lambda tau, x: self.network.feasibility_logits(tau, x) > 0, time_to_go, state)
+        time_to_go, state = _inputs(time_to_go, state)
+        return self.feasibility_function(time_to_go, state) > 0
+
+    def _costates(self, head: int, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Class ``head``'s costate head: p (B, 2, n) float64."""
+        return self.costate_functions[head](time_to_go, state).reshape(len(state), 2, -1)
 
     def branches(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every class's (V (B, C, 2), p (B, C, 2, n)) and feasibility (B, C) bool, float64; p is dV_k/dx or, with
         costate heads, their output."""
-        time_to_go = np.asarray(time_to_go, dtype=np.float64).reshape(-1)
-        state = np.asarray(state, dtype=np.float64)
-        pairs = [head.value_and_costate(time_to_go, state) for head in self.heads]
-        costate = (self._forward(self.network.head_costates, time_to_go, state) if self.network.costate_heads
-                   else np.stack([costate for _, costate in pairs], 1))
-        return np.stack([values for values, _ in pairs], 1), costate, self.feasible(time_to_go, state)
+        time_to_go, state = _inputs(time_to_go, state)
+        if self.costate_functions:
+            values = np.stack([head.values(time_to_go, state) for head in self.heads], 1)
+            costate = np.stack([self._costates(k, time_to_go, state) for k in range(len(self.heads))], 1)
+        else:
+            pairs = [head.value_and_costate(time_to_go, state) for head in self.heads]
+            values, costate = np.stack([values for values, _ in pairs], 1), np.stack([p for _, p in pairs], 1)
+        return values, costate, self.feasible(time_to_go, state)
 
     def selected(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """k* (B,) int."""
@@ -155,22 +167,23 @@ class BranchValueFunction:
         return select_branch(values.sum(-1), feasible)
 
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or class k*'s costate head."""
-        if not self.network.costate_heads:
-            values, costate, feasible = self.branches(time_to_go, state)
-            rows = np.arange(values.shape[0])
-            choice = select_branch(values.sum(-1), feasible)
-            return values[rows, choice], costate[rows, choice]
-        time_to_go = np.asarray(time_to_go, dtype=np.float64).reshape(-1)
-        state = np.asarray(state, dtype=np.float64)
-        values = np.stack([head.value_and_costate(time_to_go, state)[0] for head in self.heads], 1)
+        """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or class k*'s costate head; every head's values, the costate
+        of each row's selected class alone."""
+        time_to_go, state = _inputs(time_to_go, state)
+        values = np.stack([head.values(time_to_go, state) for head in self.heads], 1)
         choice = select_branch(values.sum(-1), self.feasible(time_to_go, state))
         costate = np.empty((len(state), 2, state.shape[1]))
-        for k, head in enumerate(self.network.costate_heads):  # each row's selected costate head alone
+        for k, head in enumerate(self.heads):
             rows = np.flatnonzero(choice == k)
             if len(rows):
-                costate[rows] = self._forward(head, time_to_go[rows], state[rows])
+                costate[rows] = (self._costates(k, time_to_go[rows], state[rows]) if self.costate_functions
+                                 else head.value_and_costate(time_to_go[rows], state[rows])[1])
         return values[np.arange(len(state)), choice], costate
+
+
+def _inputs(time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(tau (B,), x (B, n)) as float64 numpy."""
+    return np.asarray(time_to_go, dtype=np.float64).reshape(-1), np.asarray(state, dtype=np.float64)
 
 
 def _state_dict(module: nn.Module) -> dict:

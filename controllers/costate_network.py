@@ -23,6 +23,7 @@ from torch import nn
 
 from hjgames_env.games import Game, state_dim
 
+from .folded import FoldedWeights, fold_mlp
 from .network import MLP, checked_inputs, time_input
 
 
@@ -50,3 +51,10 @@ class CostateNetwork(nn.Module):
         time_to_go, state = checked_inputs(self.game, self.center, time_to_go, state)
         inputs = torch.cat([time_input(self.game, time_to_go), (state - self.center) / self.half_width], dim=-1)
         return self.value_scale * self.mlp(inputs).reshape(state.shape[0], 2, -1) / self.half_width
+
+    def folded(self) -> FoldedWeights:
+        """The MLP folded on physical [tau, x] (float64, detached) with the output map value_scale / h folded in:
+        its 2 n outputs are p (B, 2 n) = the forward's (B, 2, n) flattened."""
+        with torch.no_grad():
+            output_scale = self.value_scale / self.half_width.double().repeat(2)
+            return fold_mlp(self.mlp, self.game.horizon, self.center, self.half_width, output_scale).numpy()

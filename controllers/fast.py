@@ -21,7 +21,7 @@ from hjgames_env.games import namespace, state_dim
 from hjgames_env.games.core import Array
 
 from . import native as native_kernel
-from .folded import FoldedWeights, fold, network_and_gradient
+from .folded import FoldedWeights, fold, network_and_gradient, network_values
 from .native import calibration
 from .network import ValueNetwork
 
@@ -143,10 +143,7 @@ class FastValueFunction:
                 reason = f"more than {native_kernel.MAX_LAYERS} layers" if too_deep else "see the warning"
                 raise RuntimeError(f"native=True but the compiled value kernel is unavailable ({reason})")
             return None
-        scales = weights.scales
-        hidden = [(scale * weight, scale * bias) for (weight, bias), scale in zip(weights.hidden, scales[1:])]
-        return native_kernel.TanhKernel(library, scales[0] * weights.first, scales[0] * weights.first_bias, hidden,
-                                        self.value_scale * weights.output, self.value_scale * weights.output_bias)
+        return kernel_layout(library, weights, self.value_scale)
 
     def __getstate__(self) -> dict:
         """Picklable (e.g. for vector-env or Ray workers): the thread pool is rebuilt on first use."""
@@ -242,6 +239,36 @@ class FastValueFunction:
             costate = self.terminal_gradient(state) + weight[:, None, None] * costate
         return values, costate
 
+    def _native_chunk_values(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """One chunk of :meth:`values` through the kernel (a forward pass, no gradient): float64 V (C, 2)."""
+        inputs = np.empty((state.shape[0], 1 + self.state_dim), np.float32)
+        inputs[:, 0], inputs[:, 1:] = time_to_go, state
+        values = np.empty((state.shape[0], 2), np.float32)
+        self.kernel.into(inputs, values, None)
+        values = values.astype(np.float64)
+        if self.terminal_form:
+            values = self.game.terminal_cost(state) + (time_to_go / self.horizon)[:, None] * values
+        return values
+
+    def _chunk_values(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """One chunk of :meth:`values` in torch: float64 (C,), (C, n) in -> V (C, 2) in ``dtype``."""
+        time_to_go = time_to_go.to(self.device, self.dtype)
+        inputs = torch.cat([time_to_go[:, None], state.to(self.device, self.dtype)], dim=1)
+        values = self.value_scale * network_values(self.torch_weights, inputs)
+        if self.terminal_form:
+            exact = state.to(self.device, torch.float64)
+            values = self.game.terminal_cost(exact).to(self.dtype) + (time_to_go / self.horizon)[:, None] * values
+        return values
+
+    def values(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """V (B, 2) in cost units, numpy float64 in and out, without the costates (a forward pass alone)."""
+        time_to_go, state = self._checked_numpy(time_to_go, state)
+        if self.kernel is not None:
+            return np.concatenate(self._map_chunks(self._native_chunk_values, time_to_go, state))
+        parts = self._single_threaded(self._map_chunks, self._chunk_values, torch.from_numpy(time_to_go),
+                                      torch.from_numpy(state))
+        return torch.cat(parts).cpu().double().numpy()
+
     def _native_chunk_controls(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """One chunk: both players' optimal controls (C, 2, m) from the kernel's costates, in numpy float64."""
         return self.game.optimal_control(state, self._native_chunk(time_to_go, state)[1])
@@ -332,3 +359,47 @@ class FastValueFunction:
     def controls_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
         """Both players' optimal controls (2, m) at one state through game.optimal_control."""
         return self.game.optimal_control(state, self.costate_single(time_to_go, state))
+
+
+def kernel_layout(library, weights: FoldedWeights, output_scale=1.0) -> native_kernel.TanhKernel:
+    """The compiled kernel's layout of plain-tanh-shaped folded weights: each layer's tanh scale s multiplied into
+    its weights, the outputs times ``output_scale`` (a float or (O,))."""
+    scales = weights.scales
+    hidden = [(scale * weight, scale * bias) for (weight, bias), scale in zip(weights.hidden, scales[1:])]
+    scale = np.asarray(output_scale, dtype=np.float64)
+    return native_kernel.TanhKernel(library, scales[0] * weights.first, scales[0] * weights.first_bias, hidden,
+                                    (scale[..., None] if scale.ndim else scale) * weights.output,
+                                    scale * weights.output_bias)
+
+
+class FastMLP:
+    """Forward passes of folded weights (:func:`controllers.folded.fold_mlp`): ``(B,), (B, n) -> (B, O)`` numpy
+    float64, by the compiled kernel in float32 where ``native`` (tanh, the kernel available; the caller's choice,
+    e.g. a value head's calibrated backend) or in torch (``dtype``, one thread), without autograd."""
+
+    def __init__(self, weights: FoldedWeights, native: bool = False, dtype: torch.dtype = torch.float32,
+                 chunk: int = 4096) -> None:
+        self.torch_weights = weights.torch(dtype)
+        self.outputs = weights.passes * weights.output.shape[0]
+        self.chunk = int(chunk)
+        library = native_kernel.kernel() if native and weights.activation == "tanh" else None
+        too_deep = len(weights.scales) > native_kernel.MAX_LAYERS
+        numpy_weights = weights.numpy()
+        self.kernel = None if library is None or too_deep else kernel_layout(library, numpy_weights)
+        self.backend = "torch" if self.kernel is None else "native"
+
+    def __call__(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        count = state.shape[0]
+        if self.kernel is not None:
+            inputs = np.empty((count, 1 + state.shape[1]), np.float32)
+            inputs[:, 0], inputs[:, 1:] = time_to_go, state
+            outputs = np.empty((count, self.outputs), np.float32)
+            self.kernel.into(inputs, outputs, None)
+            return outputs.astype(np.float64)
+        dtype = self.torch_weights.first.dtype
+        inputs = torch.cat([torch.as_tensor(time_to_go, dtype=dtype)[:, None], torch.as_tensor(state, dtype=dtype)],
+                           dim=1)
+        with single_threaded_inference():
+            parts = [network_values(self.torch_weights, inputs[start:start + self.chunk])
+                     for start in range(0, count, self.chunk)]
+        return (torch.cat(parts) if parts else inputs.new_empty((0, self.outputs))).double().numpy()

@@ -8,7 +8,8 @@ first-layer weights, so pass i's pre-activation is A_i [tau, x] + c_i on the *ph
 
 A shared or player_input network makes two passes (player 2's on swap_players(x)) of one output; a joint network
 one pass of two outputs. :func:`fold` keeps the graph to the network's parameters (training); numpy copies of the
-folded weights drive :class:`controllers.fast.FastValueFunction` and the compiled kernel.
+folded weights drive :class:`controllers.fast.FastValueFunction` and the compiled kernel. :func:`fold_mlp` folds
+any MLP on [tau_hat, (x - c) / h] (one pass of O outputs, each scaled), for :func:`network_values` alone.
 """
 
 from __future__ import annotations
@@ -57,7 +58,8 @@ def activation_and_derivative(name: str, scale, z):
 
 @dataclasses.dataclass(frozen=True)
 class FoldedWeights:
-    """An MLP on physical inputs [tau, x]: R passes x O outputs = 2, numpy or torch arrays of one dtype."""
+    """An MLP on physical inputs [tau, x]: R passes x O outputs (R O = 2 for a value network), numpy or torch
+    arrays of one dtype."""
 
     activation: str  # tanh, relu, sin or gelu
     scales: tuple  # s_k of each hidden layer (floats; tensors while an adaptive slope trains)
@@ -117,6 +119,36 @@ def fold(network: "ValueNetwork", dtype: torch.dtype | None = None) -> FoldedWei
                          torch.stack(matrices), torch.stack(biases),
                          tuple((layer.weight.to(dtype), layer.bias.to(dtype)) for layer in layers[1:-1]),
                          layers[-1].weight.to(dtype), layers[-1].bias.to(dtype))
+
+
+def fold_mlp(mlp, horizon: float, center: torch.Tensor, half_width: torch.Tensor, output_scale: torch.Tensor,
+             dtype: torch.dtype = torch.float64) -> FoldedWeights:
+    """One pass of an MLP on [tau_hat, (x - c) / h] (tau_hat = 2 tau / T - 1) with its O outputs times
+    ``output_scale`` (O,), on physical [tau, x]: A = [2 W_tau / T, W_x / h], c = b - W_tau - W_x (c / h)."""
+    layers = mlp.layers
+    weight, bias = layers[0].weight.to(dtype), layers[0].bias.to(dtype)
+    center, half_width = center.to(dtype), half_width.to(dtype)
+    state_weight = weight[:, 1:] / half_width
+    first = torch.cat([weight[:, :1] * (2.0 / horizon), state_weight], dim=1)[None]
+    first_bias = (bias - weight[:, 0] - state_weight @ center)[None]
+    scale = torch.as_tensor(output_scale, dtype=dtype)
+    return FoldedWeights(mlp.activation_name, tuple(activation.scale() for activation in mlp.activations), first,
+                         first_bias, tuple((layer.weight.to(dtype), layer.bias.to(dtype)) for layer in layers[1:-1]),
+                         scale[:, None] * layers[-1].weight.to(dtype), scale * layers[-1].bias.to(dtype))
+
+
+def network_values(weights: FoldedWeights, inputs: Array) -> Array:
+    """The outputs N (B, R O) at inputs [tau, x] (B, n + 1) without the gradient: the forward pass of
+    :func:`network_and_gradient`, numpy or torch like ``weights``."""
+    batch, passes = inputs.shape[0], weights.passes
+    plain = isinstance(inputs, np.ndarray) and weights.plain_tanh
+    fused = not isinstance(inputs, np.ndarray) and weights.plain_tanh and not torch.is_grad_enabled()
+    columns = weights.first.shape[-1]
+    pre = _affine(inputs, weights.first.reshape(-1, columns).T, weights.first_bias.reshape(-1))
+    hidden, _ = _activate(weights.activation, weights.scales[0], pre.reshape(batch * passes, -1), fused, plain)
+    for (weight, bias), scale in zip(weights.hidden, weights.scales[1:]):
+        hidden, _ = _activate(weights.activation, scale, _affine(hidden, weight.T, bias), fused, plain)
+    return _affine(hidden, weights.output.T, weights.output_bias).reshape(batch, -1)
 
 
 def _affine(inputs: Array, matrix_t: Array, bias: Array) -> Array:

@@ -151,6 +151,26 @@ def test_a_costate_control_checkpoint_round_trips_and_acts_on_the_selected_costa
         BranchValueNetwork(GAME, control="value")
 
 
+def test_feasibility_and_costate_heads_run_folded_on_either_backend():
+    """The feasibility logits and every costate head, folded onto physical inputs (controllers.fast.FastMLP), equal
+    the torch modules on the kernel and on the torch path."""
+    from controllers.fast import FastMLP
+
+    network = untrained(control="costate")
+    states = sample_states(GAME, "hj", 200, np.random.default_rng(4), "uniform")
+    time_to_go = np.random.default_rng(5).uniform(0.0, GAME.horizon, 200)
+    tensors = torch.as_tensor(time_to_go, dtype=torch.float32), torch.as_tensor(states, dtype=torch.float32)
+    with torch.no_grad():
+        logits = network.feasibility_logits(*tensors).double().numpy()
+        costates = network.head_costates(*tensors).double().numpy()
+    for native in (True, False):
+        feasibility = FastMLP(network.feasibility_folded(), native)
+        np.testing.assert_allclose(feasibility(time_to_go, states), logits, rtol=1e-4, atol=1e-5)
+        for k, head in enumerate(network.costate_heads):
+            folded = FastMLP(head.folded(), native)(time_to_go, states).reshape(200, 2, -1)
+            np.testing.assert_allclose(folded, costates[:, k], rtol=1e-4, atol=1e-4 * np.abs(costates).max())
+
+
 def test_the_fast_path_equals_autograd_of_the_selected_head():
     network = untrained()
     states = sample_states(GAME, "xp", 64, np.random.default_rng(3))

@@ -76,6 +76,56 @@ def test_kernel_equals_torch_path(name, parameters):
                                            rtol=1e-6, atol=1e-6 * scale)
 
 
+@pytest.mark.parametrize("name,parameters", GAMES[:2] + GAMES[3:])
+def test_values_alone_equal_the_values_with_gradients(name, parameters):
+    """FastValueFunction.values (the kernel without its backward pass, or the torch forward) equals the values of
+    value_and_costate, with and without the terminal form."""
+    torch.manual_seed(5)
+    game = make_game(name, **parameters)
+    time_to_go, state = inputs(game, 301)
+    for structure, terminal_form in zip(structures(game), (False, True, False)):
+        network = ValueNetwork(game, hidden=(20, 37), structure=structure, terminal_form=terminal_form, value_scale=3.0)
+        for backend in (True, False):
+            function = FastValueFunction(network, native=backend)
+            function.chunk = 100
+            expected = function.value_and_costate(time_to_go, state)[0]
+            np.testing.assert_allclose(function.values(time_to_go, state), expected, rtol=1e-6, atol=1e-6)
+
+
+def test_kernel_forward_of_any_output_count_equals_float64():
+    """One pass of O = 7 outputs (a costate head's shape): the kernel's values alone, and with gradients the
+    gradient of every output, against the float64 folded forward and autograd."""
+    from controllers.fast import FastMLP, kernel_layout
+    from controllers.folded import fold_mlp, network_values
+    from controllers.network import MLP
+
+    torch.manual_seed(2)
+    game = make_game("intersection")
+    mlp = MLP(5, 7, (24, 40), "tanh", input_frequency=1.5)
+    box = game.domains["hj"]
+    center, half = torch.as_tensor(box.center), torch.as_tensor(box.half_width)
+    with torch.no_grad():
+        weights = fold_mlp(mlp, game.horizon, center, half, torch.linspace(0.5, 2.0, 7)).numpy()
+    time_to_go, state = inputs(game, 77)
+    physical = np.concatenate([time_to_go[:, None], state], axis=1)
+    expected = network_values(weights, physical)
+    reference = mlp.double()(torch.cat([torch.as_tensor(2.0 * time_to_go / game.horizon - 1.0)[:, None],
+                                        (torch.as_tensor(state) - center) / half], dim=1))
+    np.testing.assert_allclose(expected, (reference * torch.linspace(0.5, 2.0, 7).double()).detach().numpy(),
+                               rtol=1e-12, atol=1e-12)
+    for backend in (True, False):
+        function = FastMLP(weights, native=backend)
+        assert function.backend == ("native" if backend else "torch")
+        np.testing.assert_allclose(function(time_to_go, state), expected, rtol=1e-5, atol=1e-5)
+    values, gradient = kernel_layout(native.kernel(), weights)(physical.astype(np.float32))
+    np.testing.assert_allclose(values, expected, rtol=1e-5, atol=1e-5)
+    inputs_tensor = torch.as_tensor(physical).requires_grad_(True)
+    outputs = network_values(weights.torch(torch.float64), inputs_tensor)
+    for row in range(7):
+        exact = torch.autograd.grad(outputs[:, row].sum(), inputs_tensor, retain_graph=True)[0].numpy()
+        np.testing.assert_allclose(gradient[:, row], exact, rtol=1e-4, atol=1e-4 * np.abs(exact).max())
+
+
 def test_kernel_with_adaptive_activation_and_every_block_size():
     """Adaptive tanh slopes are folded into the weights; batch sizes around the 32-state block and 4-row tile."""
     torch.manual_seed(4)

@@ -170,8 +170,7 @@ class TanhKernel:
         self.library = library
         rows, width, inputs = first.shape
         self.passes, self.outputs, self.inputs = rows, output.shape[0], inputs
-        if self.passes * self.outputs != 2:
-            raise ValueError(f"need passes x outputs = 2, got {self.passes} x {self.outputs}")
+        self.rows = self.passes * self.outputs  # output rows per state (2 for a value network)
         widths = [width] + [w.shape[0] for w, _ in hidden]
         if len(widths) > MAX_LAYERS:
             raise ValueError(f"the kernel takes at most {MAX_LAYERS} hidden layers, got {len(widths)}")
@@ -205,23 +204,25 @@ class TanhKernel:
         self._addresses: list[int] | None = None  # of the arrays above, taken on first use
         self._scratch = threading.local()  # per thread: batch-1 input and output buffers and their addresses
 
-    def __call__(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """inputs (B, K) float32 -> (N (B, 2), dN/dinputs (B, 2, K)) float32."""
+    def __call__(self, inputs: np.ndarray, gradient: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """inputs (B, K) float32 -> (N (B, M), dN/dinputs (B, M, K) or None without ``gradient``) float32, M the
+        output rows per state (:attr:`rows`)."""
         inputs = np.ascontiguousarray(inputs, dtype=np.float32)
-        count = inputs.shape[0]
         if inputs.ndim != 2 or inputs.shape[1] != self.inputs:
             raise ValueError(f"need inputs (B, {self.inputs}), got {inputs.shape}")
-        values = np.empty((count, 2), np.float32)
-        gradient = np.empty((count, 2, self.inputs), np.float32)
-        self.into(inputs, values, gradient)
-        return values, gradient
+        count = inputs.shape[0]
+        values = np.empty((count, self.rows), np.float32)
+        gradients = np.empty((count, self.rows, self.inputs), np.float32) if gradient else None
+        self.into(inputs, values, gradients)
+        return values, gradients
 
-    def into(self, inputs: np.ndarray, values: np.ndarray, gradient: np.ndarray) -> None:
-        """The kernel on C-contiguous float32 arrays inputs (B, K), writing values (B, 2) and gradient (B, 2, K)
-        (no checks: the batch-1 fast path; :meth:`__call__` checks and allocates)."""
+    def into(self, inputs: np.ndarray, values: np.ndarray, gradient: np.ndarray | None) -> None:
+        """The kernel on C-contiguous float32 arrays inputs (B, K), writing values (B, M) and gradient (B, M, K),
+        or the values alone where ``gradient`` is None (no checks: the fast paths; :meth:`__call__` checks and
+        allocates)."""
         status = self.library.hj_value_gradient(inputs.shape[0], self.inputs, self.passes, self.outputs,
                                                 len(self.widths), *self._weight_addresses(), inputs.ctypes.data,
-                                                values.ctypes.data, gradient.ctypes.data)
+                                                values.ctypes.data, None if gradient is None else gradient.ctypes.data)
         if status != 0:
             raise RuntimeError("hj_value_gradient failed (bad sizes or out of memory)")
 

@@ -1,10 +1,11 @@
-/* Fused value-and-gradient kernel of a tanh MLP for FastValueFunction (compiled on first use by
+/* Fused value-and-gradient kernel of a tanh MLP for FastValueFunction and FastMLP (compiled on first use by
  * controllers/native/__init__.py; the torch path is the fallback and the reference in tests).
  *
  * For every state s and pass i (R passes: the ego-first rows of a shared/player_input network, or one joint pass)
  *     h_0 = tanh(A_i x_s + c_i),  h_l = tanh(W_l h_{l-1} + b_l),  N_{i,o} = w_o . h_L + b_o
  *     dN_{i,o}/dx = A_i^T D_0 W_1^T D_1 ... W_L^T D_L w_o,  D_l = diag(1 - h_l^2),
- * giving two rows (i, o) per state: values (count, 2) and gradients (count, 2, K) with K = n + 1 inputs.
+ * giving M = R O rows (i, o) per state (M = 2 for a value network): values (count, M) and, unless the gradient
+ * pointer is NULL (a forward pass alone), gradients (count, M, K) with K = n + 1 inputs.
  * States are processed in blocks of BLOCK rows whose activations stay in L1/L2; each layer is a register-tiled
  * product (4 rows x TILE hardware vectors per tile) in GCC/Clang vector types (AVX-512, AVX2, NEON or SSE, whatever
  * the compiler targets), so GEMM, bias, tanh and the derivative never leave the cache. Widths must be multiples
@@ -154,18 +155,20 @@ void hj_tanh(int count, const float *x, float *y) {
     for (int j = whole; j < count; j++) y[j] = tanh_approx(y[j]);
 }
 
-/* Values (count, 2) and gradients (count, 2, K) of the network at inputs x (count, K); see the file comment.
+/* Values (count, M) and gradients (count, M, K), M = R O, of the network at inputs x (count, K); see the file
+ * comment. gradient may be NULL: the values alone (no backward pass).
  * first_t: R blocks of A_i^T (K, H_0); first: R blocks of A_i (H_0, KP), zero-padded to KP = K rounded up to 16
  * columns; first_bias: R blocks of c_i (H_0); hidden_t / hidden / hidden_bias: for l = 1 .. L-1 the blocks
  * W_l^T (H_{l-1}, H_l), W_l (H_l, H_{l-1}), b_l (H_l), concatenated; output (O, H_{L-1}), output_bias (O);
- * R * O == 2. widths: the L layer widths, multiples of 16; units: the true widths (the rest is zero padding).
+ * widths: the L layer widths, multiples of 16; units: the true widths (the rest is zero padding).
  * Returns 0, or -1 on bad sizes or failed allocation (nothing written then). */
 int hj_value_gradient(int count, int K, int R, int O, int L, const int *widths, const int *units,
                       const float *first_t, const float *first, const float *first_bias, const float *hidden_t,
                       const float *hidden, const float *hidden_bias, const float *output, const float *output_bias,
                       const float *x,
                       float *values, float *gradient) {
-    if (count < 0 || K < 1 || L < 1 || L > MAX_LAYERS || R * O != 2 || R < 1 || O < 1) return -1;
+    if (count < 0 || K < 1 || L < 1 || L > MAX_LAYERS || R < 1 || O < 1) return -1;
+    const int M = R * O;
     const int KP = (K + LANES - 1) / LANES * LANES;
     size_t offsets[MAX_LAYERS], total = 0, widest = KP, hidden_size = 0;
     for (int l = 0; l < L; l++) {
@@ -209,12 +212,14 @@ int hj_value_gradient(int count, int K, int R, int O, int L, const int *widths, 
                 const float *h = memory + offsets[L - 1] + (size_t)i * BLOCK * top;
                 const float *w = output + (size_t)o * top;
                 for (int s = 0; s < rows; s++) {
-                    values[(size_t)(start + s) * 2 + row] = output_bias[o] + dot(top, h + (size_t)s * top, w);
+                    values[(size_t)(start + s) * M + row] = output_bias[o] + dot(top, h + (size_t)s * top, w);
+                    if (!gradient) continue;
                     for (int j = 0; j < top; j++) {
                         const float a = h[(size_t)s * top + j];
                         seed[(size_t)s * top + j] = w[j] * (1.0f - a * a);
                     }
                 }
+                if (!gradient) continue;
                 for (int s = rows; s < padded; s++) memset(seed + (size_t)s * top, 0, sizeof(float) * top);
                 /* back through the hidden layers, last first: seed_{l-1} = (seed_l W_l) * (1 - h_{l-1}^2) */
                 size_t back = hidden_size;
@@ -230,7 +235,7 @@ int hj_value_gradient(int count, int K, int R, int O, int L, const int *widths, 
                 /* dN/dx = seed_0 A_i: a (padded, KP) product with A_i zero-padded to KP columns */
                 product(padded, widths[0], KP, seed, widths[0], first + (size_t)i * widths[0] * KP, NULL, next);
                 for (int s = 0; s < rows; s++)
-                    memcpy(gradient + ((size_t)(start + s) * 2 + row) * K, next + (size_t)s * KP, sizeof(float) * K);
+                    memcpy(gradient + ((size_t)(start + s) * M + row) * K, next + (size_t)s * KP, sizeof(float) * K);
             }
         }
     }
