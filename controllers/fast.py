@@ -162,13 +162,20 @@ class FastValueFunction:
         self._use_backends()
 
     def _map_chunks(self, function, *arrays: torch.Tensor) -> list:
-        """``function`` over row chunks of ``arrays`` (shared by the thread pool on a CPU), in order."""
+        """``function`` over row chunks of ``arrays`` (shared by the thread pool on a CPU), in order: at most
+        :attr:`chunk` rows each, as many chunks as a multiple of the thread count, of equal size (no thread idles
+        while another finishes a last chunk)."""
         count = arrays[0].shape[0]
         if count <= self.chunk:
             return [function(*arrays)]
-        part = lambda i: function(*(array[i:i + self.chunk] for array in arrays))  # noqa: E731
-        starts = range(0, count, self.chunk)
-        if self.threads > 1 and self.device.type == "cpu":
+        pooled = self.threads > 1 and self.device.type == "cpu"
+        parts = -(-count // self.chunk)
+        if pooled:
+            parts = -(-parts // self.threads) * self.threads
+        size = -(-count // parts)
+        part = lambda i: function(*(array[i:i + size] for array in arrays))  # noqa: E731
+        starts = range(0, count, size)
+        if pooled:
             with self._pool_lock:  # threads making their first call together share one pool
                 if self._pool is None:
                     self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="hjgames-value")

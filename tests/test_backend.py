@@ -142,3 +142,15 @@ def test_a_near_tie_keeps_the_first_candidate():
     """With a 50 % margin a candidate 6x faster displaces the first, one 1.5x faster does not."""
     assert calibration.fastest({"first": sleeper(3e-3), "second": sleeper(2e-3)}, margin=0.5) == "first"
     assert calibration.fastest({"first": sleeper(6e-3), "second": sleeper(1e-3)}, margin=0.5) == "second"
+
+
+def test_chunks_are_equal_and_a_multiple_of_the_threads():
+    """A batch is cut into chunks of at most ``chunk`` rows, as many as a multiple of the thread count and of equal
+    size, so no thread idles while another finishes a last chunk; the results come back in order."""
+    torch.manual_seed(0)
+    function = FastValueFunction(ValueNetwork(make_game("intersection")), native=False, threads=2)
+    function.chunk = 100
+    sizes = function._map_chunks(lambda rows: len(rows), np.arange(1001))
+    assert sizes == [84] * 11 + [77]  # 11 chunks of 100 at most, rounded up to 12: 1001 / 12 -> 84 each
+    np.testing.assert_array_equal(np.concatenate(function._map_chunks(lambda rows: rows, np.arange(1001))),
+                                  np.arange(1001))
