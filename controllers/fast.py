@@ -395,7 +395,14 @@ class FastMLP:
         self.kernel = None if library is None or too_deep else kernel_layout(library, numpy_weights)
         self.backend = "torch" if self.kernel is None else "native"
 
+    def __setstate__(self, state: dict) -> None:
+        """Unpickled where the compiled kernel is unavailable, the torch path."""
+        self.__dict__.update(state)
+        if self.kernel is not None and self.kernel.library is None:
+            self.kernel, self.backend = None, "torch"
+
     def __call__(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """The outputs at (tau (B,), x (B, n)): (B, O) float64."""
         count = state.shape[0]
         if self.kernel is not None:
             inputs = np.empty((count, 1 + state.shape[1]), np.float32)

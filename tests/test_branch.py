@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
+import pickle
 from typing import ClassVar
 
 import numpy as np
@@ -169,6 +170,11 @@ def test_feasibility_and_costate_heads_run_folded_on_either_backend():
         for k, head in enumerate(network.costate_heads):
             folded = FastMLP(head.folded(), native)(time_to_go, states).reshape(200, 2, -1)
             np.testing.assert_allclose(folded, costates[:, k], rtol=1e-4, atol=1e-4 * np.abs(costates).max())
+    function = BranchValueFunction(network)
+    copy = pickle.loads(pickle.dumps(function))  # e.g. to vector-env or Ray workers
+    for first, second in zip(function.value_and_costate(time_to_go, states), copy.value_and_costate(time_to_go,
+                                                                                                       states)):
+        np.testing.assert_array_equal(first, second)
 
 
 def test_the_fast_path_equals_autograd_of_the_selected_head():
