@@ -7,7 +7,7 @@
  * giving M = R O rows (i, o) per state (M = 2 for a value network): values (count, M) and, unless the gradient
  * pointer is NULL (a forward pass alone), gradients (count, M, K) with K = n + 1 inputs.
  * States are processed in blocks of BLOCK rows whose activations stay in L1/L2; each layer is a register-tiled
- * product (4 rows x TILE hardware vectors per tile) in GCC/Clang vector types (AVX-512, AVX2, NEON or SSE, whatever
+ * product (ROWS rows x TILE hardware vectors per tile) in GCC/Clang vector types (AVX-512, AVX2, NEON or SSE, whatever
  * the compiler targets), so GEMM, bias, tanh and the derivative never leave the cache. Widths must be multiples
  * of 16 (the loader pads with zero units, which change nothing). float32 throughout.
  */
@@ -18,21 +18,25 @@
 #include <immintrin.h>
 #endif
 
-#define BLOCK 32 /* states per block (a multiple of 4) */
+#define BLOCK 48 /* states per block (a multiple of ROWS) */
 #define MAX_LAYERS 64 /* hidden layers at most (controllers/native/__init__.py says the same) */
 #define LANES 16 /* widths are padded to a multiple of this (controllers/native/__init__.py says the same) */
 
-/* one hardware vector: VLEN floats; a tile holds 4 rows x TILE vectors of accumulators, sized so that the
- * accumulators and the loaded weights fit the register file (32 zmm with AVX-512, 16 ymm/xmm/q otherwise) */
+/* one hardware vector: VLEN floats; a tile holds ROWS rows x TILE vectors of accumulators, sized so that the
+ * accumulators, the loaded weights and one broadcast input fit the register file (32 zmm with AVX-512, 16 ymm with
+ * AVX: 6 x 2 accumulators, enough independent FMA chains to cover the FMA latency; 16 xmm/q otherwise) */
 #if defined(__AVX512F__)
 #define VLEN 16
 #define TILE 4
+#define ROWS 4
 #elif defined(__AVX__)
 #define VLEN 8
 #define TILE 2
+#define ROWS 6
 #else
 #define VLEN 4
 #define TILE 2
+#define ROWS 4
 #endif
 
 typedef float vf __attribute__((vector_size(4 * VLEN)));
@@ -42,31 +46,31 @@ typedef int vi __attribute__((vector_size(4 * VLEN)));
 #define LOAD(p) (*(const vfu *)(p))
 #define STORE(p, v) (*(vfu *)(p) = (v))
 
-/* Y[r, :N] = bias + X[r, :K] M[:K, :N] for 4 rows r, NV vectors of columns from column offset of M, Y, bias. */
+/* Y[r, :N] = bias + X[r, :K] M[:K, :N] for ROWS rows r, NV vectors of columns from column offset of M, Y, bias. */
 static inline __attribute__((always_inline)) void tile(const int NV, int K, const float *X, int ldx,
                                                        const float *M, int ldm, const float *bias, float *Y,
                                                        int ldy) {
-    vf acc[4][TILE];
+    vf acc[ROWS][TILE];
     for (int v = 0; v < NV; v++) {
         vf start = bias ? (vf)LOAD(bias + VLEN * v) : (vf){0};
-        for (int r = 0; r < 4; r++) acc[r][v] = start;
+        for (int r = 0; r < ROWS; r++) acc[r][v] = start;
     }
     for (int k = 0; k < K; k++) {
         vf m[TILE];
         for (int v = 0; v < NV; v++) m[v] = LOAD(M + (size_t)k * ldm + VLEN * v);
-        for (int r = 0; r < 4; r++) {
+        for (int r = 0; r < ROWS; r++) {
             const float x = X[r * ldx + k];
             for (int v = 0; v < NV; v++) acc[r][v] += x * m[v];
         }
     }
-    for (int r = 0; r < 4; r++)
+    for (int r = 0; r < ROWS; r++)
         for (int v = 0; v < NV; v++) STORE(Y + r * ldy + VLEN * v, acc[r][v]);
 }
 
-/* Y (rows, N) = bias + X (rows, K) M (K, N); rows a multiple of 4, N a multiple of 16; bias may be NULL. */
+/* Y (rows, N) = bias + X (rows, K) M (K, N); rows a multiple of ROWS, N a multiple of 16; bias may be NULL. */
 static void product(int rows, int K, int N, const float *X, int ldx, const float *M, const float *bias,
                     float *Y) {
-    for (int r = 0; r < rows; r += 4) {
+    for (int r = 0; r < rows; r += ROWS) {
         const float *x = X + (size_t)r * ldx;
         float *y = Y + (size_t)r * N;
         int n = 0;
@@ -186,7 +190,7 @@ int hj_value_gradient(int count, int K, int R, int O, int L, const int *widths, 
 
     for (int start = 0; start < count; start += BLOCK) {
         const int rows = count - start < BLOCK ? count - start : BLOCK;
-        const int padded = (rows + 3) & ~3;
+        const int padded = (rows + ROWS - 1) / ROWS * ROWS;
         memcpy(inputs, x + (size_t)start * K, sizeof(float) * rows * K);
         if (padded > rows) memset(inputs + (size_t)rows * K, 0, sizeof(float) * (padded - rows) * K);
         for (int i = 0; i < R; i++) {
