@@ -1,6 +1,7 @@
 """Facts about the four game definitions: shapes, physics by hand, closed-form controls, symmetry, numpy = torch."""
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ import torch
 
 from hjgames_env.games import (
     GAMES, Intersection, clip_control, collided, control_dim, control_hamiltonian, game_from_parameters, game_parameters, hamiltonian,
-    make_game, running_cost, sample_states, state_dim, step, swap_players,
+    make_game, running_cost, sample_states, sigmoid, state_dim, step, swap_players,
 )
 
 ALL_GAMES = sorted(GAMES)
@@ -166,10 +167,67 @@ def test_numpy_and_torch_agree(game):
     np.testing.assert_allclose(step(game, xt, ut, 0.02).state.numpy(), step(game, x, u, 0.02).state, rtol=1e-12)
 
 
-def test_penalty_gradient_is_finite_under_autograd(game):
-    x = torch.tensor(sample_states(game, "hj", 16, 6), requires_grad=True)
-    game.penalty(x).sum().backward()
-    assert torch.isfinite(x.grad).all()
+def far_states(game, count: int = 16) -> np.ndarray:
+    """States of the hj box, then the same pushed 1,000 box widths out either way (penalty exponents far past 40)."""
+    x = sample_states(game, "hj", count, 6)
+    box = game.domains["hj"]
+    width = np.asarray(box.high) - np.asarray(box.low)
+    return np.concatenate([x, x + 1000.0 * width, x - 1000.0 * width])
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_penalty_gradient_is_finite_under_autograd(game, dtype):
+    x = torch.tensor(far_states(game), dtype=dtype, requires_grad=True)
+    penalty = game.penalty(x)
+    penalty.sum().backward()
+    assert torch.isfinite(penalty).all() and torch.isfinite(x.grad).all()
+
+
+def test_penalty_has_no_overflow_far_from_the_constraint(game):
+    with np.errstate(over="raise", divide="raise", invalid="raise"):  # underflow to 0 is exact enough
+        penalty = game.penalty(far_states(game))
+    assert np.isfinite(penalty).all() and (penalty >= 0.0).all() and (penalty <= game.penalty_weight).all()
+
+
+def test_penalty_complex_step_is_its_autograd_gradient(game):
+    """Im b(x + i h e_j) / h (the BVP's derivative) = d b / d x_j by torch autograd, float64."""
+    x = sample_states(game, "hj", 8, 7)
+    n = state_dim(game)
+    shifted = x[None] + 1e-30j * np.eye(n)[:, None, :]  # (n, B, n)
+    complex_step = np.moveaxis(game.penalty(shifted).imag / 1e-30, 0, -1)  # (B, 2, n)
+    xt = torch.tensor(x, requires_grad=True)
+    rows = [torch.autograd.grad(game.penalty(xt)[:, i].sum(), xt)[0].numpy() for i in range(2)]
+    np.testing.assert_allclose(complex_step, np.stack(rows, axis=1), rtol=1e-9, atol=1e-9 * game.penalty_weight)
+
+
+def test_sigmoid_is_the_logistic_function_without_overflow():
+    z = np.array([-1e6, -745.0, -40.0, -3.0, 0.0, 2.5, 40.0, 1e6])
+    with np.errstate(over="raise", divide="raise", invalid="raise"):  # underflow to 0 is exact enough
+        values = sigmoid(z)
+    expected = [1.0 / (1.0 + math.exp(min(-value, 40.0))) for value in z]
+    np.testing.assert_allclose(values, expected, rtol=1e-15)
+    assert values[0] < 5e-18 and values[-1] == 1.0 and values[4] == 0.5
+    np.testing.assert_allclose(sigmoid(torch.tensor(z)).numpy(), values, rtol=1e-15)
+
+
+@pytest.mark.parametrize("types", [("a", "a"), ("a", "na"), ("na", "a"), ("na", "na")])
+def test_intersection_penalty_is_the_product_of_soft_boxes(types):
+    """b_i = b sigma(d_i, theta) sigma(d_j, theta'), sigma(d) = S(gamma (d - lower)) S(gamma (upper - d)) with the
+    logistic S written out here, each player with its penalty_factors."""
+    game = make_game("intersection", types=types)
+    x = np.concatenate([sample_states(game, "hj", 200, 3), [[35.0, 18.0, 36.0, 18.0], [33.0, 18.0, 38.9, 18.0]]])
+    logistic = np.vectorize(lambda z: 1.0 / (1.0 + math.exp(-z)) if z > -700 else 0.0)
+    upper = game.box_edges(1.0)[1]
+
+    def soft_box(d, theta):
+        return logistic(game.penalty_slope * (d - game.box_edges(theta)[0])) * logistic(game.penalty_slope * (upper - d))
+
+    (first_d1, first_d2), (second_d1, second_d2) = game.penalty_factors
+    d1, d2 = x[:, 0], x[:, 2]
+    expected = game.penalty_weight * np.stack([soft_box(d1, first_d1) * soft_box(d2, first_d2),
+                                               soft_box(d2, second_d2) * soft_box(d1, second_d1)], axis=-1)
+    assert expected.max() > 0.5 * game.penalty_weight  # some states are inside the box
+    np.testing.assert_allclose(game.penalty(x), expected, rtol=1e-12, atol=1e-12 * game.penalty_weight)
 
 
 def test_parameters_round_trip(game):

@@ -38,28 +38,23 @@ def stack_last(arrays: list[Array]) -> Array:
     return namespace(arrays[0]).concatenate([array[..., None] for array in arrays], axis=-1)
 
 
-#: Largest imaginary part :func:`tanh` treats as a complex-step seed (the BVP's step is 1e-30).
-COMPLEX_STEP_LIMIT = 1e-12
+#: Largest exponent :func:`clipped_exp` takes: exp(40) ~ 2.4e17, so a product of four (1 + e) factors stays
+#: finite in float64 and two in float32, and 1 / (1 + e) < 5e-18 is the flat tail past it.
+EXPONENT_LIMIT = 40.0
 
 
-def tanh(z: Array) -> Array:
-    """tanh; a complex-step input a + i b (numpy, |b| <= 1e-12) by tanh(a) + i b sech(a)^2, exact to rounding.
-
-    NumPy's complex tanh is about 3x slower and the complex step (training.groundtruth.bvp_system) only needs the first-order
-    term (the dropped terms are O(b^2)); sech(a)^2 = 4 e / (1 + e)^2 with e = exp(-2|a|) keeps its far tails
-    (1 - tanh(a)^2 cancels to 0 beyond |a| = 19). Other complex inputs use the full complex tanh.
-    """
-    if type(z) is np.ndarray:
-        if z.dtype.kind == "c" and np.max(np.abs(z.imag), initial=0.0) <= COMPLEX_STEP_LIMIT:
-            decay = np.exp(-2.0 * np.abs(z.real))
-            return np.tanh(z.real) + 1j * (z.imag * (4.0 * decay / (1.0 + decay) ** 2))
-        return np.tanh(z)
-    return namespace(z).tanh(z)
+def clipped_exp(z: Array) -> Array:
+    """exp(min(z, 40)) (:data:`EXPONENT_LIMIT`): no overflow, and autograd gives 0 past the clip instead of inf
+    x 0. Complex-step inputs pass through NumPy's complex exp (exact to rounding, about 3x the real exp)."""
+    xp = np if type(z) is np.ndarray else namespace(z)  # ndarray: fast path
+    if xp is np:
+        return np.exp(np.minimum(z, EXPONENT_LIMIT))
+    return xp.exp(xp.clamp(z, max=EXPONENT_LIMIT))
 
 
 def sigmoid(z: Array) -> Array:
-    """Overflow-safe logistic function 1 / (1 + exp(-z)) = (1 + tanh(z / 2)) / 2."""
-    return 0.5 * (1.0 + tanh(0.5 * z))
+    """Logistic function 1 / (1 + exp(-z)), with :func:`clipped_exp` (flat at 4.2e-18 below z = -40)."""
+    return 1.0 / (1.0 + clipped_exp(-z))
 
 
 def as_array_like(values: Array, like: Array) -> Array:

@@ -8,7 +8,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .core import Array, Box, as_array_like, namespace, per_player, tanh
+from .core import Array, Box, as_array_like, clipped_exp, namespace, per_player
 from .presets import SolverPreset
 from .validation import check_parameters
 from .vehicles import acceleration_control, acceleration_effort, both_players, double_integrator_dynamics
@@ -122,24 +122,23 @@ class Intersection:
 
     @functools.cached_property
     def _penalty_edges(self) -> tuple[np.ndarray, float]:
-        """(gamma/2) x the lower box edges of the penalty's four soft boxes, (d1, d2) for player 1 then (d2, d1) for
-        player 2 with :attr:`penalty_factors`, and (gamma/2) x their common upper edge."""
+        """gamma x the lower box edges of the penalty's four soft boxes, (d1, d2) for player 1 then (d2, d1) for
+        player 2 with :attr:`penalty_factors`, and gamma x their common upper edge."""
         (first_d1, first_d2), (second_d1, second_d2) = self.penalty_factors
-        half_slope = 0.5 * self.penalty_slope
         lower = np.array([self.box_edges(theta)[0] for theta in (first_d1, first_d2, second_d2, second_d1)])
-        return half_slope * lower, half_slope * self.box_edges(1.0)[1]
+        return self.penalty_slope * lower, self.penalty_slope * self.box_edges(1.0)[1]
 
     def penalty(self, x: Array) -> Array:
-        # b sigma(d1, .) sigma(d2, .) for each player with its penalty_factors, all four soft boxes in one
-        # pass. sigma(d) = S(gamma (d - lower)) S(gamma (upper - d)) with S(z) = (1 + tanh(z / 2)) / 2, so the
-        # product of two boxes is b / 16 times four (1 + tanh) factors.
+        # b sigma(d1, .) sigma(d2, .) for each player with its penalty_factors, all four soft boxes in one pass:
+        # sigma(d) = S(gamma (d - lower)) S(gamma (upper - d)) with S(z) = 1 / (1 + exp(-z)), so each player's
+        # penalty is b over the product of its two boxes' (1 + exp)(1 + exp) denominators.
         xp = namespace(x)
         lower, upper = self._penalty_edges
         if xp is not np:
             lower = as_array_like(lower, x)
-        scaled = (0.5 * self.penalty_slope) * x[..., _PENALTY_POSITIONS]
-        soft = (1.0 + tanh(scaled - lower)) * (1.0 + tanh(upper - scaled))  # 4 sigma(d, theta)
-        return (self.penalty_weight / 16.0) * soft[..., 0::2] * soft[..., 1::2]
+        scaled = self.penalty_slope * x[..., _PENALTY_POSITIONS]
+        denominator = (1.0 + clipped_exp(lower - scaled)) * (1.0 + clipped_exp(scaled - upper))  # 1 / sigma(d)
+        return self.penalty_weight / (denominator[..., 0::2] * denominator[..., 1::2])
 
     @functools.cached_property
     def _aggressive_box(self) -> tuple[float, float]:
