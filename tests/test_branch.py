@@ -244,8 +244,12 @@ def test_a_dataset_with_branches_round_trips_and_old_ones_still_load(tmp_path, b
         for k in np.flatnonzero(branches["branch_converged"][row]):  # a branch is its own class, cheapest kept
             assert game.interaction_class(dataset.t[row], branches["branch_x"][row, k]) == k
             assert branches["branch_value"][row, k, 0].sum() >= dataset.value[row, 0].sum() - 1e-6
-    with pytest.raises(ValueError, match="cannot be swapped"):  # class labels are not yet exchanged with players
-        dataset.swapped()
+    swapped = dataset.swapped()  # the same equilibria of the players-exchanged game: each branch in its class there
+    for row, label in enumerate(swapped.extras["interaction_class"]):
+        assert label == game.swapped_classes[branches["interaction_class"][row]]
+        np.testing.assert_allclose(swapped.extras["branch_value"][row, label], swapped.value[row])
+        for k in np.flatnonzero(swapped.extras["branch_converged"][row]):
+            assert game.swapped().interaction_class(swapped.t[row], swapped.extras["branch_x"][row, k]) == k
     with pytest.raises(ValueError, match="hjgames data --branches"):
         BranchPoints(plain, game)
     from training.cli import main  # the command line end to end: train on the branches, evaluate on the plain set

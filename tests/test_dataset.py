@@ -23,7 +23,8 @@ def hand_made(count: int = 3, steps: int = 4, classes: int = 2) -> Dataset:
                    collision=np.array([False, True, False][:count]), converged=np.ones(count, bool), x0=x[:, 0],
                    metadata={"game": game_parameters(make_game("intersection", types=("a", "na"))), "count": count},
                    extras={"branch_value": rng.normal(size=(count, classes, steps, 2)),
-                           "branch_converged": rng.random((count, classes)) > 0.5})
+                           "branch_converged": rng.random((count, classes)) > 0.5,
+                           "interaction_class": np.array([0, 1, -1, 1, 0][:count])})
 
 
 def test_take_and_collision_free_cut_every_array_extras_included():
@@ -38,8 +39,10 @@ def test_take_and_collision_free_cut_every_array_extras_included():
 def test_swapped_exchanges_extras_by_their_name_and_is_an_involution():
     dataset = hand_made()
     swapped = dataset.swapped()
-    assert np.array_equal(swapped.extras["branch_value"], dataset.extras["branch_value"][..., ::-1])
-    assert np.array_equal(swapped.extras["branch_converged"], dataset.extras["branch_converged"])
+    # class 0 (player 1 first) is class 1 of the swapped game: the class axis is reversed as well
+    assert np.array_equal(swapped.extras["branch_value"], dataset.extras["branch_value"][:, ::-1, :, ::-1])
+    assert np.array_equal(swapped.extras["branch_converged"], dataset.extras["branch_converged"][:, ::-1])
+    assert swapped.extras["interaction_class"].tolist() == [1, 0, -1]
     assert np.array_equal(swapped.costate[..., 0, :], swap_players(dataset.costate[..., 1, :]))
     assert swapped.metadata["game"]["types"] == ["na", "a"] and swapped.metadata["swapped_players"]
     back = swapped.swapped()
@@ -48,6 +51,9 @@ def test_swapped_exchanges_extras_by_their_name_and_is_an_involution():
     unnamed = dataclasses.replace(dataset, extras={"mystery": np.zeros(3)})
     with pytest.raises(ValueError, match="'mystery' cannot be swapped"):
         unnamed.swapped()
+    gameless = dataclasses.replace(dataset, metadata={})
+    with pytest.raises(ValueError, match="needs the dataset's game"):
+        gameless.swapped()
 
 
 def test_concatenate_stacks_extras_and_offsets_the_index():

@@ -230,6 +230,22 @@ def test_intersection_penalty_is_the_product_of_soft_boxes(types):
     np.testing.assert_allclose(game.penalty(x), expected, rtol=1e-12, atol=1e-12 * game.penalty_weight)
 
 
+def test_swapped_classes_are_the_classes_of_the_players_exchanged_game(game):
+    """interaction_class of the swapped game on the swapped trajectories = swapped_classes[interaction_class]."""
+    rng = np.random.default_rng(8)
+    times = np.linspace(0.0, game.horizon, 21)
+    start = sample_states(game, "gt", 64, 8)
+    controls = rng.uniform(game.control_low, game.control_high, size=(64, 2, control_dim(game)))
+    path = [start]
+    for _ in times[1:]:
+        path.append(step(game, path[-1], controls, times[1]).state)
+    trajectories = np.stack(path, axis=1)  # (64, K, n)
+    classes = game.interaction_class(times, trajectories)
+    assert len(set(classes.tolist())) == len(game.interaction_classes)  # both classes occur
+    swapped = game.swapped().interaction_class(times, swap_players(trajectories))
+    np.testing.assert_array_equal(swapped, np.asarray(game.swapped_classes)[classes])
+
+
 def test_parameters_round_trip(game):
     assert game_from_parameters(game_parameters(game)) == game
 

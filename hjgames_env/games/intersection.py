@@ -57,6 +57,9 @@ class Intersection:
     name: ClassVar[str] = "intersection"
     #: Interaction classes of an equilibrium (who passes first), indexed as :meth:`interaction_class` returns them.
     interaction_classes: ClassVar[tuple[str, ...]] = ("player_0 first", "player_1 first")
+    #: Class k of this game is class swapped_classes[k] of the players-exchanged game (an order or a side
+    #: between the players flips when they trade places).
+    swapped_classes: ClassVar[tuple[int, ...]] = (1, 0)
     player_state_names: ClassVar[tuple[str, ...]] = ("d", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration",)
     costate_reference: ClassVar[float] = 20.0  # |p_v| beyond which u = -p_v / 2 saturates (relative costate loss)

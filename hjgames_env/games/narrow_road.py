@@ -40,6 +40,9 @@ class NarrowRoad:
     name: ClassVar[str] = "narrow_road"
     #: Interaction classes (the side of passage at the closest approach), indexed as interaction_class returns them.
     interaction_classes: ClassVar[tuple[str, ...]] = ("player_1 passes at greater y", "player_1 passes at smaller y")
+    #: Class k of this game is class swapped_classes[k] of the players-exchanged game (an order or a side
+    #: between the players flips when they trade places).
+    swapped_classes: ClassVar[tuple[int, ...]] = (1, 0)
     interaction_axis: ClassVar[int] = 1  # the relative-position component whose sign decides the class
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "psi", "v")
     control_names: ClassVar[tuple[str, ...]] = ("acceleration", "turn_rate")

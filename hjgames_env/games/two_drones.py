@@ -38,6 +38,9 @@ class TwoDrones:
     name: ClassVar[str] = "two_drones"
     #: Interaction classes (the side of passage at the closest approach), indexed as interaction_class returns them.
     interaction_classes: ClassVar[tuple[str, ...]] = ("player_1 passes above", "player_1 passes below")
+    #: Class k of this game is class swapped_classes[k] of the players-exchanged game (an order or a side
+    #: between the players flips when they trade places).
+    swapped_classes: ClassVar[tuple[int, ...]] = (1, 0)
     interaction_axis: ClassVar[int] = 2  # the relative-position component whose sign decides the class
     player_state_names: ClassVar[tuple[str, ...]] = ("px", "py", "pz", "vx", "vy", "vz")
     control_names: ClassVar[tuple[str, ...]] = ("pitch", "roll", "thrust")

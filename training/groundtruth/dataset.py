@@ -8,7 +8,9 @@ arrays (first axis N, any trailing shape, e.g. per-class equilibria ``(N, C, K, 
 :meth:`Dataset.concatenate` and :meth:`Dataset.swapped` handle them along the first axis, and
 :meth:`Dataset.load` keeps every array of the shards that is not a required or optional field. The players'
 exchange of an extra follows its name's last word (:data:`PLAYER_SWAPS`): ``branch_value`` is swapped as a
-``value``, ``branch_converged`` is kept as it is; an extra named otherwise cannot be swapped.
+``value``, ``branch_converged`` is kept as it is; an extra named otherwise cannot be swapped. Per-class extras
+(named ``branch_*``, class axis 1) and the ``interaction_class`` labels are also re-indexed by the game's
+``swapped_classes`` (who passes first, or on which side, flips when the players trade places).
 """
 
 from __future__ import annotations
@@ -54,6 +56,10 @@ PLAYER_SWAPS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "control": _per_player_vector, "collision": _kept, "converged": _kept, "index": _kept, "reason": _kept,
     "guesses_tried": _kept, "seconds": _kept,
 }
+
+
+CLASS_PREFIX = "branch_"  # extras (N, C, ...) with one entry per interaction class on axis 1
+CLASS_LABELS = "interaction_class"  # the extra (N,) of class indices (-1: none)
 
 
 def _player_swap(name: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -151,16 +157,40 @@ class Dataset:
         """The same equilibria seen from the swapped game, exact since V'_i(x') = V_{1-i}(x).
 
         x' = swap(x); V'_i = V_{1-i}; lambda'_i = swap(lambda_{1-i}); u'_i = u_{1-i}; extras by
-        :data:`PLAYER_SWAPS`. The metadata's game is swapped and ``swapped_players`` recorded.
+        :data:`PLAYER_SWAPS`, per-class extras and class labels re-indexed by the game's ``swapped_classes``. The
+        metadata's game is swapped and ``swapped_players`` recorded.
         """
         from hjgames_env.games import game_from_parameters, game_parameters
 
-        arrays = {name: _player_swap(name)(np.asarray(array)) for name, array in self.per_state().items()}
+        per_state = self.per_state()
+        arrays = {name: _player_swap(name)(np.asarray(array)) for name, array in per_state.items()
+                  if name != CLASS_LABELS}
+        if CLASS_LABELS in per_state or any(name.startswith(CLASS_PREFIX) for name in per_state):
+            moved = self._swapped_classes()  # class k -> moved[k]
+            for name in arrays:
+                if name.startswith(CLASS_PREFIX):
+                    arrays[name] = arrays[name][:, np.argsort(moved)]
+            if CLASS_LABELS in per_state:
+                labels = np.asarray(per_state[CLASS_LABELS])
+                arrays[CLASS_LABELS] = np.where(labels >= 0, moved[np.maximum(labels, 0)], labels)
         metadata = dict(self.metadata)
         if "game" in metadata:
             metadata["game"] = game_parameters(game_from_parameters(metadata["game"]).swapped())
         metadata["swapped_players"] = True
         return self._replaced(arrays, metadata)
+
+    def _swapped_classes(self) -> np.ndarray:
+        """The game's ``swapped_classes`` (C,) int, from the metadata's game; raises where it cannot be known."""
+        from hjgames_env.games import game_from_parameters
+
+        if "game" not in self.metadata:
+            raise ValueError("swapping per-class arrays needs the dataset's game in its metadata (to re-index the "
+                             "interaction classes)")
+        game = game_from_parameters(self.metadata["game"])
+        moved = getattr(game, "swapped_classes", None)
+        if moved is None:
+            raise ValueError(f"{game.name} declares no swapped_classes: its per-class arrays cannot be swapped")
+        return np.asarray(moved)
 
     @staticmethod
     def concatenate(datasets: list["Dataset"]) -> "Dataset":
