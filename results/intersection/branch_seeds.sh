@@ -6,15 +6,20 @@
 #           and OPTIONS (more `hjgames train` flags, e.g. "--control costate --costate-weight 0") under LABEL
 #   bash results/intersection/branch_seeds.sh   (TYPES=na,na, DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2",
 #                                                VALIDATION_N=200, TEST_SUFFIX=, TRAIN_N=, OPTIONS=, LABEL=,
-#                                                SHIP=--ship or empty; (a,a): TYPES=a,a VALIDATION_N= TEST_SUFFIX=_v4)
+#                                                SHIP=--ship or empty; (a,a): TYPES=a,a VALIDATION_N= TEST_SUFFIX=_v4;
+#                                                (na,a): TYPES=na,a DATA_TYPES=a,na: the (a,na) data and sets,
+#                                                players swapped, which is exact)
 set -e
 cd "$(dirname "$0")/../.."
 H=${HJGAMES:-hjgames}
 D=${DATA:-data}
 TYPES=${TYPES:-na,na}
 PAIR=${TYPES/,/_}
+DATA_TYPES=${DATA_TYPES:-$TYPES}  # the pair whose BVP data and sets are used (swapped where it is not TYPES)
+DATA_PAIR=${DATA_TYPES/,/_}
+SWAP=$([ "$DATA_TYPES" != "$TYPES" ] && echo --swap-players || true)
 TRAIN_N=${TRAIN_N:-}  # empty: 1,000 states in intersection_<pair>_branches, else TRAIN_N in ..._branches_<TRAIN_N>
-TRAIN=$D/intersection_${PAIR}_branches${TRAIN_N:+_$TRAIN_N}
+TRAIN=$D/intersection_${DATA_PAIR}_branches${TRAIN_N:+_$TRAIN_N}
 OPTIONS=${OPTIONS:-}
 LABEL=${LABEL:-branch-tanh-20k-seeds}
 SHIP=${SHIP---ship}  # empty: record without shipping
@@ -25,25 +30,25 @@ SIZE=${VALIDATION_N:+--n $VALIDATION_N}
 TEST_SUFFIX=${TEST_SUFFIX:-}
 mkdir -p "$R"
 again() { [ -f "$1.train.pt" ] && echo --resume || echo --overwrite; }  # a rerun continues an interrupted run
-data() { $H data --game intersection --types $TYPES "$@" --workers 2 --quiet; }
+data() { $H data --game intersection --types $DATA_TYPES "$@" --workers 2 --quiet; }
 data --n ${TRAIN_N:-1000} --domain gt --seed 0 --branches --out $TRAIN
-BRANCH="--game intersection --types $TYPES --method branch --data $TRAIN
+BRANCH="--game intersection --types $TYPES $SWAP --method branch --data $TRAIN
     --iterations 20000 --learning-rate 2e-3 --activation tanh $OPTIONS --threads 1 --quiet"
 for seed in $SEEDS; do
     $H train $BRANCH --seed $seed --out $R/branch_s$seed.pt $(again $R/branch_s$seed.pt) &
 done
 wait
-data --validation-set $SIZE --domain gt --out $D/intersection_${PAIR}_validation_gt
-data --validation-set $SIZE --domain xp --out $D/intersection_${PAIR}_validation_xp
-data --test-set --domain gt --out $D/intersection_${PAIR}_test_gt$TEST_SUFFIX
-data --test-set --domain xp --out $D/intersection_${PAIR}_test_xp$TEST_SUFFIX
-TESTS="--test gt=$D/intersection_${PAIR}_test_gt$TEST_SUFFIX --test xp=$D/intersection_${PAIR}_test_xp$TEST_SUFFIX"
-VALIDATION="--validation gt=$D/intersection_${PAIR}_validation_gt --validation xp=$D/intersection_${PAIR}_validation_xp"
+data --validation-set $SIZE --domain gt --out $D/intersection_${DATA_PAIR}_validation_gt
+data --validation-set $SIZE --domain xp --out $D/intersection_${DATA_PAIR}_validation_xp
+data --test-set --domain gt --out $D/intersection_${DATA_PAIR}_test_gt$TEST_SUFFIX
+data --test-set --domain xp --out $D/intersection_${DATA_PAIR}_test_xp$TEST_SUFFIX
+TESTS="--test gt=$D/intersection_${DATA_PAIR}_test_gt$TEST_SUFFIX --test xp=$D/intersection_${DATA_PAIR}_test_xp$TEST_SUFFIX"
+VALIDATION="--validation gt=$D/intersection_${DATA_PAIR}_validation_gt --validation xp=$D/intersection_${DATA_PAIR}_validation_xp"
 $H record --checkpoint $(for s in $SEEDS; do echo $R/branch_s$s.pt; done) --label $LABEL \
-    --results results/intersection $TESTS $VALIDATION $SHIP \
-    --command "TYPES=$TYPES TRAIN_N=$TRAIN_N OPTIONS='$OPTIONS' bash results/intersection/branch_seeds.sh (branch: $BRANCH)"
+    --results results/intersection $TESTS $VALIDATION $SWAP $SHIP \
+    --command "TYPES=$TYPES DATA_TYPES=$DATA_TYPES TRAIN_N=$TRAIN_N OPTIONS='$OPTIONS' bash results/intersection/branch_seeds.sh (branch: $BRANCH)"
 for method in sl hl; do  # the shipped smooth models on the same test sets
     $H record --checkpoint controllers/pretrained/intersection_${PAIR}_$method.pt --label shipped-$method-current-tests \
-        --results results/intersection $TESTS --command "the shipped checkpoint, rescored on the current test sets"
+        --results results/intersection $TESTS $SWAP --command "the shipped checkpoint, rescored on the current test sets"
 done
 $H record --summary --results results --readme README.md
