@@ -46,7 +46,7 @@ EXPONENT_LIMIT = 40.0
 def clipped_exp(z: Array) -> Array:
     """exp(min(z, 40)) (:data:`EXPONENT_LIMIT`): no overflow, and autograd gives 0 past the clip instead of inf
     x 0. Complex-step inputs pass through NumPy's complex exp (exact to rounding, about 3x the real exp)."""
-    xp = np if type(z) is np.ndarray else namespace(z)  # ndarray: fast path
+    xp = namespace(z)
     if xp is np:
         return np.exp(np.minimum(z, EXPONENT_LIMIT))
     return xp.exp(xp.clamp(z, max=EXPONENT_LIMIT))
