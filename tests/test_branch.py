@@ -341,6 +341,23 @@ def test_the_initial_weight_adds_each_heads_supervised_loss_on_its_initial_state
         BranchSettings(initial_weight=-1.0)
 
 
+@pytest.mark.parametrize("initial_costate_head_weight, expected", [(None, 2.0 * 0.5), (0.0, 0.0), (3.0, 3.0)])
+def test_the_costate_heads_initial_term_is_weighted_c0p_by_default_c0_times_cp(tmp_path, initial_costate_head_weight,
+                                                                             expected):
+    settings = BranchSettings(iterations=2, batch_size=16, hidden=(8, 8), feasibility_hidden=(4,), log_every=1,
+                              control="costate", initial_weight=2.0, costate_head_weight=0.5, costate_weight=0.3,
+                              initial_costate_head_weight=initial_costate_head_weight)
+    trained = fit(GAME, "branch", settings, tmp_path / "initial.pt", jump_dataset(count=40), progress=False)
+    weights = {"value": 1.0, "costate": 0.3, "costate_head": 0.5, "initial_value": 2.0, "initial_costate": 0.6,
+               "initial_costate_head": expected, "feasibility": 1.0}
+    terms = {name: term for name, term in trained.last_terms.items() if name != "total"}
+    assert {name.rsplit("_", 1)[0] for name in terms} == set(weights)
+    total = sum(weights[name.rsplit("_", 1)[0]] * term for name, term in terms.items())
+    assert trained.last_terms["total"] == pytest.approx(total, rel=1e-5)
+    with pytest.raises(ValueError, match="initial_costate_head_weight"):
+        BranchSettings(initial_costate_head_weight=-1.0)
+
+
 def test_feasibility_weights_are_the_detached_probabilities_over_their_mean():
     network = untrained()
     states = torch.as_tensor(sample_states(GAME, "hj", 32, np.random.default_rng(6)))

@@ -23,7 +23,7 @@ LIMITS: dict[str, tuple[float, bool]] = {
     "value_weight": (0.0, True), "costate_weight": (0.0, True), "boundary_weight": (0.0, True),
     "residual_weight": (0.0, True), "constraint_weight": (0.0, True), "feasibility_weight": (0.0, True),
     "order_weight": (0.0, True), "order_margin": (0.0, True), "initial_weight": (0.0, True),
-    "costate_head_weight": (0.0, True),
+    "costate_head_weight": (0.0, True), "initial_costate_head_weight": (0.0, True),
 }
 
 
@@ -172,6 +172,8 @@ class BranchSettings(SupervisedSettings):
     initial_weight: float = 0.0  # C_0: each head's supervised loss again on its class's initial states (tau = T)
     control: str = "gradient"  # the control costate: "gradient" (dV_k/dx) or "costate" (a costate head per class)
     costate_head_weight: float = 1.0  # C_p of the costate heads' mean ||p_k - lambda^k|| (control "costate")
+    initial_costate_head_weight: float | None = None  # the costate heads' term on the initial states (None: C_0 C_p;
+    # 0: C_0 weighs the value heads alone)
     # HL phase (off by default: residual_weight 0 is pure branch SL; total steps pretrain_iterations + iterations)
     pretrain_iterations: int = 0  # supervised-only steps before the residual starts (--init a branch SL run: 0)
     residual_weight: float = 0.0  # weight of each head's feasibility-weighted L1 HJI residual (HL: 0.01)

@@ -2,9 +2,9 @@
 
 Loss = sum_k [ |V_k - V^k| + C2 ||dV_k/dx - lambda^k|| (+ C_p ||p_k - lambda^k|| with ``control="costate"``, p_k
 class k's costate head) ] on points of class-k equilibria (``hjgames data --branches``) + C_0 sum_k [the same on
-class k's initial states alone (tau = T)] + C_f BCE(feasibility logits, labels) + C_o mean max(0, T_s - T_o +
-margin) over initial states where the selected class s and another class o both have equilibria (T = the heads'
-predicted totals V_k,1 + V_k,2).
+class k's initial states alone (tau = T); the costate heads' part there weighted C_0p, default C_0 C_p] + C_f
+BCE(feasibility logits, labels) + C_o mean max(0, T_s - T_o + margin) over initial states where the selected class s
+and another class o both have equilibria (T = the heads' predicted totals V_k,1 + V_k,2).
 
 HL phase (``residual_weight > 0``, after ``pretrain_iterations``): + sum_k [ C_r mean_b w_k(b) mean_i |r_k,i(b)|
 + C1 phi(V_k(x, 0) - g(x)) ] on collocation points (tau in the growing window [0, tau_max], x in
@@ -156,8 +156,11 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
     weights = {f"{name}_{k}": weight for k in heads for name, weight in supervised.items()}
     weights.update({f"initial_{name}_{k}": settings.initial_weight * weight for k in heads
                     for name, weight in supervised.items()})
-    weights.update({f"{prefix}costate_head_{k}": scale * settings.costate_head_weight for k in heads
-                    for prefix, scale in (("", 1.0), ("initial_", settings.initial_weight))})
+    initial_costate = settings.initial_costate_head_weight
+    if initial_costate is None:
+        initial_costate = settings.initial_weight * settings.costate_head_weight
+    weights.update({f"costate_head_{k}": settings.costate_head_weight for k in heads})
+    weights.update({f"initial_costate_head_{k}": initial_costate for k in heads})
     weights.update(feasibility=settings.feasibility_weight, order=settings.order_weight)
     weights.update({f"residual_{k}": settings.residual_weight for k in heads})
     weights.update({f"boundary_{k}": settings.boundary_weight for k in heads})
