@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from controllers import pretrained
-from controllers.checkpoint import load
+from controllers.policy import ValuePolicy
 from hjgames_env.games import make_game, sample_states
 
 SHIPPED = pretrained.available()
@@ -24,13 +24,12 @@ def parse(name: str) -> tuple[str, tuple[str, str] | None, str]:
 def test_shipped_checkpoint_matches_its_name_acts_and_carries_its_metrics(name):
     game_name, types, method = parse(name)
     game = make_game(game_name, types=types) if types else make_game(game_name)
-    network, metadata = load(pretrained.path(game_name, types=types, method=method), game=game)
+    policy = ValuePolicy.pretrained(game, types=types, method=method)  # value-network and branch checkpoints
+    metadata = policy.metadata
     assert metadata["method"] == method and metadata["completed"]
     gt = metadata["metrics"]["gt"]  # written by `hjgames record --ship`: the figures users are promised
     assert gt["n_test_states"] > 0 and 0.0 <= gt["collision_rate"] <= 1.0 and metadata["command"]
-    from controllers.policy import ValuePolicy
-
-    controls = ValuePolicy(network).controls(np.full(4, game.horizon), sample_states(game, "gt", 4, 0))
+    controls = policy.controls(np.full(4, game.horizon), sample_states(game, "gt", 4, 0))
     assert controls.shape == (4, 2, len(game.control_names)) and np.all(np.isfinite(controls))
     assert np.all(controls >= game.control_low) and np.all(controls <= game.control_high)
 
