@@ -44,10 +44,11 @@ def test_an_infeasible_cheaper_class_never_wins():
     assert select_branch(totals, feasible).tolist() == [1, 0, 1]  # masked; none feasible: all compete; plain argmin
 
 
-def jump_dataset(count: int = 400, steps: int = 4, costates: np.ndarray | None = None) -> dict:
+def jump_dataset(count: int = 400, steps: int = 4, costates: np.ndarray | None = None,
+                 collides: np.ndarray | None = None) -> dict:
     """Class 0 (V = 10, 1000) exists where d1 > d2, class 1 (V = 1000, 20) everywhere: V jumps at d1 = d2; the
     costates are 0, or class k's constant ``costates[k]`` (2, n): then, as in an open-loop equilibrium, not the
-    gradient of the class's value."""
+    gradient of the class's value; ``collides`` (N, C): the ``branch_collision`` array (absent when None)."""
     x0 = sample_states(GAME, "hj", count, np.random.default_rng(1))
     t = np.linspace(0.0, GAME.horizon, steps)
     exists = np.stack([x0[:, 0] > x0[:, 2], np.ones(count, bool)], 1)
@@ -66,7 +67,8 @@ def jump_dataset(count: int = 400, steps: int = 4, costates: np.ndarray | None =
         "t": np.broadcast_to(t, (count, steps)), "x0": x0, "x": chosen(path), "value": chosen(value),
         "costate": chosen(costate), "control": np.zeros((count, steps, 2, 1)), "collision": np.zeros(count, bool),
         "converged": np.ones(count, bool), "branch_x": path, "branch_value": value, "branch_costate": costate,
-        "branch_converged": exists, "interaction_class": selected})
+        "branch_converged": exists, "interaction_class": selected,
+        **({} if collides is None else {"branch_collision": collides})})
 
 
 def test_a_known_jump_is_fitted(tmp_path):
@@ -356,6 +358,27 @@ def test_the_costate_heads_initial_term_is_weighted_c0p_by_default_c0_times_cp(t
     assert trained.last_terms["total"] == pytest.approx(total, rel=1e-5)
     with pytest.raises(ValueError, match="initial_costate_head_weight"):
         BranchSettings(initial_costate_head_weight=-1.0)
+
+
+def test_collision_free_branches_drop_colliding_class_equilibria_and_label_them_infeasible():
+    from training.learning.methods.branch import BranchPoints
+
+    count, steps = 40, 4
+    x0 = sample_states(GAME, "hj", count, np.random.default_rng(1))
+    collides = np.stack([np.zeros(count, bool), x0[:, 0] > x0[:, 2] + 1.0], 1)  # class 1 collides at some states
+    assert 0 < collides[:, 1].sum() < count
+    dataset = jump_dataset(count, steps, collides=collides)
+    exists = dataset.extras["branch_converged"].astype(bool)
+    plain, free = BranchPoints(dataset, GAME), BranchPoints(dataset, GAME, collision_free=True)
+    for k in range(2):
+        assert len(plain.heads[k][0]) == exists[:, k].sum() * steps
+        assert len(free.heads[k][0]) == (exists[:, k] & ~collides[:, k]).sum() * steps
+        assert len(free.initial[k][0]) == (exists[:, k] & ~collides[:, k]).sum()
+    initial_labels = free.feasibility[2][:count].numpy()  # every state has a class without collision: all kept
+    np.testing.assert_array_equal(initial_labels, (exists & ~collides).astype(np.float32))
+    np.testing.assert_array_equal(plain.feasibility[2][:count].numpy(), exists.astype(np.float32))
+    with pytest.raises(ValueError, match="branch_collision"):
+        BranchPoints(jump_dataset(count, steps), GAME, collision_free=True)
 
 
 def test_feasibility_weights_are_the_detached_probabilities_over_their_mean():

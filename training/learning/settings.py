@@ -172,6 +172,8 @@ class BranchSettings(SupervisedSettings):
     initial_weight: float = 0.0  # C_0: each head's supervised loss again on its class's initial states (tau = T)
     control: str = "gradient"  # the control costate: "gradient" (dV_k/dx) or "costate" (a costate head per class)
     costate_head_weight: float = 1.0  # C_p of the costate heads' mean ||p_k - lambda^k|| (control "costate")
+    collision_free_branches: bool = False  # a class whose equilibrium collides counts as having none (off its
+    # head's points, labelled infeasible), so no head learns the penalty's values
     initial_costate_head_weight: float | None = None  # the costate heads' term on the initial states (None: C_0 C_p;
     # 0: C_0 weighs the value heads alone)
     # HL phase (off by default: residual_weight 0 is pure branch SL; total steps pretrain_iterations + iterations)

@@ -11,7 +11,8 @@ HL phase (``residual_weight > 0``, after ``pretrain_iterations``): + sum_k [ C_r
 ``collocation_domain``), r_k the HJI residual of head k and w_k = p_k / mean_b p_k, p_k = sigmoid(feasibility logit
 k) detached: the PDE is enforced where class k exists, at HL's weight scale (mean weight 1).
 
-Feasibility labels: at an initial state (tau = T) every class is labelled by whether its equilibrium converged;
+Feasibility labels: at an initial state (tau = T) every class is labelled by whether its equilibrium converged (and,
+with ``collision_free_branches``, stays out of the collision set: a colliding class equilibrium counts as none);
 along a class-k trajectory class k is feasible, and a class infeasible from the trajectory's initial state stays
 infeasible along it; other (point, class) pairs carry no label.
 """
@@ -45,7 +46,9 @@ def networks(game: Game, settings: BranchSettings) -> dict:
 class BranchPoints:
     """Per-class trajectory points, feasibility labels and initial-state orders as float32 tensors."""
 
-    def __init__(self, dataset: Dataset, game: Game) -> None:
+    def __init__(self, dataset: Dataset, game: Game, collision_free: bool = False) -> None:
+        """``collision_free``: a class whose equilibrium enters the collision set counts as having none there (off
+        its head's points, labelled infeasible)."""
         missing = [name for name in BRANCH_ARRAYS if name not in dataset.extras]
         if missing:
             raise ValueError(f"the dataset has no branch arrays ({', '.join(missing)}): make it with "
@@ -53,6 +56,11 @@ class BranchPoints:
         classes = classes_of(game)
         x, value = dataset.extras["branch_x"], dataset.extras["branch_value"]
         costate, exists = dataset.extras["branch_costate"], dataset.extras["branch_converged"].astype(bool)
+        if collision_free:
+            if "branch_collision" not in dataset.extras:
+                raise ValueError("collision_free_branches needs the dataset's branch_collision array: make the "
+                                 "data with `hjgames data --branches`")
+            exists = exists & ~dataset.extras["branch_collision"].astype(bool)
         if x.shape[1] != classes:
             raise ValueError(f"the dataset has {x.shape[1]} classes per state; {game.name} declares {classes}")
         t = dataset.t[0]
@@ -90,7 +98,7 @@ class BranchPoints:
         # initial-state orders: the selected class beats every other class that has an equilibrium there
         selected = dataset.extras["interaction_class"]
         pairs = [(row, selected[row], other) for row in np.flatnonzero(selected >= 0) for other in range(classes)
-                 if other != selected[row] and exists[row, other]]
+                 if other != selected[row] and exists[row, other] and exists[row, selected[row]]]
         self.order = None
         if pairs:
             rows, winners, losers = (np.array(column) for column in zip(*pairs))
@@ -150,7 +158,7 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
     ``pretrain_iterations + iterations`` steps; with ``residual_weight > 0`` the last ``iterations`` add
     :func:`residual_terms` (HL's loop: the tau-window grows over ``growth_fraction`` of them)."""
     network: BranchValueNetwork = trainer.modules["value"]
-    points = BranchPoints(dataset, game)
+    points = BranchPoints(dataset, game, settings.collision_free_branches)
     supervised = supervised_weights(settings)
     heads = range(len(network.heads))
     weights = {f"{name}_{k}": weight for k in heads for name, weight in supervised.items()}
