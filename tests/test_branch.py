@@ -356,6 +356,9 @@ def test_the_costate_heads_initial_term_is_weighted_c0p_by_default_c0_times_cp(t
     assert {name.rsplit("_", 1)[0] for name in terms} == set(weights)
     total = sum(weights[name.rsplit("_", 1)[0]] * term for name, term in terms.items())
     assert trained.last_terms["total"] == pytest.approx(total, rel=1e-5)
+    alone = dataclasses.replace(settings, initial_weight=0.0, initial_costate_head_weight=3.0)  # C_0p without C_0
+    trained = fit(GAME, "branch", alone, tmp_path / "alone.pt", jump_dataset(count=40), progress=False)
+    assert {"initial_costate_head_0", "initial_costate_head_1"} <= set(trained.last_terms)
     with pytest.raises(ValueError, match="initial_costate_head_weight"):
         BranchSettings(initial_costate_head_weight=-1.0)
 

@@ -173,7 +173,8 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
     weights.update({f"residual_{k}": settings.residual_weight for k in heads})
     weights.update({f"boundary_{k}": settings.boundary_weight for k in heads})
     start = settings.pretrain_iterations
-    sources = (("", False),) + ((("initial_", True),) if settings.initial_weight > 0 else ())  # (prefix, initial)
+    on_initial = settings.initial_weight > 0 or (network.costate_heads and initial_costate > 0)
+    sources = (("", False),) + ((("initial_", True),) if on_initial else ())  # (prefix, initial)
     for iteration in trainer.iterations(start + settings.iterations):
         terms = {}
         for k, head in enumerate(network.heads):
