@@ -3,7 +3,9 @@
 Where the selected equilibrium switches class (who passes first), each player's value jumps; within one class it
 is smooth. A :class:`BranchValueNetwork` holds one :class:`~controllers.network.ValueNetwork` per class of
 ``game.interaction_classes`` (head k gives V_k = (V_k,1, V_k,2)) and a feasibility network giving a logit per
-class (positive: class k has an equilibrium at (tau, x)). The game's value is
+class (its sigmoid: the probability that class k has an equilibrium at (tau, x)). Class k counts as feasible where
+that probability exceeds the model's ``feasibility_threshold`` (default 0.5: a positive logit; lower keeps a class
+in the argmin unless it is confidently absent). The game's value is
 
     V = V_k*,  k* = argmin over feasible k of V_k,1 + V_k,2     (lowest total cost, the BVP's rule)
 
@@ -15,12 +17,13 @@ class's BVP costates (``control="costate"``: an open-loop costate is not the val
 A checkpoint is a ``torch.save`` of a plain dict (``weights_only`` loadable)::
 
     {"format": FORMAT, "game": game_parameters(game), "heads": [{architecture, normalisation, state_dict}, ...],
-     "feasibility": {"hidden": [...], "state_dict": {...}}, "metadata": {...},
+     "feasibility": {"hidden": [...], "state_dict": {...}, "threshold": p}, "metadata": {...},
      "costate_heads": [{architecture, state_dict}, ...]}      (the last with control="costate" only)
 """
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Sequence
@@ -39,6 +42,20 @@ from .network import MLP, ValueNetwork
 
 FORMAT = "hjgames-branch-value/1"
 CONTROLS = ("gradient", "costate")  # where a branch model's control costate comes from (module docstring)
+DEFAULT_FEASIBILITY_THRESHOLD = 0.5  # a class is feasible where its feasibility probability exceeds this
+
+
+def check_feasibility_threshold(threshold: float) -> float:
+    """``threshold`` as a float strictly between 0 and 1; ValueError otherwise."""
+    if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not 0.0 < threshold < 1.0:
+        raise ValueError(f"feasibility_threshold (--feasibility-threshold) must be a probability strictly between 0 "
+                         f"and 1, got {threshold!r}")
+    return float(threshold)
+
+
+def logit(probability: float) -> float:
+    """log(p / (1 - p)) of a probability strictly between 0 and 1."""
+    return math.log(probability / (1.0 - probability))
 
 
 def select_branch(totals: np.ndarray | torch.Tensor, feasible: np.ndarray | torch.Tensor):
@@ -60,16 +77,18 @@ def classes_of(game: Game) -> int:
 
 class BranchValueNetwork(nn.Module):
     """Per-class values ``(B,), (B, n) -> (B, C, 2)`` and feasibility logits ``(B, C)``; V = V_k* ``(B, 2)``; with
-    ``control="costate"`` also per-class costates ``(B, C, 2, n)`` (``costate_heads``, same widths as the heads)."""
+    ``control="costate"`` also per-class costates ``(B, C, 2, n)`` (``costate_heads``, same widths as the heads).
+    ``feasibility_threshold``: the probability above which a class counts as feasible in the argmin."""
 
     def __init__(self, game: Game, hidden: Sequence[int] = (64, 64, 64), activation: str = "tanh",
                  structure: str = "joint", feasibility_hidden: Sequence[int] = (32, 32), control: str = "gradient",
-                 **network_options) -> None:
+                 feasibility_threshold: float = DEFAULT_FEASIBILITY_THRESHOLD, **network_options) -> None:
         super().__init__()
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
         self.game = game
         self.control = control
+        self.feasibility_threshold = check_feasibility_threshold(feasibility_threshold)
         classes = classes_of(game)
         self.heads = nn.ModuleList(ValueNetwork(game, hidden, activation, structure=structure, **network_options)
                                    for _ in range(classes))
@@ -103,6 +122,15 @@ class BranchValueNetwork(nn.Module):
         time_to_go, state = self.heads[0]._check(time_to_go, state)
         return self.feasibility(self._normalised(time_to_go, state))
 
+    @property
+    def feasibility_logit_threshold(self) -> float:
+        """The logit above which a class counts as feasible: logit(feasibility_threshold)."""
+        return logit(self.feasibility_threshold)
+
+    def feasible(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Whether each class counts as feasible, probability > ``feasibility_threshold``: ``(B, C)`` bool."""
+        return self.feasibility_logits(time_to_go, state) > self.feasibility_logit_threshold
+
     def feasibility_folded(self) -> FoldedWeights:
         """The feasibility network folded on physical [tau, x] (float64, detached): logits (B, C)."""
         with torch.no_grad():
@@ -117,12 +145,12 @@ class BranchValueNetwork(nn.Module):
     def selected(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """k* (B,) long."""
         totals = self.head_values(time_to_go, state).sum(-1)
-        return select_branch(totals, self.feasibility_logits(time_to_go, state) > 0)
+        return select_branch(totals, self.feasible(time_to_go, state))
 
     def forward(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """V = V_k*: ``(B,), (B, n) -> (B, 2)``."""
         values = self.head_values(time_to_go, state)
-        choice = select_branch(values.sum(-1), self.feasibility_logits(time_to_go, state) > 0)
+        choice = select_branch(values.sum(-1), self.feasible(time_to_go, state))
         return values[torch.arange(values.shape[0]), choice]
 
 
@@ -141,9 +169,10 @@ class BranchValueFunction:
         self.metadata = dict(metadata or {})
 
     def feasible(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """Whether each class has an equilibrium (feasibility logit > 0): ``(B,), (B, n) -> (B, C)`` bool."""
+        """Whether each class counts as feasible (probability > the network's ``feasibility_threshold``):
+        ``(B,), (B, n) -> (B, C)`` bool."""
         time_to_go, state = _inputs(time_to_go, state)
-        return self.feasibility_function(time_to_go, state) > 0
+        return self.feasibility_function(time_to_go, state) > self.network.feasibility_logit_threshold
 
     def _costates(self, head: int, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Class ``head``'s costate head: p (B, 2, n) float64."""
@@ -199,7 +228,8 @@ def save(path: str | os.PathLike, network: BranchValueNetwork, metadata: dict | 
     """Write every head, the feasibility network and ``metadata`` atomically to ``path``."""
     payload = {"format": FORMAT, "game": game_parameters(network.game),
                "heads": [_head_payload(head) for head in network.heads],
-               "feasibility": {"hidden": network.feasibility_hidden, "state_dict": _state_dict(network.feasibility)},
+               "feasibility": {"hidden": network.feasibility_hidden, "state_dict": _state_dict(network.feasibility),
+                               "threshold": network.feasibility_threshold},
                "metadata": plain(dict(metadata or {}))}
     if network.costate_heads:
         payload["costate_heads"] = [{"architecture": dict(head.architecture), "state_dict": _state_dict(head)}
@@ -228,19 +258,23 @@ def is_branch(path: str | os.PathLike) -> bool:
     return _read(path) is not None
 
 
-def load(path: str | os.PathLike, game: Game | None = None) -> BranchValueFunction:
-    """The :class:`BranchValueFunction` of a checkpoint (``game``, if given, must match exactly)."""
+def load(path: str | os.PathLike, game: Game | None = None,
+         feasibility_threshold: float | None = None) -> BranchValueFunction:
+    """The :class:`BranchValueFunction` of a checkpoint (``game``, if given, must match exactly), with its stored
+    feasibility threshold (0.5 where it stores none) or ``feasibility_threshold`` instead."""
     payload = read(path)
+    if feasibility_threshold is None:
+        feasibility_threshold = payload["feasibility"].get("threshold", DEFAULT_FEASIBILITY_THRESHOLD)
     stored = canonical_parameters(payload["game"])
     if game is not None and game_parameters(game) != stored:
         raise ValueError(f"checkpoint {path} is for another game: {payload['game']} vs {game_parameters(game)}")
     stored_game = game_from_parameters(stored)
     first = payload["heads"][0]["architecture"]
     costate_heads = payload.get("costate_heads", [])
+    options = {key: first[key] for key in ("adaptive", "terminal_form", "value_scale", "input_frequency")}
     network = BranchValueNetwork(stored_game, first["hidden"], first["activation"], first["structure"],
                                  payload["feasibility"]["hidden"], "costate" if costate_heads else "gradient",
-                                 **{key: first[key] for key in ("adaptive", "terminal_form", "value_scale",
-                                                                "input_frequency")})
+                                 feasibility_threshold, **options)
     if len(payload["heads"]) != len(network.heads):
         raise ValueError(f"checkpoint {path} has {len(payload['heads'])} heads; {stored_game.name} declares "
                          f"{len(network.heads)} interaction classes")

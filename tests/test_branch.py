@@ -352,13 +352,20 @@ def test_the_costate_heads_initial_term_is_weighted_c0p_by_default_c0_times_cp(t
     trained = fit(GAME, "branch", settings, tmp_path / "initial.pt", jump_dataset(count=40), progress=False)
     weights = {"value": 1.0, "costate": 0.3, "costate_head": 0.5, "initial_value": 2.0, "initial_costate": 0.6,
                "initial_costate_head": expected, "feasibility": 1.0}
+    weights = {name: weight for name, weight in weights.items() if weight > 0}  # a zero-weighted term is skipped
     terms = {name: term for name, term in trained.last_terms.items() if name != "total"}
     assert {name.rsplit("_", 1)[0] for name in terms} == set(weights)
     total = sum(weights[name.rsplit("_", 1)[0]] * term for name, term in terms.items())
     assert trained.last_terms["total"] == pytest.approx(total, rel=1e-5)
+    reference = fit(GAME, "branch", dataclasses.replace(settings, initial_costate_head_weight=7.0),
+                    tmp_path / "reference.pt", jump_dataset(count=40), progress=False)
+    for mine, theirs in zip(trained.modules["value"].heads, reference.modules["value"].heads):
+        for name, tensor in mine.state_dict().items():  # C_0p moves the costate heads, never the value heads
+            assert torch.equal(tensor, theirs.state_dict()[name])
     alone = dataclasses.replace(settings, initial_weight=0.0, initial_costate_head_weight=3.0)  # C_0p without C_0
     trained = fit(GAME, "branch", alone, tmp_path / "alone.pt", jump_dataset(count=40), progress=False)
     assert {"initial_costate_head_0", "initial_costate_head_1"} <= set(trained.last_terms)
+    assert not any(name.startswith("initial_value") for name in trained.last_terms)
     with pytest.raises(ValueError, match="initial_costate_head_weight"):
         BranchSettings(initial_costate_head_weight=-1.0)
 
@@ -477,3 +484,66 @@ def test_the_selection_report_splits_the_initial_error_by_the_selected_class(bvp
     assert (report.states, report.wrong) == (2, 1)
     assert (report.initial_mae, report.right_mae, report.wrong_mae, report.wrong_share) == (5.0, 0.0, 10.0, 1.0)
     np.testing.assert_allclose(report.mae_by_time[1:], 2.0)
+
+
+def test_the_feasibility_threshold_decides_which_classes_compete_and_is_stored_in_the_checkpoint(tmp_path):
+    from controllers.branch import load, logit, read, save
+
+    network = untrained()
+    with torch.no_grad():
+        network.feasibility.layers[-1].bias.copy_(torch.tensor([0.5, -2.0]))  # logits around both thresholds
+    states = sample_states(GAME, "xp", 256, np.random.default_rng(4))
+    time_to_go = np.linspace(0.0, GAME.horizon, 256)
+    tensors = torch.as_tensor(time_to_go), torch.as_tensor(states)
+    logits = network.feasibility_logits(*tensors).detach().numpy()
+    totals = network.head_values(*tensors).sum(-1).detach().numpy()
+    choices = {}
+    for threshold in (0.5, 0.2, 0.05):
+        path = tmp_path / f"p{threshold}.pt"
+        network.feasibility_threshold = threshold
+        expected = select_branch(totals, logits > np.log(threshold / (1 - threshold)))
+        assert np.array_equal(network.selected(*tensors).numpy(), expected)
+        loaded = load(save(path, network), GAME)
+        assert loaded.network.feasibility_threshold == threshold == read(path)["feasibility"]["threshold"]
+        assert np.array_equal(loaded.feasible(time_to_go, states), logits > logit(threshold))
+        assert np.array_equal(loaded.selected(time_to_go, states), expected)
+        choices[threshold] = expected
+    assert not np.array_equal(choices[0.5], choices[0.05])  # the threshold changes the selection here
+    assert load(path, GAME, feasibility_threshold=0.5).network.feasibility_threshold == 0.5  # override
+    old = read(path)
+    del old["feasibility"]["threshold"]  # a checkpoint written before thresholds existed
+    torch.save(old, tmp_path / "old.pt")
+    assert load(tmp_path / "old.pt", GAME).network.feasibility_threshold == 0.5
+    for bad in (0.0, 1.0, -0.1, 1.5, True, float("nan")):
+        with pytest.raises(ValueError, match="strictly between 0 and 1"):
+            BranchValueNetwork(GAME, feasibility_threshold=bad)
+        with pytest.raises(ValueError, match="--feasibility-threshold"):
+            BranchSettings(feasibility_threshold=bad)
+
+
+def test_a_resume_may_change_the_feasibility_threshold_and_evaluate_overrides_it(tmp_path, bvp_data):
+    from controllers.branch import read
+    from training.cli import main
+
+    model = tmp_path / "branch.pt"
+    common = ["train", "--game", "intersection", "--types", "na,na", "--method", "branch", "--data",
+              str(bvp_data["branches"]), "--out", str(model), "--iterations", "4", "--batch-size", "8",
+              "--hidden", "8,8", "--quiet"]
+    assert main([*common, "--feasibility-threshold", "0.2"]) == 0
+    first = read(model)
+    assert first["feasibility"]["threshold"] == 0.2
+    assert main([*common, "--resume", "--feasibility-threshold", "0.1"]) == 0  # re-exports, learns nothing new
+    second = read(model)
+    assert second["feasibility"]["threshold"] == 0.1 and second["metadata"]["iteration"] == 4
+    for key, tensor in first["heads"][0]["state_dict"].items():
+        assert torch.equal(tensor, second["heads"][0]["state_dict"][key])
+    evaluate = ["evaluate", "--test-set", str(bvp_data["plain"]), "--no-plots"]
+    assert main([*evaluate, "--checkpoint", str(model), "--out", str(tmp_path / "e"),
+                 "--feasibility-threshold", "0.3"]) == 0
+    assert json.loads((tmp_path / "e" / "metrics.json").read_text())["feasibility_threshold"] == 0.3
+    smooth = tmp_path / "sl.pt"
+    assert main(["train", "--game", "intersection", "--types", "na,na", "--method", "sl", "--data",
+                 str(bvp_data["plain"]), "--out", str(smooth), "--iterations", "2", "--batch-size", "8",
+                 "--hidden", "8,8", "--quiet"]) == 0
+    with pytest.raises(ValueError, match="applies to branch checkpoints"):
+        main([*evaluate, "--checkpoint", str(smooth), "--out", str(tmp_path / "f"), "--feasibility-threshold", "0.3"])

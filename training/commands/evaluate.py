@@ -26,6 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--autograd", action="store_true", help="costates by torch autograd, not the fast path")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument("--allow-partial", action="store_true", help="evaluate the shards written so far")
+    parser.add_argument("--feasibility-threshold", type=float, default=None, metavar="P",
+                        help="branch checkpoints: select among the classes whose feasibility probability exceeds P "
+                             "instead of the stored threshold (0 < P < 1)")
 
 
 def write_json(path: Path, payload: dict) -> None:
@@ -36,20 +39,37 @@ def write_json(path: Path, payload: dict) -> None:
     os.replace(temporary, path)
 
 
+def _policy(args: argparse.Namespace, game):
+    """The checkpoint's ValuePolicy, with ``--feasibility-threshold`` applied (branch checkpoints only)."""
+    from controllers import ValuePolicy, branch
+
+    if args.feasibility_threshold is None:
+        return ValuePolicy.load(args.checkpoint, game=game, fast=not args.autograd)
+    if not branch.is_branch(args.checkpoint):
+        raise ValueError(f"--feasibility-threshold applies to branch checkpoints (--method branch); "
+                         f"{args.checkpoint} is not one")
+    value_function = branch.load(args.checkpoint, game, feasibility_threshold=args.feasibility_threshold)
+    policy = ValuePolicy(value_function)
+    policy.metadata = value_function.metadata
+    return policy
+
+
 def run(args: argparse.Namespace) -> int:
-    from controllers import ValuePolicy
     from hjgames_env.games import game_from_parameters
     from training.groundtruth.dataset import Dataset
 
     dataset = Dataset.load(args.test_set, allow_partial=True) if args.allow_partial else Dataset.load(args.test_set)
     metadata = dataset.metadata
     game = game_from_parameters(metadata["game"])
-    policy = ValuePolicy.load(args.checkpoint, game=game, fast=not args.autograd)
+    policy = _policy(args, game)
     result = evaluate(policy, dataset, EvaluationSettings(dt=args.dt, samples=args.samples))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     metrics = {**result.metrics, "checkpoint": str(args.checkpoint), "test_set": str(args.test_set),
                "game": metadata["game"], "costate_path": "autograd" if args.autograd else "fast"}
+    threshold = getattr(getattr(policy.value_function, "network", None), "feasibility_threshold", None)
+    if threshold is not None:
+        metrics["feasibility_threshold"] = threshold
     write_json(out / "metrics.json", metrics)
     (out / "metrics.md").write_text(f"# Closed-loop evaluation\n\ncheckpoint `{args.checkpoint}`, test set "
                                     f"`{args.test_set}`\n\n" + markdown_table(result.metrics))

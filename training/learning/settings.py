@@ -176,6 +176,8 @@ class BranchSettings(SupervisedSettings):
     # head's points, labelled infeasible), so no head learns the penalty's values
     initial_costate_head_weight: float | None = None  # the costate heads' term on the initial states (None: C_0 C_p;
     # 0: C_0 weighs the value heads alone)
+    feasibility_threshold: float = 0.5  # the selection's: class k is feasible where sigmoid(logit k) exceeds it (not
+    # used in training; stored in the checkpoint; may change on resume, which exports with the new value)
     # HL phase (off by default: residual_weight 0 is pure branch SL; total steps pretrain_iterations + iterations)
     pretrain_iterations: int = 0  # supervised-only steps before the residual starts (--init a branch SL run: 0)
     residual_weight: float = 0.0  # weight of each head's feasibility-weighted L1 HJI residual (HL: 0.01)
@@ -187,10 +189,11 @@ class BranchSettings(SupervisedSettings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from controllers.branch import CONTROLS
+        from controllers.branch import CONTROLS, check_feasibility_threshold
 
         if self.control not in CONTROLS:
             raise ValueError(f"control (--control) must be one of {CONTROLS}, got {self.control!r}")
+        check_feasibility_threshold(self.feasibility_threshold)
 
 
 @dataclasses.dataclass(frozen=True)

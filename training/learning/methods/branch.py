@@ -39,7 +39,9 @@ def networks(game: Game, settings: BranchSettings) -> dict:
     """One branch value network (a head per interaction class and the feasibility network)."""
     return {"value": BranchValueNetwork(game, settings.hidden, settings.activation, settings.structure or "joint",
                                         settings.feasibility_hidden, adaptive=settings.adaptive,
-                                        control=settings.control, terminal_form=settings.terminal_form,
+                                        control=settings.control,
+                                        feasibility_threshold=settings.feasibility_threshold,
+                                        terminal_form=settings.terminal_form,
                                         value_scale=settings.value_scale, input_frequency=settings.input_frequency)}
 
 
@@ -156,7 +158,8 @@ def residual_terms(game: Game, network: BranchValueNetwork, time_to_go: torch.Te
 def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Dataset) -> None:
     """Minibatch Adam on every head's supervised loss, the feasibility BCE and the order hinge for
     ``pretrain_iterations + iterations`` steps; with ``residual_weight > 0`` the last ``iterations`` add
-    :func:`residual_terms` (HL's loop: the tau-window grows over ``growth_fraction`` of them)."""
+    :func:`residual_terms` (HL's loop: the tau-window grows over ``growth_fraction`` of them). Head terms weighted 0
+    are neither computed nor logged (the same steps: a zero-weighted term adds exact zeros to the gradients)."""
     network: BranchValueNetwork = trainer.modules["value"]
     points = BranchPoints(dataset, game, settings.collision_free_branches)
     supervised = supervised_weights(settings)
@@ -183,10 +186,11 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
                 if batch is None:  # the class has no trajectory, so no initial state either
                     break
                 time_to_go, state, value, costate = batch
-                for name, term in supervised_losses(head, time_to_go, state, value,
-                                                    costate if settings.costate_loss else None).items():
-                    terms[f"{prefix}{name}_{k}"] = term
-                if network.costate_heads:
+                if any(weights[f"{prefix}{name}_{k}"] > 0 for name in supervised):  # a term weighted 0 is skipped
+                    for name, term in supervised_losses(head, time_to_go, state, value,
+                                                        costate if settings.costate_loss else None).items():
+                        terms[f"{prefix}{name}_{k}"] = term
+                if network.costate_heads and weights[f"{prefix}costate_head_{k}"] > 0:
                     error = network.costate_heads[k](time_to_go, state) - costate
                     terms[f"{prefix}costate_head_{k}"] = torch.linalg.vector_norm(error, dim=-1).mean()
         time_to_go, state, labels, known = points.sample_feasibility(settings.batch_size, trainer.generator)
