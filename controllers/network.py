@@ -180,7 +180,10 @@ class ValueNetwork(nn.Module):
         return output[:, player] if self.structure == "joint" else output[:, 0]
 
     def _value(self, time_to_go: torch.Tensor, state: torch.Tensor, inputs: tuple) -> torch.Tensor:
-        values = torch.stack([self._network(time_to_go, inputs[i], i) for i in (0, 1)], dim=-1)
+        if self.structure == "joint":  # one pass gives both players' outputs
+            values = self.mlp(self._mlp_inputs(time_to_go, inputs[0], 0))
+        else:
+            values = torch.stack([self._network(time_to_go, inputs[i], i) for i in (0, 1)], dim=-1)
         values = self.value_scale * values
         if self.terminal_form:
             values = self.game.terminal_cost(state) + (time_to_go[:, None] / self.game.horizon) * values

@@ -343,6 +343,27 @@ def test_the_initial_weight_adds_each_heads_supervised_loss_on_its_initial_state
         BranchSettings(initial_weight=-1.0)
 
 
+def test_the_initial_batch_size_sizes_the_initial_state_minibatches_alone(tmp_path, monkeypatch):
+    from training.learning.methods.branch import BranchPoints
+
+    sizes = []
+    sample_head = BranchPoints.sample_head
+
+    def recording(self, k, count, generator, initial=False):
+        sizes.append((initial, count))
+        return sample_head(self, k, count, generator, initial)
+
+    monkeypatch.setattr(BranchPoints, "sample_head", recording)
+    settings = BranchSettings(iterations=2, batch_size=16, hidden=(8, 8), feasibility_hidden=(4,), initial_weight=1.0)
+    for initial_batch_size, expected in [(None, 16), (5, 5)]:
+        sizes.clear()
+        fit(GAME, "branch", dataclasses.replace(settings, initial_batch_size=initial_batch_size),
+            tmp_path / f"b{expected}.pt", jump_dataset(count=40), progress=False)
+        assert sorted(set(sizes)) == [(False, 16), (True, expected)] and len(sizes) == 2 * 2 * 2  # steps x heads x 2
+    with pytest.raises(ValueError, match="initial_batch_size"):
+        BranchSettings(initial_batch_size=0)
+
+
 @pytest.mark.parametrize("initial_costate_head_weight, expected", [(None, 2.0 * 0.5), (0.0, 0.0), (3.0, 3.0)])
 def test_the_costate_heads_initial_term_is_weighted_c0p_by_default_c0_times_cp(tmp_path, initial_costate_head_weight,
                                                                              expected):

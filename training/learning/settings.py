@@ -17,7 +17,7 @@ import typing
 #: field -> (least value, whether the least value itself is allowed); every method's counts, sizes and rates
 LIMITS: dict[str, tuple[float, bool]] = {
     "iterations": (1, True), "pretrain_iterations": (0, True), "batch_size": (1, True), "collocation_size": (1, True),
-    "stages": (1, True), "checkpoint_every": (1, True), "log_every": (1, True), "learning_rate": (0.0, False),
+    "stages": (1, True), "initial_batch_size": (1, True), "checkpoint_every": (1, True), "log_every": (1, True), "learning_rate": (0.0, False),
     "final_learning_rate": (0.0, True), "value_scale": (0.0, False), "input_frequency": (0.0, False),
     "costate_reference": (0.0, False), "initial_slope": (0.0, False), "growth_fraction": (0.0, True),
     "value_weight": (0.0, True), "costate_weight": (0.0, True), "boundary_weight": (0.0, True),
@@ -170,6 +170,7 @@ class BranchSettings(SupervisedSettings):
     order_weight: float = 0.0  # C_o of the hinge max(0, T_selected - T_other + order_margin) at initial states
     order_margin: float = 0.0  # cost units
     initial_weight: float = 0.0  # C_0: each head's supervised loss again on its class's initial states (tau = T)
+    initial_batch_size: int | None = None  # points per head of the C_0 terms' minibatch (None: batch_size)
     control: str = "gradient"  # the control costate: "gradient" (dV_k/dx) or "costate" (a costate head per class)
     costate_head_weight: float = 1.0  # C_p of the costate heads' mean ||p_k - lambda^k|| (control "costate")
     collision_free_branches: bool = False  # a class whose equilibrium collides counts as having none (off its

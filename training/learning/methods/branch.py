@@ -182,7 +182,8 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
         terms = {}
         for k, head in enumerate(network.heads):
             for prefix, initial in sources:
-                batch = points.sample_head(k, settings.batch_size, trainer.generator, initial=initial)
+                size = (settings.initial_batch_size or settings.batch_size) if initial else settings.batch_size
+                batch = points.sample_head(k, size, trainer.generator, initial=initial)
                 if batch is None:  # the class has no trajectory, so no initial state either
                     break
                 time_to_go, state, value, costate = batch
