@@ -562,6 +562,12 @@ def test_a_resume_may_change_the_feasibility_threshold_and_evaluate_overrides_it
     assert main([*evaluate, "--checkpoint", str(model), "--out", str(tmp_path / "e"),
                  "--feasibility-threshold", "0.3"]) == 0
     assert json.loads((tmp_path / "e" / "metrics.json").read_text())["feasibility_threshold"] == 0.3
+    assert main([*evaluate, "--checkpoint", str(model), "--out", str(tmp_path / "s"), "--swap-players"]) == 0
+    swapped = json.loads((tmp_path / "s" / "metrics.json").read_text())
+    from training.experiments.evaluation import evaluate as evaluate_policy
+
+    expected = evaluate_policy(ValuePolicy.load(model), Dataset.load(bvp_data["plain"]).swapped()).metrics
+    assert swapped["swap_players"] and swapped["value_mae"] == pytest.approx(expected["value_mae"], rel=1e-12)
     smooth = tmp_path / "sl.pt"
     assert main(["train", "--game", "intersection", "--types", "na,na", "--method", "sl", "--data",
                  str(bvp_data["plain"]), "--out", str(smooth), "--iterations", "2", "--batch-size", "8",

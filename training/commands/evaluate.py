@@ -26,6 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--autograd", action="store_true", help="costates by torch autograd, not the fast path")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument("--allow-partial", action="store_true", help="evaluate the shards written so far")
+    parser.add_argument("--swap-players", action="store_true",
+                        help="evaluate on the players-swapped test set (a (na,a) model on an (a,na) set; exact)")
     parser.add_argument("--feasibility-threshold", type=float, default=None, metavar="P",
                         help="branch checkpoints: select among the classes whose feasibility probability exceeds P "
                              "instead of the stored threshold (0 < P < 1)")
@@ -59,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
     from training.groundtruth.dataset import Dataset
 
     dataset = Dataset.load(args.test_set, allow_partial=True) if args.allow_partial else Dataset.load(args.test_set)
+    if args.swap_players:
+        dataset = dataset.swapped()
     metadata = dataset.metadata
     game = game_from_parameters(metadata["game"])
     policy = _policy(args, game)
@@ -66,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     metrics = {**result.metrics, "checkpoint": str(args.checkpoint), "test_set": str(args.test_set),
-               "game": metadata["game"], "costate_path": "autograd" if args.autograd else "fast"}
+               "game": metadata["game"], "costate_path": "autograd" if args.autograd else "fast",
+               "swap_players": args.swap_players}
     threshold = getattr(getattr(policy.value_function, "network", None), "feasibility_threshold", None)
     if threshold is not None:
         metrics["feasibility_threshold"] = threshold
