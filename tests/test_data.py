@@ -135,3 +135,25 @@ def test_datasets_concatenate_in_order_and_refuse_another_game(tmp_path, game, s
     check_dataset_game(older, game)
     with pytest.raises(ValueError, match="swap-players"):
         check_dataset_game(older, make_game("intersection", types=("a", "na")))
+
+
+def test_each_state_records_its_solver_cpu_seconds_and_an_older_shard_without_them_still_loads(tmp_path, game, states):
+    import time
+
+    from training.commands.train import data_cpu_seconds
+
+    started = time.process_time()
+    generate(game, states, tmp_path / "timed", FAST, shard_size=1, workers=1, progress=False)
+    spent = time.process_time() - started
+    data = Dataset.load(tmp_path / "timed")
+    assert data.cpu_seconds.shape == (2,) and (data.cpu_seconds > 0).all()
+    assert data.cpu_seconds.sum() <= spent  # the solves are part of this process's CPU time
+    assert data_cpu_seconds(data) == pytest.approx(float(data.cpu_seconds.sum()))
+    assert np.array_equal(data.swapped().cpu_seconds, data.cpu_seconds)
+    shard = tmp_path / "timed" / "shard_00001.npz"  # as written before CPU seconds were recorded
+    with np.load(shard) as stored:
+        arrays = {key: stored[key] for key in stored.files if key != "cpu_seconds"}
+    np.savez(shard, **arrays)
+    older = Dataset.load(tmp_path / "timed")
+    assert older.cpu_seconds is None and data_cpu_seconds(older) is None
+    assert np.array_equal(older.value, data.value, equal_nan=True)

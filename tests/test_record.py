@@ -19,7 +19,8 @@ def test_record_writes_a_row_and_the_method_activation_grid(tmp_path):
                  "--quiet"]) == 0
     torch.manual_seed(0)
     model = checkpoint.save(tmp_path / "m.pt", ValueNetwork(game, activation="sin"),
-                            {"method": "hl", "seed": 4, "iteration": 7, "settings": {"activation": "sin"}})
+                            {"method": "hl", "seed": 4, "iteration": 7, "settings": {"activation": "sin"},
+                             "data_seconds": 12.6, "data_cpu_seconds": 3.0})
     results = tmp_path / "results"
     assert main(["record", "--checkpoint", str(model), "--label", "hl-sin", "--results", str(results),
                  "--command", "hjgames train ...", "--test", f"gt={test_set}", "--figures"]) == 0
@@ -32,6 +33,7 @@ def test_record_writes_a_row_and_the_method_activation_grid(tmp_path):
     assert f"| sin | {cell}* (0.50%) |" in tables  # ours (chosen on the test set: no validation), the paper's
     assert "| tanh | - (0.00%) |" in tables  # not run: a dash beside the paper's figure
     assert "`hjgames train ...`" in tables
+    assert row["data_minutes"] == 0.21 and row["data_cpu_minutes"] == 0.05 and "| 0.21 (0.05) |" in tables
 
 
 def test_record_refuses_a_test_flag_without_a_path(tmp_path):

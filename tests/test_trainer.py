@@ -78,9 +78,10 @@ def test_resume_midway_matches_straight_run(tmp_path):
 def test_checkpoint_records_times_and_log(tmp_path):
     game = ScalarLQ()
     trainer = fit(game, "sl", SupervisedSettings.tiny(), tmp_path / "m.pt",
-                  exact_dataset(game), progress=False, data_seconds=12.5)
+                  exact_dataset(game), progress=False, data_seconds=12.5, data_cpu_seconds=3.5)
     metadata = checkpoint.read(tmp_path / "m.pt")["metadata"]
-    assert metadata["data_seconds"] == 12.5 and metadata["training_seconds"] >= 0
+    assert metadata["data_seconds"] == 12.5 and metadata["data_cpu_seconds"] == 3.5
+    assert metadata["training_seconds"] >= 0
     assert metadata["method"] == "sl" and metadata["completed"] and metadata["iteration"] == 6
     header = trainer.log_path.read_text().splitlines()[0]
     assert header == "iteration,elapsed_s,learning_rate,term,value"

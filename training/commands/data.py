@@ -146,4 +146,5 @@ def describe(directory, dataset) -> str:
     converged = dataset.converged
     return (f"{directory}: {len(converged)} states, {int(converged.sum())} converged, "
             f"{int(dataset.collision[converged].sum())} colliding equilibria, "
-            f"{float(dataset.seconds.sum()):.1f} s solver time")
+            f"{float(dataset.seconds.sum()):.1f} s solver time"
+            + ("" if dataset.cpu_seconds is None else f" ({float(dataset.cpu_seconds.sum()):.1f} CPU s)"))

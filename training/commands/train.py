@@ -66,6 +66,13 @@ def data_seconds(dataset: Dataset) -> float | None:
     return None
 
 
+def data_cpu_seconds(dataset: Dataset) -> float | None:
+    """CPU seconds the dataset took to generate: the sum of per-state solver CPU seconds (None where unrecorded)."""
+    if dataset.cpu_seconds is None:
+        return None
+    return float(np.nansum(np.asarray(dataset.cpu_seconds, dtype=float)))
+
+
 def check_dataset_game(dataset: Dataset, game) -> None:
     """Refuse a dataset whose recorded game differs from the one being trained."""
     from hjgames_env.games import canonical_parameters, game_parameters
@@ -116,7 +123,9 @@ def run(args: argparse.Namespace) -> int:
     if args.data:
         dataset = training_data(args.data, game, args.trajectories, args.collision_free_only, args.swap_players)
     trainer = fit(game, args.method, settings, args.out, dataset, seed=args.seed, minutes=args.minutes,
-                  resume=args.resume, progress=not args.quiet, data_seconds=data_seconds(dataset) if dataset is not None else None,
+                  resume=args.resume, progress=not args.quiet,
+                  data_seconds=data_seconds(dataset) if dataset is not None else None,
+                  data_cpu_seconds=data_cpu_seconds(dataset) if dataset is not None else None,
                   data_path=" ".join(args.data) if args.data else None, init=args.init)
     print(json.dumps(summary(trainer, settings, args.out), indent=1, default=str))
     return 0

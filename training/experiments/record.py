@@ -139,6 +139,8 @@ def evaluate_row(args, checkpoint: str | None = None) -> dict:
                                                + init.get("training_cpu_seconds", 0.0)) / 60, 2),
                 "iterations_including_init": (meta.get("iteration") or 0) + (init.get("iteration") or 0),
                 "data_minutes": None if meta.get("data_seconds") is None else round(meta["data_seconds"] / 60, 2),
+                "data_cpu_minutes": (None if meta.get("data_cpu_seconds") is None
+                                     else round(meta["data_cpu_seconds"] / 60, 2)),
                 "settings": settings})
     return row
 
@@ -256,9 +258,17 @@ def grid_table(game: str, rows: list[dict]) -> list[str]:
     return lines
 
 
+def data_cell(row: dict) -> str:
+    """A row's data minutes: the summed per-state solver wall time, its CPU time in brackets where recorded."""
+    if row.get("data_minutes") is None:
+        return "-"
+    cpu = row.get("data_cpu_minutes")
+    return f"{row['data_minutes']}" + ("" if cpu is None else f" ({cpu})")
+
+
 def cost_table(rows: list[dict]) -> list[str]:
     """Paper Table 1 analogue: minutes of BVP data and of training for each method's best row on X_GT."""
-    lines = ["| method | best row | data min (summed per-state BVP time) | training min, wall (CPU) | total min | "
+    lines = ["| method | best row | data min, summed per-state BVP wall (CPU) | training min, wall (CPU) | total min | "
              "X_GT col. |",
              "|---|---|---|---|---|---|"]
     from training.learning.methods import METHODS
@@ -271,7 +281,7 @@ def cost_table(rows: list[dict]) -> list[str]:
         best, _ = cell_row(found)
         data = best.get("data_minutes") or 0.0
         total = data + (best.get("training_minutes") or 0.0)
-        lines.append(f"| {method.upper()} | {best['label']} | {best.get('data_minutes') or '-'} | "
+        lines.append(f"| {method.upper()} | {best['label']} | {data_cell(best)} | "
                      f"{best.get('training_minutes')} ({best.get('training_cpu_minutes')}) | {total:.1f} | "
                      f"{percent(best['tests']['gt']['collision_rate'])} |")
     return lines
@@ -285,7 +295,7 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
              "Collision rate: among test states whose BVP equilibrium is collision-free, the share of closed-loop "
              "rollouts (dt 0.02 s, 1 ms collision checks) that collide. MAEs along the BVP test trajectories. "
              "Minutes are wall-clock on a shared 2-core CPU (1 torch thread), CPU minutes (process time) in "
-             "brackets; rows trained while other jobs shared the machine took longer than they would alone. Data minutes: the sum of per-state BVP seconds of the trajectories used. Runs started from "
+             "brackets; rows trained while other jobs shared the machine took longer than they would alone. Data minutes: the sum of per-state BVP seconds of the trajectories used, wall, with the solver's CPU time in brackets where the data recorded it. Runs started from "
              "another checkpoint (--init) include that run's iterations and minutes.", ""]
     if game in PAPER_GRID:
         lines += ["## Collision rate on X_GT, method x activation (paper's figure in brackets)", "",
@@ -305,7 +315,7 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
             lines += [f"## Types {types[0]},{types[1]} (paper HL: {paper})", ""]
         else:
             lines += ["## Every row", ""]
-        lines += ["| label | method | activation | seed | iters | data min | train min (CPU) | GT col. | GT value MAE | "
+        lines += ["| label | method | activation | seed | iters | data min (CPU) | train min (CPU) | GT col. | GT value MAE | "
                   "GT MAE at tau = T | GT control MAE | XP col. | XP value MAE | XP MAE at tau = T | XP control MAE | "
                   "test states GT/XP | command |", "|" + "---|" * 17]
         for row in (r for r in rows if tuple(r.get("types") or ()) == types):
@@ -313,7 +323,7 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
             show = lambda d, k: "n/a" if d.get(k) is None else f"{d[k]:.3g}"  # noqa: E731
             activation = row.get("activation") or (row.get("settings") or {}).get("activation", "n/a")
             lines.append(f"| {row['label']} | {row['method']} | {activation} | {row['seed']} | "
-                         f"{row.get('iterations_including_init', row['iteration'])} | {row['data_minutes'] or '-'} | "
+                         f"{row.get('iterations_including_init', row['iteration'])} | {data_cell(row)} | "
                          f"{row['training_minutes']} ({row.get('training_cpu_minutes')}) | "
                          f"{percent(gt.get('collision_rate'))} | {show(gt, 'value_mae')} | "
                          f"{show(gt, 'initial_value_mae_collision_free')} | {show(gt, 'control_mae')} | "

@@ -9,8 +9,9 @@ File format (one directory per dataset):
 - ``shard_00000.npz`` ...: shard k holds states ``k*shard_size ...`` with arrays ``index (S,)``, ``x0 (S, n)``,
   ``states_sha256`` (the hash of its ``x0``, :func:`states_hash`), ``t (K,)``, ``x (S, K, n)``, ``value (S, K, 2)``,
   ``costate (S, K, 2, n)``, ``control (S, K, 2, m)``, ``collision (S,)`` bool (1 ms grid), ``converged (S,)`` bool,
-  ``reason (S,)`` str (empty when converged), ``guesses_tried (S,)``, ``seconds (S,)``. A failed state keeps its
-  row, NaN-filled, ``converged`` False.
+  ``reason (S,)`` str (empty when converged), ``guesses_tried (S,)``, ``seconds (S,)`` (wall) and ``cpu_seconds
+  (S,)`` (the solving process's CPU time; absent in older datasets). A failed state keeps its row, NaN-filled,
+  ``converged`` False.
 - ``.lock``: the writer lock (training.runtime.atomic): one ``generate`` per folder at a time; a second one is refused.
 
 Every file is written to a temporary name, flushed and moved into place with ``os.replace``, so it is either
@@ -70,16 +71,19 @@ def solve_states(game, states: np.ndarray, settings: BVPSettings) -> dict[str, n
         "x": np.full((count, steps, n), np.nan), "value": np.full((count, steps, 2), np.nan),
         "costate": np.full((count, steps, 2, n), np.nan), "control": np.full((count, steps, 2, m), np.nan),
         "collision": np.zeros(count, bool), "converged": np.zeros(count, bool), "reason": np.zeros(count, "U400"),
-        "guesses_tried": np.zeros(count, int), "seconds": np.zeros(count),
+        "guesses_tried": np.zeros(count, int), "seconds": np.zeros(count), "cpu_seconds": np.zeros(count),
     }
     if settings.branches:
         out.update(branch_arrays(game, count, steps))
     for row, x0 in enumerate(out["x0"]):
+        started = time.process_time()
         try:
             equilibrium = solve_equilibrium(game, x0, settings)
         except Exception as error:  # noqa: BLE001 - stored, never dropped
             out["reason"][row] = f"error: {type(error).__name__}: {error}"[:400]
             continue
+        finally:
+            out["cpu_seconds"][row] = time.process_time() - started
         out["guesses_tried"][row], out["seconds"][row] = equilibrium.guesses_tried, equilibrium.seconds
         if not equilibrium.converged:
             out["reason"][row] = equilibrium.reason[:400]
@@ -372,7 +376,8 @@ def read_shards(path: str | os.PathLike, allow_partial: bool = False) -> tuple[d
                                "and compute it again") from None
     if not parts:
         raise FileNotFoundError(f"no shards in {directory}")
-    keys = [key for key in parts[0] if key not in ("t", "states_sha256")]
+    # an optional array absent from some shards (written by an older version, then resumed) is left out
+    keys = [key for key in parts[0] if key not in ("t", "states_sha256") and all(key in part for part in parts)]
     arrays = {key: np.concatenate([part[key] for part in parts]) for key in keys}
     arrays["t"] = np.repeat(parts[0]["t"][None], len(arrays["x0"]), axis=0)
     return arrays, metadata

@@ -22,7 +22,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 REQUIRED = ("t", "x", "value", "costate", "control", "collision", "converged", "x0")
-OPTIONAL = ("index", "reason", "guesses_tried", "seconds")
+OPTIONAL = ("index", "reason", "guesses_tried", "seconds", "cpu_seconds")
 
 
 def _kept(array: np.ndarray) -> np.ndarray:
@@ -54,7 +54,7 @@ def _per_player_costate(array: np.ndarray) -> np.ndarray:
 PLAYER_SWAPS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "t": _kept, "x": _state, "x0": _state, "value": _per_player, "costate": _per_player_costate,
     "control": _per_player_vector, "collision": _kept, "converged": _kept, "index": _kept, "reason": _kept,
-    "guesses_tried": _kept, "seconds": _kept,
+    "guesses_tried": _kept, "seconds": _kept, "cpu_seconds": _kept,
 }
 
 
@@ -87,7 +87,8 @@ class Dataset:
     index: np.ndarray | None = None  # (N,) each state's position in the full dataset; None: 0 .. N-1
     reason: np.ndarray | None = None  # (N,) str: why a state failed (empty when converged)
     guesses_tried: np.ndarray | None = None  # (N,) BVP solves per state
-    seconds: np.ndarray | None = None  # (N,) solver seconds per state
+    seconds: np.ndarray | None = None  # (N,) solver seconds per state (wall)
+    cpu_seconds: np.ndarray | None = None  # (N,) solver CPU seconds per state (None in older datasets)
     extras: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)  # optional (N, ...) arrays
 
     def __post_init__(self) -> None:

@@ -44,7 +44,8 @@ def exporter(method: str, modules: dict):
 
 def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset: Dataset | None = None, *, seed: int = 0,
         minutes: float | None = None, resume: bool = False, progress: bool = True,
-        data_seconds: float | None = None, data_path: str | None = None, init: str | None = None) -> Trainer:
+        data_seconds: float | None = None, data_path: str | None = None, init: str | None = None,
+        data_cpu_seconds: float | None = None) -> Trainer:
     """Train ``method`` on ``game`` (BVP ``dataset``: needed by sl/hl, optional for el), writing ``out``.
 
     Returns the trainer.
@@ -69,7 +70,8 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset: Data
     if init is not None and not resume:
         initial = _start_from(init, method, game, modules)
     metadata = {"method": method, "seed": seed, "game": game_parameters(game), "data_path": data_path,
-                "data_seconds": data_seconds, "torch_threads": torch.get_num_threads(),
+                "data_seconds": data_seconds, "data_cpu_seconds": data_cpu_seconds,
+                "torch_threads": torch.get_num_threads(),
                 "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     if initial is not None:
         metadata["init"] = {"path": str(init), "method": initial.get("method"), "iteration": initial.get("iteration"),
