@@ -4,7 +4,7 @@
                                        [--hidden 128,128,128]
 
 Both players' controls for a batch of states of the intersection's X_GT box at tau = T: the shipped (na,na) HL
-network (3x64 tanh, FastValueFunction) and a branch model (one 3x64 joint head per passing order plus the 32x32
+network (3x64 tanh, FastValueFunction; with ``--checkpoint`` the shipped HL of the checkpoint's pair) and a branch model (one 3x64 joint head per passing order plus the 32x32
 feasibility network, with ``--control costate`` also a 3x64 costate head per order; ``--hidden`` other widths;
 ``--checkpoint`` or an untrained one of that size: the cost does not depend on the weights),
 timed in turn on the same thread(s), medians. Last line: ``smooth_states_per_s=... branch_states_per_s=...
@@ -35,10 +35,11 @@ def main() -> None:
     parser.add_argument("--hidden", default="64,64,64", help="the untrained model's head widths")
     args = parser.parse_args()
     game = make_game("intersection", types=("na", "na"))
+    if args.checkpoint:  # its own game and type pair, against the shipped HL of that pair
+        branch = ValuePolicy.load(args.checkpoint)
+        game = branch.game
     smooth = ValuePolicy.pretrained(game, method="hl")
-    if args.checkpoint:
-        branch = ValuePolicy.load(args.checkpoint, game)
-    else:
+    if not args.checkpoint:
         torch.manual_seed(0)
         hidden = [int(width) for width in args.hidden.split(",")]
         branch = ValuePolicy(BranchValueNetwork(game, hidden, value_scale=100.0, control=args.control))
