@@ -4,9 +4,10 @@
                                        [--hidden 128,128,128]
 
 Both players' controls for a batch of states of the intersection's X_GT box at tau = T: the shipped (na,na) HL
-network (3x64 tanh, FastValueFunction; with ``--checkpoint`` the shipped HL of the checkpoint's pair) and a branch model (one 3x64 joint head per passing order plus the 32x32
+network (3x64 tanh, FastValueFunction) and a branch model (one 3x64 joint head per passing order plus the 32x32
 feasibility network, with ``--control costate`` also a 3x64 costate head per order; ``--hidden`` other widths;
-``--checkpoint`` or an untrained one of that size: the cost does not depend on the weights),
+``--checkpoint`` or an untrained one of that size: the cost does not depend on the weights; a checkpoint is timed on
+its own type pair, against that pair's shipped HL),
 timed in turn on the same thread(s), medians. Last line: ``smooth_states_per_s=... branch_states_per_s=...
 branch_vs_smooth=...`` (the branch model's time per decision over the smooth network's; the target is <= 2).
 """

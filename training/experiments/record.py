@@ -268,8 +268,8 @@ def data_cell(row: dict) -> str:
 
 def cost_table(rows: list[dict]) -> list[str]:
     """Paper Table 1 analogue: minutes of BVP data and of training for each method's best row on X_GT."""
-    lines = ["| method | best row | data min, summed per-state BVP wall (CPU) | training min, wall (CPU) | total min | "
-             "X_GT col. |",
+    lines = ["| method | best row | data min, summed per-state BVP wall (CPU) | training min, wall (CPU) | "
+             "total min | X_GT col. |",
              "|---|---|---|---|---|---|"]
     from training.learning.methods import METHODS
 
@@ -295,7 +295,9 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
              "Collision rate: among test states whose BVP equilibrium is collision-free, the share of closed-loop "
              "rollouts (dt 0.02 s, 1 ms collision checks) that collide. MAEs along the BVP test trajectories. "
              "Minutes are wall-clock on a shared 2-core CPU (1 torch thread), CPU minutes (process time) in "
-             "brackets; rows trained while other jobs shared the machine took longer than they would alone. Data minutes: the sum of per-state BVP seconds of the trajectories used, wall, with the solver's CPU time in brackets where the data recorded it. Runs started from "
+             "brackets; rows trained while other jobs shared the machine took longer than they would alone. "
+             "Data minutes: the sum of per-state BVP seconds of the trajectories used, wall, with the solver's CPU "
+             "time in brackets where the data recorded it. Runs started from "
              "another checkpoint (--init) include that run's iterations and minutes.", ""]
     if game in PAPER_GRID:
         lines += ["## Collision rate on X_GT, method x activation (paper's figure in brackets)", "",
@@ -315,8 +317,8 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
             lines += [f"## Types {types[0]},{types[1]} (paper HL: {paper})", ""]
         else:
             lines += ["## Every row", ""]
-        lines += ["| label | method | activation | seed | iters | data min (CPU) | train min (CPU) | GT col. | GT value MAE | "
-                  "GT MAE at tau = T | GT control MAE | XP col. | XP value MAE | XP MAE at tau = T | XP control MAE | "
+        lines += ["| label | method | activation | seed | iters | data min (CPU) | train min (CPU) | GT col. | "
+                  "GT value MAE | GT MAE at tau = T | GT control MAE | XP col. | XP value MAE | XP MAE at tau = T | XP control MAE | "
                   "test states GT/XP | command |", "|" + "---|" * 17]
         for row in (r for r in rows if tuple(r.get("types") or ()) == types):
             gt, xp = row["tests"].get("gt", {}), row["tests"].get("xp", {})

@@ -17,7 +17,8 @@ import typing
 #: field -> (least value, whether the least value itself is allowed); every method's counts, sizes and rates
 LIMITS: dict[str, tuple[float, bool]] = {
     "iterations": (1, True), "pretrain_iterations": (0, True), "batch_size": (1, True), "collocation_size": (1, True),
-    "stages": (1, True), "initial_batch_size": (1, True), "checkpoint_every": (1, True), "log_every": (1, True), "learning_rate": (0.0, False),
+    "initial_batch_size": (1, True), "stages": (1, True), "checkpoint_every": (1, True), "log_every": (1, True),
+    "learning_rate": (0.0, False),
     "final_learning_rate": (0.0, True), "value_scale": (0.0, False), "input_frequency": (0.0, False),
     "costate_reference": (0.0, False), "initial_slope": (0.0, False), "growth_fraction": (0.0, True),
     "value_weight": (0.0, True), "costate_weight": (0.0, True), "boundary_weight": (0.0, True),
