@@ -73,12 +73,17 @@ class ValuePolicy:
         self.metadata: dict = {}
 
     @classmethod
-    def load(cls, path: str | os.PathLike, game: Game | None = None, fast: bool = True) -> "ValuePolicy":
-        """The policy of a checkpoint (validated against ``game`` when given); EL checkpoints load too."""
+    def load(cls, path: str | os.PathLike, game: Game | None = None, fast: bool = True,
+             feasibility_threshold: float | None = None) -> "ValuePolicy":
+        """The policy of a checkpoint (validated against ``game`` when given); EL and branch checkpoints load too.
+        ``feasibility_threshold``: a branch model's argmin threshold instead of the stored one (branch only)."""
         from . import branch, epigraph
 
+        if feasibility_threshold is not None and not branch.is_branch(path):
+            raise ValueError(f"a feasibility threshold applies to branch checkpoints (--method branch); {path} is "
+                             "not one")
         if branch.is_branch(path):
-            value_function = branch.load(path, game)
+            value_function = branch.load(path, game, feasibility_threshold)
             policy = cls(value_function)
             policy.metadata = value_function.metadata
             return policy

@@ -574,3 +574,4 @@ def test_a_resume_may_change_the_feasibility_threshold_and_evaluate_overrides_it
                  "--hidden", "8,8", "--quiet"]) == 0
     with pytest.raises(ValueError, match="applies to branch checkpoints"):
         main([*evaluate, "--checkpoint", str(smooth), "--out", str(tmp_path / "f"), "--feasibility-threshold", "0.3"])
+    assert ValuePolicy.load(model, feasibility_threshold=0.25).value_function.network.feasibility_threshold == 0.25

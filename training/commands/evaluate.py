@@ -41,22 +41,8 @@ def write_json(path: Path, payload: dict) -> None:
     os.replace(temporary, path)
 
 
-def _policy(args: argparse.Namespace, game):
-    """The checkpoint's ValuePolicy, with ``--feasibility-threshold`` applied (branch checkpoints only)."""
-    from controllers import ValuePolicy, branch
-
-    if args.feasibility_threshold is None:
-        return ValuePolicy.load(args.checkpoint, game=game, fast=not args.autograd)
-    if not branch.is_branch(args.checkpoint):
-        raise ValueError(f"--feasibility-threshold applies to branch checkpoints (--method branch); "
-                         f"{args.checkpoint} is not one")
-    value_function = branch.load(args.checkpoint, game, feasibility_threshold=args.feasibility_threshold)
-    policy = ValuePolicy(value_function)
-    policy.metadata = value_function.metadata
-    return policy
-
-
 def run(args: argparse.Namespace) -> int:
+    from controllers import ValuePolicy
     from hjgames_env.games import game_from_parameters
     from training.groundtruth.dataset import Dataset
 
@@ -65,7 +51,8 @@ def run(args: argparse.Namespace) -> int:
         dataset = dataset.swapped()
     metadata = dataset.metadata
     game = game_from_parameters(metadata["game"])
-    policy = _policy(args, game)
+    policy = ValuePolicy.load(args.checkpoint, game=game, fast=not args.autograd,
+                              feasibility_threshold=args.feasibility_threshold)
     result = evaluate(policy, dataset, EvaluationSettings(dt=args.dt, samples=args.samples))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
