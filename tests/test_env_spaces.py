@@ -31,6 +31,8 @@ def test_observation_spaces_are_finite_and_hold_random_episodes(name, normalize)
     assert np.isfinite(env.state_space.low).all() and space == env.observation_space("player_1")
     for episode in range(3):
         observations, _ = env.reset(seed=episode)
+        for index, agent in enumerate(env.possible_agents):  # seeded play: the same episodes on every run
+            env.action_space(agent).seed(10 * episode + index)
         while env.agents:
             actions = {agent: env.action_space(agent).sample() for agent in env.agents}
             for agent, observation in observations.items():
