@@ -56,10 +56,15 @@ def make_game_for(name: str, types: str | None):
     return make_game(name, types=tuple(types.split(","))) if types else make_game(name)
 
 
+def _summed(per_state) -> float | None:
+    """The NaN-skipping sum of a per-state array, None where the dataset has none."""
+    return None if per_state is None else float(np.nansum(np.asarray(per_state, dtype=float)))
+
+
 def data_seconds(dataset: Dataset) -> float | None:
     """Seconds the dataset took to generate: the sum of per-state solver seconds, else a metadata wall time."""
     if dataset.seconds is not None:
-        return float(np.nansum(np.asarray(dataset.seconds, dtype=float)))
+        return _summed(dataset.seconds)
     for key in ("wall_seconds", "wall_time_s", "wall_s", "seconds", "solve_seconds", "elapsed_s"):
         if isinstance(dataset.metadata.get(key), (int, float)):
             return float(dataset.metadata[key])
@@ -68,9 +73,7 @@ def data_seconds(dataset: Dataset) -> float | None:
 
 def data_cpu_seconds(dataset: Dataset) -> float | None:
     """CPU seconds the dataset took to generate: the sum of per-state solver CPU seconds (None where unrecorded)."""
-    if dataset.cpu_seconds is None:
-        return None
-    return float(np.nansum(np.asarray(dataset.cpu_seconds, dtype=float)))
+    return _summed(dataset.cpu_seconds)
 
 
 def check_dataset_game(dataset: Dataset, game) -> None:
