@@ -1,11 +1,12 @@
 """Benchmark of a batched decision of a branch value model against the smooth value network it replaces.
 
     python benchmarks/branch_policy.py [--states 4096] [--repeats 7] [--checkpoint branch.pt] [--control costate]
-                                       [--hidden 128,128,128]
+                                       [--hidden 128,128,128] [--colliding-heads]
 
 Both players' controls for a batch of states of the intersection's X_GT box at tau = T: the shipped (na,na) HL
 network (3x64 tanh, FastValueFunction) and a branch model (one 3x64 joint head per passing order plus the 32x32
 feasibility network, with ``--control costate`` also a 3x64 costate head per order; ``--hidden`` other widths;
+``--colliding-heads`` two heads per order, as ``hjgames train --colliding-heads true`` makes;
 ``--checkpoint`` or an untrained one of that size: the cost does not depend on the weights; a checkpoint is timed on
 its own type pair, against that pair's shipped HL),
 timed in turn on the same thread(s), medians. Last line: ``smooth_states_per_s=... branch_states_per_s=...
@@ -34,6 +35,8 @@ def main() -> None:
     parser.add_argument("--control", default="gradient", choices=("gradient", "costate"),
                         help="the untrained model's control source (controllers.branch)")
     parser.add_argument("--hidden", default="64,64,64", help="the untrained model's head widths")
+    parser.add_argument("--colliding-heads", action="store_true",
+                        help="the untrained model has a second head per class for its colliding equilibria")
     args = parser.parse_args()
     game = make_game("intersection", types=("na", "na"))
     if args.checkpoint:  # its own game and type pair, against the shipped HL of that pair
@@ -43,7 +46,8 @@ def main() -> None:
     if not args.checkpoint:
         torch.manual_seed(0)
         hidden = [int(width) for width in args.hidden.split(",")]
-        branch = ValuePolicy(BranchValueNetwork(game, hidden, value_scale=100.0, control=args.control))
+        branch = ValuePolicy(BranchValueNetwork(game, hidden, value_scale=100.0, control=args.control,
+                                                colliding_heads=args.colliding_heads))
     states = sample_states(game, "gt", args.states, np.random.default_rng(0))
     time_to_go = np.full(args.states, game.horizon)
     policies = {"smooth": smooth, "branch": branch}

@@ -14,11 +14,17 @@ construction; controls come from the costate p_k* of class k* through ``game.opt
 dV_k/dx (``control="gradient"``) or a :class:`~controllers.costate_network.CostateNetwork` per class fitted to the
 class's BVP costates (``control="costate"``: an open-loop costate is not the value's gradient).
 
+With ``colliding_heads`` each class k has a second head, k + C, for its equilibria that enter the collision set: the
+penalty makes a class's value jump where its equilibrium starts to collide, so one head per class averages the two
+sides, while a head for each side stays smooth. The argmin runs over all 2C heads, so it selects a colliding
+equilibrium where the BVP's rule does; ``selected`` gives the class of the selected head (head mod C).
+
 A checkpoint is a ``torch.save`` of a plain dict (``weights_only`` loadable)::
 
     {"format": FORMAT, "game": game_parameters(game), "heads": [{architecture, normalisation, state_dict}, ...],
      "feasibility": {"hidden": [...], "state_dict": {...}, "threshold": p}, "metadata": {...},
-     "costate_heads": [{architecture, state_dict}, ...]}      (the last with control="costate" only)
+     "colliding_heads": bool, "costate_heads": [{architecture, state_dict}, ...]}   (the last with control="costate"
+                                                                                      only)
 """
 
 from __future__ import annotations
@@ -75,50 +81,60 @@ def classes_of(game: Game) -> int:
     return len(classes)
 
 
+def head_count(game: Game, colliding_heads: bool = False) -> int:
+    """Heads of a branch model: one per interaction class, two with ``colliding_heads`` (k and k + C)."""
+    return classes_of(game) * (2 if colliding_heads else 1)
+
+
 class BranchValueNetwork(nn.Module):
-    """Per-class values ``(B,), (B, n) -> (B, C, 2)`` and feasibility logits ``(B, C)``; V = V_k* ``(B, 2)``; with
-    ``control="costate"`` also per-class costates ``(B, C, 2, n)`` (``costate_heads``, same widths as the heads).
-    ``feasibility_threshold``: the probability above which a class counts as feasible in the argmin."""
+    """Per-head values ``(B,), (B, n) -> (B, H, 2)`` and feasibility logits ``(B, H)``, H = C heads (2C with
+    ``colliding_heads``); V = V_k* ``(B, 2)``; with ``control="costate"`` also per-head costates ``(B, H, 2, n)``
+    (``costate_heads``, same widths as the heads). ``feasibility_threshold``: the probability above which a head
+    counts as feasible in the argmin."""
 
     def __init__(self, game: Game, hidden: Sequence[int] = (64, 64, 64), activation: str = "tanh",
                  structure: str = "joint", feasibility_hidden: Sequence[int] = (32, 32), control: str = "gradient",
-                 feasibility_threshold: float = DEFAULT_FEASIBILITY_THRESHOLD, **network_options) -> None:
+                 feasibility_threshold: float = DEFAULT_FEASIBILITY_THRESHOLD, colliding_heads: bool = False,
+                 **network_options) -> None:
         super().__init__()
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
         self.game = game
         self.control = control
         self.feasibility_threshold = check_feasibility_threshold(feasibility_threshold)
-        classes = classes_of(game)
+        self.classes = classes_of(game)
+        self.colliding_heads = bool(colliding_heads)
+        heads = head_count(game, self.colliding_heads)
         self.heads = nn.ModuleList(ValueNetwork(game, hidden, activation, structure=structure, **network_options)
-                                   for _ in range(classes))
+                                   for _ in range(heads))
         self.feasibility_hidden = [int(width) for width in feasibility_hidden]
-        self.feasibility = MLP(1 + state_dim(game), classes, self.feasibility_hidden, "tanh")
+        self.feasibility = MLP(1 + state_dim(game), heads, self.feasibility_hidden, "tanh")
         self.costate_heads = nn.ModuleList()
         if control == "costate":
             options = {key: network_options[key] for key in ("adaptive", "input_frequency", "value_scale")
                        if key in network_options}
-            self.costate_heads.extend(CostateNetwork(game, hidden, activation, **options) for _ in range(classes))
+            self.costate_heads.extend(CostateNetwork(game, hidden, activation, **options) for _ in range(heads))
 
     @property
     def architecture(self) -> dict:
-        """The heads' architecture (one for all) with the class count, the feasibility widths and the control
-        source (for --init)."""
-        return {**dict(self.heads[0].architecture), "classes": len(self.heads),
+        """The heads' architecture (one for all) with the class count, the colliding heads, the feasibility widths
+        and the control source (for --init)."""
+        return {**dict(self.heads[0].architecture), "classes": self.classes, "colliding_heads": self.colliding_heads,
                 "feasibility_hidden": list(self.feasibility_hidden), "control": self.control}
 
     def head_costates(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """p_k (B, C, 2, n) of every class: the costate heads' outputs, or dV_k/dx (``control="gradient"``)."""
+        """p_k (B, H, 2, n) of every head: the costate heads' outputs, or dV_k/dx (``control="gradient"``)."""
         if self.costate_heads:
             return torch.stack([head(time_to_go, state) for head in self.costate_heads], dim=1)
         return torch.stack([head.value_and_costate_torch(time_to_go, state)[1] for head in self.heads], dim=1)
 
     def head_values(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """V_k (B, C, 2) of every class."""
+        """V_k (B, H, 2) of every head."""
         return torch.stack([head(time_to_go, state) for head in self.heads], dim=1)
 
     def feasibility_logits(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """Logit that class k has an equilibrium at (tau, x): ``(B, C)`` (inputs normalised as the first head's)."""
+        """Logit that head k's class (and collision side) has an equilibrium at (tau, x): ``(B, H)`` (inputs
+        normalised as the first head's)."""
         time_to_go, state = self.heads[0]._check(time_to_go, state)
         return self.feasibility(self._normalised(time_to_go, state))
 
@@ -128,11 +144,11 @@ class BranchValueNetwork(nn.Module):
         return logit(self.feasibility_threshold)
 
     def feasible(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """Whether each class counts as feasible, probability > ``feasibility_threshold``: ``(B, C)`` bool."""
+        """Whether each head counts as feasible, probability > ``feasibility_threshold``: ``(B, H)`` bool."""
         return self.feasibility_logits(time_to_go, state) > self.feasibility_logit_threshold
 
     def feasibility_folded(self) -> FoldedWeights:
-        """The feasibility network folded on physical [tau, x] (float64, detached): logits (B, C)."""
+        """The feasibility network folded on physical [tau, x] (float64, detached): logits (B, H)."""
         with torch.no_grad():
             first = self.heads[0]
             return fold_mlp(self.feasibility, self.game.horizon, first.center_first, first.half_width_first,
@@ -142,10 +158,14 @@ class BranchValueNetwork(nn.Module):
         """[tau_hat, x normalised by the hj box] ``(B, 1 + n)``: the first head's first-player input columns."""
         return self.heads[0]._mlp_inputs(time_to_go, state, 0)[:, :1 + state.shape[1]]
 
-    def selected(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """k* (B,) long."""
+    def selected_head(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """k* (B,) long: the selected head."""
         totals = self.head_values(time_to_go, state).sum(-1)
         return select_branch(totals, self.feasible(time_to_go, state))
+
+    def selected(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """The selected head's interaction class, k* mod C: (B,) long."""
+        return self.selected_head(time_to_go, state) % self.classes
 
     def forward(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """V = V_k*: ``(B,), (B, n) -> (B, 2)``."""
@@ -169,17 +189,17 @@ class BranchValueFunction:
         self.metadata = dict(metadata or {})
 
     def feasible(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """Whether each class counts as feasible (probability > the network's ``feasibility_threshold``):
-        ``(B,), (B, n) -> (B, C)`` bool."""
+        """Whether each head counts as feasible (probability > the network's ``feasibility_threshold``):
+        ``(B,), (B, n) -> (B, H)`` bool."""
         time_to_go, state = _inputs(time_to_go, state)
         return self.feasibility_function(time_to_go, state) > self.network.feasibility_logit_threshold
 
     def _costates(self, head: int, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """Class ``head``'s costate head: p (B, 2, n) float64."""
+        """Head ``head``'s costate head: p (B, 2, n) float64."""
         return self.costate_functions[head](time_to_go, state).reshape(len(state), 2, -1)
 
     def branches(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every class's (V (B, C, 2), p (B, C, 2, n)) and feasibility (B, C) bool, float64; p is dV_k/dx or, with
+        """Every head's (V (B, H, 2), p (B, H, 2, n)) and feasibility (B, H) bool, float64; p is dV_k/dx or, with
         costate heads, their output."""
         time_to_go, state = _inputs(time_to_go, state)
         if self.costate_functions:
@@ -190,14 +210,19 @@ class BranchValueFunction:
             values, costate = np.stack([values for values, _ in pairs], 1), np.stack([p for _, p in pairs], 1)
         return values, costate, self.feasible(time_to_go, state)
 
+    def selected_head(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """k* (B,) int: the selected head."""
+        time_to_go, state = _inputs(time_to_go, state)
+        values = np.stack([head.values(time_to_go, state) for head in self.heads], 1)
+        return select_branch(values.sum(-1), self.feasible(time_to_go, state))
+
     def selected(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """k* (B,) int."""
-        values, _, feasible = self.branches(time_to_go, state)
-        return select_branch(values.sum(-1), feasible)
+        """The selected head's interaction class, k* mod C: (B,) int."""
+        return self.selected_head(time_to_go, state) % self.network.classes
 
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or class k*'s costate head; every head's values, the costate
-        of each row's selected class alone."""
+        """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or head k*'s costate head; every head's values, the costate
+        of each row's selected head alone."""
         time_to_go, state = _inputs(time_to_go, state)
         values = np.stack([head.values(time_to_go, state) for head in self.heads], 1)
         choice = select_branch(values.sum(-1), self.feasible(time_to_go, state))
@@ -230,7 +255,7 @@ def save(path: str | os.PathLike, network: BranchValueNetwork, metadata: dict | 
                "heads": [_head_payload(head) for head in network.heads],
                "feasibility": {"hidden": network.feasibility_hidden, "state_dict": _state_dict(network.feasibility),
                                "threshold": network.feasibility_threshold},
-               "metadata": plain(dict(metadata or {}))}
+               "metadata": plain(dict(metadata or {})), "colliding_heads": network.colliding_heads}
     if network.costate_heads:
         payload["costate_heads"] = [{"architecture": dict(head.architecture), "state_dict": _state_dict(head)}
                                     for head in network.costate_heads]
@@ -272,19 +297,21 @@ def load(path: str | os.PathLike, game: Game | None = None,
     first = payload["heads"][0]["architecture"]
     costate_heads = payload.get("costate_heads", [])
     options = {key: first[key] for key in ("adaptive", "terminal_form", "value_scale", "input_frequency")}
+    colliding_heads = bool(payload.get("colliding_heads", False))
     network = BranchValueNetwork(stored_game, first["hidden"], first["activation"], first["structure"],
                                  payload["feasibility"]["hidden"], "costate" if costate_heads else "gradient",
-                                 feasibility_threshold, **options)
+                                 feasibility_threshold, colliding_heads, **options)
     if len(payload["heads"]) != len(network.heads):
         raise ValueError(f"checkpoint {path} has {len(payload['heads'])} heads; {stored_game.name} declares "
-                         f"{len(network.heads)} interaction classes")
+                         f"{network.classes} interaction classes, so a branch model has {len(network.heads)} "
+                         f"heads{' with colliding heads' if colliding_heads else ''}")
     for head, stored_head in zip(network.heads, payload["heads"]):
         if stored_head["architecture"] != head.architecture:
             raise ValueError(f"checkpoint {path}: heads of different architectures are not supported")
         head.load_state_dict(stored_head["state_dict"])
     network.feasibility.load_state_dict(payload["feasibility"]["state_dict"])
     if costate_heads and len(costate_heads) != len(network.heads):
-        raise ValueError(f"checkpoint {path} has {len(costate_heads)} costate heads for {len(network.heads)} classes")
+        raise ValueError(f"checkpoint {path} has {len(costate_heads)} costate heads for {len(network.heads)} heads")
     for head, stored_head in zip(network.costate_heads, costate_heads):
         if stored_head["architecture"] != head.architecture:
             raise ValueError(f"checkpoint {path}: costate heads of another architecture than its value heads")

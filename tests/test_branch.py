@@ -45,16 +45,19 @@ def test_an_infeasible_cheaper_class_never_wins():
 
 
 def jump_dataset(count: int = 400, steps: int = 4, costates: np.ndarray | None = None,
-                 collides: np.ndarray | None = None) -> dict:
+                 collides: np.ndarray | None = None, collision_cost: float = 0.0) -> dict:
     """Class 0 (V = 10, 1000) exists where d1 > d2, class 1 (V = 1000, 20) everywhere: V jumps at d1 = d2; the
     costates are 0, or class k's constant ``costates[k]`` (2, n): then, as in an open-loop equilibrium, not the
-    gradient of the class's value; ``collides`` (N, C): the ``branch_collision`` array (absent when None)."""
+    gradient of the class's value; ``collides`` (N, C): the ``branch_collision`` array (absent when None), a colliding
+    equilibrium costing each player ``collision_cost`` more."""
     x0 = sample_states(GAME, "hj", count, np.random.default_rng(1))
     t = np.linspace(0.0, GAME.horizon, steps)
     exists = np.stack([x0[:, 0] > x0[:, 2], np.ones(count, bool)], 1)
     constants = np.array([[10.0, 1000.0], [1000.0, 20.0]])
     path = np.repeat(x0[:, None, None], 2, 1).repeat(steps, 2)  # (N, C, K, n): the state held still
     value = np.broadcast_to(constants[None, :, None], (count, 2, steps, 2)).copy()
+    if collides is not None:
+        value[collides] += collision_cost
     value[~exists] = np.nan
     path[~exists] = np.nan
     costate = np.where(np.isnan(value[..., None]), np.nan, 0.0) * np.ones((1, 1, 1, 1, 4))
@@ -65,7 +68,8 @@ def jump_dataset(count: int = 400, steps: int = 4, costates: np.ndarray | None =
     chosen = lambda array: array[rows, selected]  # noqa: E731 - the selected class's arrays
     return Dataset.from_arrays({
         "t": np.broadcast_to(t, (count, steps)), "x0": x0, "x": chosen(path), "value": chosen(value),
-        "costate": chosen(costate), "control": np.zeros((count, steps, 2, 1)), "collision": np.zeros(count, bool),
+        "costate": chosen(costate), "control": np.zeros((count, steps, 2, 1)),
+        "collision": np.zeros(count, bool) if collides is None else chosen(collides),
         "converged": np.ones(count, bool), "branch_x": path, "branch_value": value, "branch_costate": costate,
         "branch_converged": exists, "interaction_class": selected,
         **({} if collides is None else {"branch_collision": collides})})
@@ -410,6 +414,81 @@ def test_collision_free_branches_drop_colliding_class_equilibria_and_label_them_
     np.testing.assert_array_equal(plain.feasibility[2][:count].numpy(), exists.astype(np.float32))
     with pytest.raises(ValueError, match="branch_collision"):
         BranchPoints(jump_dataset(count, steps), GAME, collision_free=True)
+
+
+def test_colliding_heads_give_each_class_a_second_head_for_its_colliding_equilibria():
+    count, steps = 40, 4
+    x0 = sample_states(GAME, "hj", count, np.random.default_rng(1))
+    collides = np.stack([x0[:, 0] > x0[:, 2] + 20.0, x0[:, 0] > x0[:, 2] + 1.0], 1)
+    dataset = jump_dataset(count, steps, collides=collides)
+    exists = dataset.extras["branch_converged"].astype(bool)
+    assert 0 < (exists & collides)[:, 0].sum() < exists[:, 0].sum()  # class 0, the selected one, collides at some
+    points = BranchPoints(dataset, GAME, colliding_heads=True)
+    sides = np.concatenate([exists & ~collides, exists & collides], 1)  # heads 0, 1 clean; 2, 3 colliding
+    for head in range(4):
+        assert len(points.heads[head][0]) == sides[:, head].sum() * steps
+        assert len(points.initial[head][0]) == sides[:, head].sum()
+    colliding_value = dataset.extras["branch_value"][exists[:, 0] & collides[:, 0], 0, 0]
+    np.testing.assert_array_equal(points.initial[2][2].numpy(), colliding_value.astype(np.float32))
+    np.testing.assert_array_equal(points.feasibility[2][:count].numpy(), sides.astype(np.float32))
+    selected = dataset.extras["interaction_class"]
+    winners = selected + 2 * collides[np.arange(count), selected]  # the selected class's side
+    expected = [(row, winners[row], other) for row in range(count) for other in range(4)
+                if other != winners[row] and sides[row, other]]
+    assert len(points.order[2]) == len(expected)
+    assert points.order[2].tolist() == [winner for _, winner, _ in expected]
+    assert points.order[3].tolist() == [loser for _, _, loser in expected]
+    with pytest.raises(ValueError, match="colliding_heads needs the dataset's branch_collision"):
+        BranchPoints(jump_dataset(count, steps), GAME, colliding_heads=True)
+    with pytest.raises(ValueError, match="choose one"):
+        BranchSettings(colliding_heads=True, collision_free_branches=True)
+
+
+def test_a_colliding_head_holds_its_own_value_and_the_argmin_selects_it_where_the_bvp_does(tmp_path):
+    """Class 0 collides where d1 > d2 + 30 and then costs 3 more per player (total 1016, class 1's 1020): the BVP
+    selects class 0's colliding equilibrium there; its head (2) learns that value, and the model selects it."""
+    count = 400
+    x0 = sample_states(GAME, "hj", count, np.random.default_rng(1))
+    collides = np.stack([x0[:, 0] > x0[:, 2] + 30.0, np.zeros(count, bool)], 1)
+    dataset = jump_dataset(count, collides=collides, collision_cost=3.0)
+    settings = dataclasses.replace(BranchSettings.tiny(), iterations=1000, batch_size=128, hidden=(16, 16),
+                                   feasibility_hidden=(16,), learning_rate=1e-2, final_learning_rate=1e-3,
+                                   colliding_heads=True, order_weight=1.0, order_margin=2.0)
+    trainer = fit(GAME, "branch", settings, tmp_path / "colliding.pt", dataset, progress=False)
+    assert {f"value_{k}" for k in range(3)} <= set(trainer.last_terms)  # class 1 never collides: head 3 is empty
+    policy = ValuePolicy.load(tmp_path / "colliding.pt")
+    network = policy.value_function.network
+    assert network.colliding_heads and len(network.heads) == 4 and network.feasibility.layers[-1].out_features == 4
+    probe = sample_states(GAME, "hj", 400, np.random.default_rng(2))
+    gap = probe[:, 0] - probe[:, 2]
+    tau = np.full(len(probe), GAME.horizon)
+    clean, colliding = (gap > 5.0) & (gap < 25.0), gap > 35.0  # away from both lines
+    head = policy.value_function.selected_head(tau, probe)
+    assert np.mean(head[clean] == 0) > 0.95 and np.mean(head[colliding] == 2) > 0.95
+    np.testing.assert_array_equal(policy.value_function.selected(tau, probe), head % 2)
+    values, _ = policy.value_and_costate(tau, probe)
+    assert np.median(np.abs(values[colliding] - [13.0, 1003.0])) < 2.0
+    assert np.median(np.abs(values[clean] - [10.0, 1000.0])) < 2.0
+
+
+def test_a_colliding_heads_checkpoint_round_trips_on_the_fast_path(tmp_path):
+    from controllers.branch import load, save
+
+    torch.manual_seed(0)
+    network = BranchValueNetwork(GAME, hidden=(8, 8), feasibility_hidden=(4,), value_scale=50.0,
+                                 control="costate", colliding_heads=True).double()
+    assert len(network.heads) == len(network.costate_heads) == 4 and network.architecture["colliding_heads"]
+    loaded = load(save(tmp_path / "colliding.pt", network), GAME)
+    assert loaded.network.colliding_heads and len(loaded.heads) == 4
+    states = sample_states(GAME, "xp", 64, np.random.default_rng(3))
+    tau = np.linspace(0.1, GAME.horizon, 64)
+    with torch.no_grad():
+        head = network.selected_head(torch.as_tensor(tau), torch.as_tensor(states)).numpy()
+        expected = network(torch.as_tensor(tau), torch.as_tensor(states)).numpy()
+    np.testing.assert_array_equal(loaded.selected_head(tau, states), head)
+    np.testing.assert_array_equal(network.selected(torch.as_tensor(tau), torch.as_tensor(states)).numpy(), head % 2)
+    values, _ = loaded.value_and_costate(tau, states)
+    np.testing.assert_allclose(values, expected, rtol=1e-4, atol=1e-3)
 
 
 def test_feasibility_weights_are_the_detached_probabilities_over_their_mean():

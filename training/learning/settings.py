@@ -176,6 +176,8 @@ class BranchSettings(SupervisedSettings):
     costate_head_weight: float = 1.0  # C_p of the costate heads' mean ||p_k - lambda^k|| (control "costate")
     collision_free_branches: bool = False  # a class whose equilibrium collides counts as having none (off its
     # head's points, labelled infeasible), so no head learns the penalty's values
+    colliding_heads: bool = False  # a second head per class (k + C) for its colliding equilibria, so no head
+    # averages the penalty's values with a clean passage's and the argmin selects a colliding one where the BVP does
     initial_costate_head_weight: float | None = None  # the costate heads' term on the initial states (None: C_0 C_p;
     # 0: C_0 weighs the value heads alone)
     feasibility_threshold: float = 0.5  # the selection's: class k is feasible where sigmoid(logit k) exceeds it (not
@@ -196,6 +198,9 @@ class BranchSettings(SupervisedSettings):
         if self.control not in CONTROLS:
             raise ValueError(f"control (--control) must be one of {CONTROLS}, got {self.control!r}")
         check_feasibility_threshold(self.feasibility_threshold)
+        if self.colliding_heads and self.collision_free_branches:
+            raise ValueError("colliding_heads (--colliding-heads) gives colliding equilibria their own heads and "
+                             "collision_free_branches (--collision-free-branches) drops them: choose one")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,6 +15,9 @@ Feasibility labels: at an initial state (tau = T) every class is labelled by whe
 with ``collision_free_branches``, stays out of the collision set: a colliding class equilibrium counts as none);
 along a class-k trajectory class k is feasible, and a class infeasible from the trajectory's initial state stays
 infeasible along it; other (point, class) pairs carry no label.
+
+With ``colliding_heads`` every sum over k runs over 2C heads: head k (k < C) on class k's collision-free equilibria,
+head k + C on its colliding ones (each labelled, ordered and supervised as a class of its own).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ def networks(game: Game, settings: BranchSettings) -> dict:
                                         settings.feasibility_hidden, adaptive=settings.adaptive,
                                         control=settings.control,
                                         feasibility_threshold=settings.feasibility_threshold,
+                                        colliding_heads=settings.colliding_heads,
                                         terminal_form=settings.terminal_form,
                                         value_scale=settings.value_scale, input_frequency=settings.input_frequency)}
 
@@ -48,9 +52,10 @@ def networks(game: Game, settings: BranchSettings) -> dict:
 class BranchPoints:
     """Per-class trajectory points, feasibility labels and initial-state orders as float32 tensors."""
 
-    def __init__(self, dataset: Dataset, game: Game, collision_free: bool = False) -> None:
+    def __init__(self, dataset: Dataset, game: Game, collision_free: bool = False,
+                 colliding_heads: bool = False) -> None:
         """``collision_free``: a class whose equilibrium enters the collision set counts as having none there (off
-        its head's points, labelled infeasible)."""
+        its head's points, labelled infeasible); ``colliding_heads``: it counts as head k + C's instead."""
         missing = [name for name in BRANCH_ARRAYS if name not in dataset.extras]
         if missing:
             raise ValueError(f"the dataset has no branch arrays ({', '.join(missing)}): make it with "
@@ -58,13 +63,24 @@ class BranchPoints:
         classes = classes_of(game)
         x, value = dataset.extras["branch_x"], dataset.extras["branch_value"]
         costate, exists = dataset.extras["branch_costate"], dataset.extras["branch_converged"].astype(bool)
-        if collision_free:
-            if "branch_collision" not in dataset.extras:
-                raise ValueError("collision_free_branches needs the dataset's branch_collision array: make the "
-                                 "data with `hjgames data --branches`")
-            exists = exists & ~dataset.extras["branch_collision"].astype(bool)
+        selected = dataset.extras["interaction_class"]
         if x.shape[1] != classes:
             raise ValueError(f"the dataset has {x.shape[1]} classes per state; {game.name} declares {classes}")
+        if collision_free or colliding_heads:
+            if "branch_collision" not in dataset.extras:
+                option = "collision_free_branches" if collision_free else "colliding_heads"
+                raise ValueError(f"{option} needs the dataset's branch_collision array: make the data with "
+                                 "`hjgames data --branches`")
+            collides = dataset.extras["branch_collision"].astype(bool)
+            if colliding_heads:  # head k + C: class k's colliding equilibria, as a class of its own
+                x, value, costate = (np.concatenate([a, a], 1) for a in (x, value, costate))
+                exists = np.concatenate([exists & ~collides, exists & collides], 1)
+                rows = np.flatnonzero(selected >= 0)
+                selected = selected.copy()
+                selected[rows] += classes * collides[rows, selected[rows]]
+                classes *= 2
+            else:
+                exists = exists & ~collides
         t = dataset.t[0]
         steps, n = x.shape[2], x.shape[3]
         tensor = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)  # noqa: E731
@@ -98,7 +114,6 @@ class BranchPoints:
         self.feasibility = (tensor(np.concatenate(times)), tensor(np.concatenate(states)),
                             tensor(np.concatenate(labels)), tensor(np.concatenate(known)))
         # initial-state orders: the selected class beats every other class that has an equilibrium there
-        selected = dataset.extras["interaction_class"]
         pairs = [(row, selected[row], other) for row in np.flatnonzero(selected >= 0) for other in range(classes)
                  if other != selected[row] and exists[row, other] and exists[row, selected[row]]]
         self.order = None
@@ -161,7 +176,7 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
     :func:`residual_terms` (HL's loop: the tau-window grows over ``growth_fraction`` of them). Head terms weighted 0
     are neither computed nor logged (the same steps: a zero-weighted term adds exact zeros to the gradients)."""
     network: BranchValueNetwork = trainer.modules["value"]
-    points = BranchPoints(dataset, game, settings.collision_free_branches)
+    points = BranchPoints(dataset, game, settings.collision_free_branches, settings.colliding_heads)
     supervised = supervised_weights(settings)
     heads = range(len(network.heads))
     weights = {f"{name}_{k}": weight for k in heads for name, weight in supervised.items()}
