@@ -15,9 +15,13 @@ dV_k/dx (``control="gradient"``) or a :class:`~controllers.costate_network.Costa
 class's BVP costates (``control="costate"``: an open-loop costate is not the value's gradient).
 
 With ``colliding_heads`` each class k has a second head, k + C, for its equilibria that enter the collision set: the
-penalty makes a class's value jump where its equilibrium starts to collide, so one head per class averages the two
-sides, while a head for each side stays smooth. The argmin runs over all 2C heads, so it selects a colliding
-equilibrium where the BVP's rule does; ``selected`` gives the class of the selected head (head mod C).
+penalty grows steeply once a class's equilibrium collides, so one head per class averages the two sides, while a
+head for each side stays smooth. A state has at most one equilibrium per class, on one side, so the feasibility
+network's two logits of class k also classify the side: class k's candidate is head k or k + C, whichever logit is
+larger, class k is feasible where that logit's probability exceeds the threshold, and the argmin runs over the
+classes' candidates (:func:`candidate_heads`). A head is never asked for its value on its sibling's side, where it
+only extrapolates; a colliding equilibrium is selected where it is its class's and the cheapest, as the BVP selects
+it. ``selected`` gives the selected head's class (head mod C), ``selected_head`` the head.
 
 A checkpoint is a ``torch.save`` of a plain dict (``weights_only`` loadable)::
 
@@ -71,6 +75,22 @@ def select_branch(totals: np.ndarray | torch.Tensor, feasible: np.ndarray | torc
     allowed = feasible | ~any_feasible
     masked = xp.where(allowed, totals, xp.full_like(totals, float("inf")))
     return masked.argmin(-1)
+
+
+def candidate_heads(logits: np.ndarray | torch.Tensor, classes: int):
+    """Each class's candidate head and its logit: ``(B, H) -> (B, C) long, (B, C)``. H = C: head k itself;
+    H = 2C (colliding heads): head k or k + C, whichever has the larger logit (ties: k)."""
+    if logits.shape[-1] == classes:
+        index = np.arange(classes)
+        heads = (np.broadcast_to(index, logits.shape).copy() if isinstance(logits, np.ndarray)
+                 else torch.as_tensor(index, device=logits.device).expand(logits.shape).clone())
+        return heads, logits
+    clean, colliding = logits[..., :classes], logits[..., classes:]
+    side = colliding > clean
+    heads = side * classes + (np.arange(classes) if isinstance(logits, np.ndarray)
+                              else torch.arange(classes, device=logits.device))
+    xp = np if isinstance(logits, np.ndarray) else torch
+    return heads, xp.where(side, colliding, clean)
 
 
 def classes_of(game: Game) -> int:
@@ -158,10 +178,17 @@ class BranchValueNetwork(nn.Module):
         """[tau_hat, x normalised by the hj box] ``(B, 1 + n)``: the first head's first-player input columns."""
         return self.heads[0]._mlp_inputs(time_to_go, state, 0)[:, :1 + state.shape[1]]
 
+    def _select(self, values: torch.Tensor, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """The selected head (B,) long from every head's values (B, H, 2): the argmin over the classes' candidate
+        heads (:func:`candidate_heads`) that are feasible."""
+        heads, logits = candidate_heads(self.feasibility_logits(time_to_go, state), self.classes)
+        totals = values.sum(-1).gather(1, heads)
+        choice = select_branch(totals, logits > self.feasibility_logit_threshold)
+        return heads.gather(1, choice[:, None])[:, 0]
+
     def selected_head(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """k* (B,) long: the selected head."""
-        totals = self.head_values(time_to_go, state).sum(-1)
-        return select_branch(totals, self.feasible(time_to_go, state))
+        return self._select(self.head_values(time_to_go, state), time_to_go, state)
 
     def selected(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """The selected head's interaction class, k* mod C: (B,) long."""
@@ -170,8 +197,7 @@ class BranchValueNetwork(nn.Module):
     def forward(self, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """V = V_k*: ``(B,), (B, n) -> (B, 2)``."""
         values = self.head_values(time_to_go, state)
-        choice = select_branch(values.sum(-1), self.feasible(time_to_go, state))
-        return values[torch.arange(values.shape[0]), choice]
+        return values[torch.arange(values.shape[0]), self._select(values, time_to_go, state)]
 
 
 class BranchValueFunction:
@@ -210,29 +236,47 @@ class BranchValueFunction:
             values, costate = np.stack([values for values, _ in pairs], 1), np.stack([p for _, p in pairs], 1)
         return values, costate, self.feasible(time_to_go, state)
 
+    def _candidates(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each class's candidate head (B, C), their values (B, C, 2) (each row evaluates one head per class) and
+        whether they are feasible (B, C) bool."""
+        heads, logits = candidate_heads(self.feasibility_function(time_to_go, state), self.network.classes)
+        if len(self.heads) == self.network.classes:  # one head per class: every head on every row
+            values = np.stack([head.values(time_to_go, state) for head in self.heads], 1)
+        else:
+            values = np.empty((len(state), self.network.classes, 2))
+            for k, head in enumerate(self.heads):
+                rows = np.flatnonzero(heads[:, k % self.network.classes] == k)
+                if len(rows):
+                    values[rows, k % self.network.classes] = head.values(time_to_go[rows], state[rows])
+        return heads, values, logits > self.network.feasibility_logit_threshold
+
+    def _select(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The selected head (B,) int and its values (B, 2)."""
+        heads, values, feasible = self._candidates(time_to_go, state)
+        choice = select_branch(values.sum(-1), feasible)
+        rows = np.arange(len(state))
+        return heads[rows, choice], values[rows, choice]
+
     def selected_head(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """k* (B,) int: the selected head."""
-        time_to_go, state = _inputs(time_to_go, state)
-        values = np.stack([head.values(time_to_go, state) for head in self.heads], 1)
-        return select_branch(values.sum(-1), self.feasible(time_to_go, state))
+        return self._select(*_inputs(time_to_go, state))[0]
 
     def selected(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """The selected head's interaction class, k* mod C: (B,) int."""
         return self.selected_head(time_to_go, state) % self.network.classes
 
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or head k*'s costate head; every head's values, the costate
-        of each row's selected head alone."""
+        """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or head k*'s costate head; each class's candidate head's
+        values, the costate of each row's selected head alone."""
         time_to_go, state = _inputs(time_to_go, state)
-        values = np.stack([head.values(time_to_go, state) for head in self.heads], 1)
-        choice = select_branch(values.sum(-1), self.feasible(time_to_go, state))
+        choice, values = self._select(time_to_go, state)
         costate = np.empty((len(state), 2, state.shape[1]))
         for k, head in enumerate(self.heads):
             rows = np.flatnonzero(choice == k)
             if len(rows):
                 costate[rows] = (self._costates(k, time_to_go[rows], state[rows]) if self.costate_functions
                                  else head.value_and_costate(time_to_go[rows], state[rows])[1])
-        return values[np.arange(len(state)), choice], costate
+        return values, costate
 
 
 def _inputs(time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

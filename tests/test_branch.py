@@ -471,6 +471,23 @@ def test_a_colliding_head_holds_its_own_value_and_the_argmin_selects_it_where_th
     assert np.median(np.abs(values[clean] - [10.0, 1000.0])) < 2.0
 
 
+def test_candidate_heads_take_each_classes_side_by_the_larger_logit():
+    from controllers.branch import candidate_heads
+
+    logits = np.random.default_rng(0).normal(size=(300, 6))  # 3 classes, two sides each
+    heads, best = candidate_heads(logits, 3)
+    for row in range(300):
+        for k in range(3):
+            expected = k + 3 if logits[row, k + 3] > logits[row, k] else k
+            assert heads[row, k] == expected and best[row, k] == logits[row, expected]
+    torch_heads, torch_best = candidate_heads(torch.as_tensor(logits), 3)
+    np.testing.assert_array_equal(torch_heads.numpy(), heads)
+    np.testing.assert_array_equal(torch_best.numpy(), best)
+    plain, same = candidate_heads(logits[:, :3], 3)  # one head per class: itself
+    np.testing.assert_array_equal(plain, np.broadcast_to(np.arange(3), (300, 3)))
+    np.testing.assert_array_equal(same, logits[:, :3])
+
+
 def test_a_colliding_heads_checkpoint_round_trips_on_the_fast_path(tmp_path):
     from controllers.branch import load, save
 
@@ -480,11 +497,25 @@ def test_a_colliding_heads_checkpoint_round_trips_on_the_fast_path(tmp_path):
     assert len(network.heads) == len(network.costate_heads) == 4 and network.architecture["colliding_heads"]
     loaded = load(save(tmp_path / "colliding.pt", network), GAME)
     assert loaded.network.colliding_heads and len(loaded.heads) == 4
-    states = sample_states(GAME, "xp", 64, np.random.default_rng(3))
-    tau = np.linspace(0.1, GAME.horizon, 64)
+    states = sample_states(GAME, "xp", 256, np.random.default_rng(3))
+    tau = np.linspace(0.1, GAME.horizon, 256)
     with torch.no_grad():
+        for layer in network.feasibility.layers:  # logits that vary over the states: both sides, both classes
+            layer.weight.mul_(6.0)
+        for k, offset in enumerate((0.0, 0.5, 0.2, 0.4)):  # totals of one order of magnitude
+            network.heads[k].mlp.layers[-1].bias.add_(offset)
         head = network.selected_head(torch.as_tensor(tau), torch.as_tensor(states)).numpy()
         expected = network(torch.as_tensor(tau), torch.as_tensor(states)).numpy()
+        totals = network.head_values(torch.as_tensor(tau), torch.as_tensor(states)).sum(-1).numpy()
+        logits = network.feasibility_logits(torch.as_tensor(tau), torch.as_tensor(states)).numpy()
+    brute = []  # each class's side by the larger logit; the cheapest feasible class (all where none is)
+    for total, logit in zip(totals, logits):
+        sides = [k if logit[k] >= logit[k + 2] else k + 2 for k in range(2)]
+        allowed = [h for h in sides if logit[h] > 0.0] or sides
+        brute.append(min(allowed, key=lambda h: total[h]))
+    np.testing.assert_array_equal(head, brute)
+    assert len(set(brute)) >= 3  # the rule is exercised, not one head everywhere
+    loaded = load(save(tmp_path / "colliding.pt", network), GAME)
     np.testing.assert_array_equal(loaded.selected_head(tau, states), head)
     np.testing.assert_array_equal(network.selected(torch.as_tensor(tau), torch.as_tensor(states)).numpy(), head % 2)
     values, _ = loaded.value_and_costate(tau, states)
