@@ -21,13 +21,17 @@ network's two logits of class k also classify the side: class k's candidate is h
 larger, class k is feasible where that logit's probability exceeds the threshold, and the argmin runs over the
 classes' candidates (:func:`candidate_heads`). A head is never asked for its value on its sibling's side, where it
 only extrapolates; a colliding equilibrium is selected where it is its class's and the cheapest, as the BVP selects
-it. ``selected`` gives the selected head's class (head mod C), ``selected_head`` the head.
+it. ``colliding_margin`` M >= 0 (cost units, default 0: the BVP's rule) adds M to a colliding candidate's total in
+the argmin, so a clean equilibrium is preferred unless the colliding one is cheaper by M: a colliding head's value
+is steep in the state (the penalty), and one that comes out too low would otherwise select a collision. Like the
+threshold it does not change training and is stored in the checkpoint. ``selected`` gives the selected head's class
+(head mod C), ``selected_head`` the head.
 
 A checkpoint is a ``torch.save`` of a plain dict (``weights_only`` loadable)::
 
     {"format": FORMAT, "game": game_parameters(game), "heads": [{architecture, normalisation, state_dict}, ...],
      "feasibility": {"hidden": [...], "state_dict": {...}, "threshold": p}, "metadata": {...},
-     "colliding_heads": bool, "costate_heads": [{architecture, state_dict}, ...]}   (the last with control="costate"
+     "colliding_heads": bool, "colliding_margin": M, "costate_heads": [{architecture, state_dict}, ...]}   (the last with control="costate"
                                                                                       only)
 """
 
@@ -53,6 +57,7 @@ from .network import MLP, ValueNetwork
 FORMAT = "hjgames-branch-value/1"
 CONTROLS = ("gradient", "costate")  # where a branch model's control costate comes from (module docstring)
 DEFAULT_FEASIBILITY_THRESHOLD = 0.5  # a class is feasible where its feasibility probability exceeds this
+DEFAULT_COLLIDING_MARGIN = 0.0  # cost added to a colliding head's total in the argmin (0: the BVP's rule)
 
 
 def check_feasibility_threshold(threshold: float) -> float:
@@ -61,6 +66,16 @@ def check_feasibility_threshold(threshold: float) -> float:
         raise ValueError(f"feasibility_threshold (--feasibility-threshold) must be a probability strictly between 0 "
                          f"and 1, got {threshold!r}")
     return float(threshold)
+
+
+def check_colliding_margin(margin: float, colliding_heads: bool) -> float:
+    """``margin`` as a finite float >= 0, and 0 unless the model has colliding heads; ValueError otherwise."""
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0.0 <= margin < math.inf:
+        raise ValueError(f"colliding_margin (--colliding-margin) must be a finite cost >= 0, got {margin!r}")
+    if margin and not colliding_heads:
+        raise ValueError("colliding_margin (--colliding-margin) applies to models with colliding heads "
+                         "(--colliding-heads true)")
+    return float(margin)
 
 
 def logit(probability: float) -> float:
@@ -110,12 +125,12 @@ class BranchValueNetwork(nn.Module):
     """Per-head values ``(B,), (B, n) -> (B, H, 2)`` and feasibility logits ``(B, H)``, H = C heads (2C with
     ``colliding_heads``); V = V_k* ``(B, 2)``; with ``control="costate"`` also per-head costates ``(B, H, 2, n)``
     (``costate_heads``, same widths as the heads). ``feasibility_threshold``: the probability above which a head
-    counts as feasible in the argmin."""
+    counts as feasible in the argmin; ``colliding_margin``: the cost added to a colliding head's total there."""
 
     def __init__(self, game: Game, hidden: Sequence[int] = (64, 64, 64), activation: str = "tanh",
                  structure: str = "joint", feasibility_hidden: Sequence[int] = (32, 32), control: str = "gradient",
                  feasibility_threshold: float = DEFAULT_FEASIBILITY_THRESHOLD, colliding_heads: bool = False,
-                 **network_options) -> None:
+                 colliding_margin: float = DEFAULT_COLLIDING_MARGIN, **network_options) -> None:
         super().__init__()
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
@@ -124,6 +139,7 @@ class BranchValueNetwork(nn.Module):
         self.feasibility_threshold = check_feasibility_threshold(feasibility_threshold)
         self.classes = classes_of(game)
         self.colliding_heads = bool(colliding_heads)
+        self.colliding_margin = check_colliding_margin(colliding_margin, self.colliding_heads)
         heads = head_count(game, self.colliding_heads)
         self.heads = nn.ModuleList(ValueNetwork(game, hidden, activation, structure=structure, **network_options)
                                    for _ in range(heads))
@@ -180,9 +196,9 @@ class BranchValueNetwork(nn.Module):
 
     def _select(self, values: torch.Tensor, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """The selected head (B,) long from every head's values (B, H, 2): the argmin over the classes' candidate
-        heads (:func:`candidate_heads`) that are feasible."""
+        heads (:func:`candidate_heads`) that are feasible, a colliding one's total plus ``colliding_margin``."""
         heads, logits = candidate_heads(self.feasibility_logits(time_to_go, state), self.classes)
-        totals = values.sum(-1).gather(1, heads)
+        totals = values.sum(-1).gather(1, heads) + self.colliding_margin * (heads >= self.classes)
         choice = select_branch(totals, logits > self.feasibility_logit_threshold)
         return heads.gather(1, choice[:, None])[:, 0]
 
@@ -251,9 +267,10 @@ class BranchValueFunction:
         return heads, values, logits > self.network.feasibility_logit_threshold
 
     def _select(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The selected head (B,) int and its values (B, 2)."""
+        """The selected head (B,) int and its values (B, 2) (a colliding candidate's total plus the margin)."""
         heads, values, feasible = self._candidates(time_to_go, state)
-        choice = select_branch(values.sum(-1), feasible)
+        margin = self.network.colliding_margin * (heads >= self.network.classes)
+        choice = select_branch(values.sum(-1) + margin, feasible)
         rows = np.arange(len(state))
         return heads[rows, choice], values[rows, choice]
 
@@ -299,7 +316,8 @@ def save(path: str | os.PathLike, network: BranchValueNetwork, metadata: dict | 
                "heads": [_head_payload(head) for head in network.heads],
                "feasibility": {"hidden": network.feasibility_hidden, "state_dict": _state_dict(network.feasibility),
                                "threshold": network.feasibility_threshold},
-               "metadata": plain(dict(metadata or {})), "colliding_heads": network.colliding_heads}
+               "metadata": plain(dict(metadata or {})), "colliding_heads": network.colliding_heads,
+               "colliding_margin": network.colliding_margin}
     if network.costate_heads:
         payload["costate_heads"] = [{"architecture": dict(head.architecture), "state_dict": _state_dict(head)}
                                     for head in network.costate_heads]
@@ -327,13 +345,16 @@ def is_branch(path: str | os.PathLike) -> bool:
     return _read(path) is not None
 
 
-def load(path: str | os.PathLike, game: Game | None = None,
-         feasibility_threshold: float | None = None) -> BranchValueFunction:
+def load(path: str | os.PathLike, game: Game | None = None, feasibility_threshold: float | None = None,
+         colliding_margin: float | None = None) -> BranchValueFunction:
     """The :class:`BranchValueFunction` of a checkpoint (``game``, if given, must match exactly), with its stored
-    feasibility threshold (0.5 where it stores none) or ``feasibility_threshold`` instead."""
+    feasibility threshold (0.5 where it stores none) and colliding margin (0), or ``feasibility_threshold`` and
+    ``colliding_margin`` instead."""
     payload = read(path)
     if feasibility_threshold is None:
         feasibility_threshold = payload["feasibility"].get("threshold", DEFAULT_FEASIBILITY_THRESHOLD)
+    if colliding_margin is None:
+        colliding_margin = payload.get("colliding_margin", DEFAULT_COLLIDING_MARGIN)
     stored = canonical_parameters(payload["game"])
     if game is not None and game_parameters(game) != stored:
         raise ValueError(f"checkpoint {path} is for another game: {payload['game']} vs {game_parameters(game)}")
@@ -344,7 +365,7 @@ def load(path: str | os.PathLike, game: Game | None = None,
     colliding_heads = bool(payload.get("colliding_heads", False))
     network = BranchValueNetwork(stored_game, first["hidden"], first["activation"], first["structure"],
                                  payload["feasibility"]["hidden"], "costate" if costate_heads else "gradient",
-                                 feasibility_threshold, colliding_heads, **options)
+                                 feasibility_threshold, colliding_heads, colliding_margin, **options)
     if len(payload["heads"]) != len(network.heads):
         raise ValueError(f"checkpoint {path} has {len(payload['heads'])} heads; {stored_game.name} declares "
                          f"{network.classes} interaction classes, so a branch model has {len(network.heads)} "

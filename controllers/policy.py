@@ -74,16 +74,17 @@ class ValuePolicy:
 
     @classmethod
     def load(cls, path: str | os.PathLike, game: Game | None = None, fast: bool = True,
-             feasibility_threshold: float | None = None) -> "ValuePolicy":
+             feasibility_threshold: float | None = None, colliding_margin: float | None = None) -> "ValuePolicy":
         """The policy of a checkpoint (validated against ``game`` when given); EL and branch checkpoints load too.
-        ``feasibility_threshold``: a branch model's argmin threshold instead of the stored one (branch only)."""
+        ``feasibility_threshold``, ``colliding_margin``: a branch model's argmin threshold and colliding margin
+        instead of the stored ones (branch only)."""
         from . import branch, epigraph
 
-        if feasibility_threshold is not None and not branch.is_branch(path):
-            raise ValueError(f"a feasibility threshold applies to branch checkpoints (--method branch); {path} is "
-                             "not one")
+        if (feasibility_threshold is not None or colliding_margin is not None) and not branch.is_branch(path):
+            raise ValueError(f"a feasibility threshold or colliding margin applies to branch checkpoints (--method "
+                             f"branch); {path} is not one")
         if branch.is_branch(path):
-            value_function = branch.load(path, game, feasibility_threshold)
+            value_function = branch.load(path, game, feasibility_threshold, colliding_margin)
             policy = cls(value_function)
             policy.metadata = value_function.metadata
             return policy

@@ -471,6 +471,49 @@ def test_a_colliding_head_holds_its_own_value_and_the_argmin_selects_it_where_th
     assert np.median(np.abs(values[clean] - [10.0, 1000.0])) < 2.0
 
 
+def test_the_colliding_margin_is_added_to_colliding_candidates_and_stored_in_the_checkpoint(tmp_path):
+    from controllers.branch import load, read, save
+
+    torch.manual_seed(0)
+    network = BranchValueNetwork(GAME, hidden=(8, 8), feasibility_hidden=(4,), value_scale=50.0,
+                                 colliding_heads=True).double()
+    with torch.no_grad():
+        network.feasibility.layers[-1].weight.mul_(0.01)  # class 0 on its clean side, class 1 colliding, both
+        network.feasibility.layers[-1].bias.copy_(torch.tensor([3.0, -3.0, -3.0, 3.0]))  # feasible everywhere
+        network.heads[3].mlp.layers[-1].bias.add_(-0.1)  # totals of one order of magnitude
+    states = sample_states(GAME, "xp", 256, np.random.default_rng(5))
+    tau = np.linspace(0.1, GAME.horizon, 256)
+    tensors = torch.as_tensor(tau), torch.as_tensor(states)
+    with torch.no_grad():
+        totals = network.head_values(*tensors).sum(-1).numpy()
+        logits = network.feasibility_logits(*tensors).numpy()
+    choices = {}
+    middle = float(np.median(np.abs(totals[:, 0] - totals[:, 3])))  # a margin that flips some
+    for margin in (0.0, middle, 1e6):
+        brute = []
+        for total, logit in zip(totals, logits):
+            sides = [k if logit[k] >= logit[k + 2] else k + 2 for k in range(2)]
+            allowed = [h for h in sides if logit[h] > 0.0] or sides
+            brute.append(min(allowed, key=lambda h: total[h] + margin * (h >= 2)))
+        network.colliding_margin = margin
+        with torch.no_grad():
+            assert network.selected_head(*tensors).numpy().tolist() == brute
+        path = save(tmp_path / f"m{margin}.pt", network)
+        assert read(path)["colliding_margin"] == margin and load(path, GAME).network.colliding_margin == margin
+        assert load(path, GAME).selected_head(tau, states).tolist() == brute
+        choices[margin] = brute
+    assert choices[0.0] != choices[middle] != choices[1e6]  # the margin changes the selection here
+    assert 3 in choices[0.0] and set(choices[1e6]) == {0}  # a large margin: the clean class always
+    assert load(path, GAME, colliding_margin=0.0).selected_head(tau, states).tolist() == choices[0.0]  # override
+    for bad in (-1.0, float("inf"), float("nan"), True):
+        with pytest.raises(ValueError, match="finite cost >= 0"):
+            BranchSettings(colliding_heads=True, colliding_margin=bad)
+    with pytest.raises(ValueError, match="applies to models with colliding heads"):
+        BranchSettings(colliding_margin=10.0)
+    with pytest.raises(ValueError, match="applies to models with colliding heads"):
+        BranchValueNetwork(GAME, colliding_margin=10.0)
+
+
 def test_candidate_heads_take_each_classes_side_by_the_larger_logit():
     from controllers.branch import candidate_heads
 
@@ -685,3 +728,14 @@ def test_a_resume_may_change_the_feasibility_threshold_and_evaluate_overrides_it
     with pytest.raises(ValueError, match="applies to branch checkpoints"):
         main([*evaluate, "--checkpoint", str(smooth), "--out", str(tmp_path / "f"), "--feasibility-threshold", "0.3"])
     assert ValuePolicy.load(model, feasibility_threshold=0.25).value_function.network.feasibility_threshold == 0.25
+    colliding = tmp_path / "colliding.pt"
+    options = [*common[:9], "--out", str(colliding), *common[11:], "--colliding-heads", "true"]
+    assert main([*options, "--colliding-margin", "50"]) == 0
+    assert read(colliding)["colliding_margin"] == 50.0 and len(read(colliding)["heads"]) == 4
+    assert main([*options, "--resume", "--colliding-margin", "100"]) == 0  # re-exports with the new margin
+    assert read(colliding)["colliding_margin"] == 100.0
+    assert main([*evaluate, "--checkpoint", str(colliding), "--out", str(tmp_path / "m"),
+                 "--colliding-margin", "0"]) == 0
+    assert json.loads((tmp_path / "m" / "metrics.json").read_text())["colliding_margin"] == 0.0
+    with pytest.raises(ValueError, match="applies to models with colliding heads"):
+        ValuePolicy.load(model, colliding_margin=10.0)

@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--feasibility-threshold", type=float, default=None, metavar="P",
                         help="branch checkpoints: select among the classes whose feasibility probability exceeds P "
                              "instead of the stored threshold (0 < P < 1)")
+    parser.add_argument("--colliding-margin", type=float, default=None, metavar="M",
+                        help="branch checkpoints with colliding heads: add M to a colliding head's total in the "
+                             "argmin instead of the stored margin (cost units, >= 0)")
 
 
 def write_json(path: Path, payload: dict) -> None:
@@ -52,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
     metadata = dataset.metadata
     game = game_from_parameters(metadata["game"])
     policy = ValuePolicy.load(args.checkpoint, game=game, fast=not args.autograd,
-                              feasibility_threshold=args.feasibility_threshold)
+                              feasibility_threshold=args.feasibility_threshold,
+                              colliding_margin=args.colliding_margin)
     result = evaluate(policy, dataset, EvaluationSettings(dt=args.dt, samples=args.samples))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -62,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     threshold = getattr(getattr(policy.value_function, "network", None), "feasibility_threshold", None)
     if threshold is not None:
         metrics["feasibility_threshold"] = threshold
+        metrics["colliding_margin"] = policy.value_function.network.colliding_margin
     write_json(out / "metrics.json", metrics)
     (out / "metrics.md").write_text(f"# Closed-loop evaluation\n\ncheckpoint `{args.checkpoint}`, test set "
                                     f"`{args.test_set}`\n\n" + markdown_table(result.metrics))

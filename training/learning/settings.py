@@ -178,6 +178,8 @@ class BranchSettings(SupervisedSettings):
     # head's points, labelled infeasible), so no head learns the penalty's values
     colliding_heads: bool = False  # a second head per class (k + C) for its colliding equilibria, so no head
     # averages the penalty's values with a clean passage's and the argmin selects a colliding one where the BVP does
+    colliding_margin: float = 0.0  # the selection's: cost added to a colliding head's total in the argmin (not
+    # used in training; stored in the checkpoint; may change on resume, as the threshold)
     initial_costate_head_weight: float | None = None  # the costate heads' term on the initial states (None: C_0 C_p;
     # 0: C_0 weighs the value heads alone)
     feasibility_threshold: float = 0.5  # the selection's: class k is feasible where sigmoid(logit k) exceeds it (not
@@ -193,11 +195,12 @@ class BranchSettings(SupervisedSettings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from controllers.branch import CONTROLS, check_feasibility_threshold
+        from controllers.branch import CONTROLS, check_colliding_margin, check_feasibility_threshold
 
         if self.control not in CONTROLS:
             raise ValueError(f"control (--control) must be one of {CONTROLS}, got {self.control!r}")
         check_feasibility_threshold(self.feasibility_threshold)
+        check_colliding_margin(self.colliding_margin, self.colliding_heads)
         if self.colliding_heads and self.collision_free_branches:
             raise ValueError("colliding_heads (--colliding-heads) gives colliding equilibria their own heads and "
                              "collision_free_branches (--collision-free-branches) drops them: choose one")

@@ -45,6 +45,7 @@ def networks(game: Game, settings: BranchSettings) -> dict:
                                         control=settings.control,
                                         feasibility_threshold=settings.feasibility_threshold,
                                         colliding_heads=settings.colliding_heads,
+                                        colliding_margin=settings.colliding_margin,
                                         terminal_form=settings.terminal_form,
                                         value_scale=settings.value_scale, input_frequency=settings.input_frequency)}
 
