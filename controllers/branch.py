@@ -24,15 +24,17 @@ only extrapolates; a colliding equilibrium is selected where it is its class's a
 it. ``colliding_margin`` M >= 0 (cost units, default 0: the BVP's rule) adds M to a colliding candidate's total in
 the argmin, so a clean equilibrium is preferred unless the colliding one is cheaper by M: a colliding head's value
 is steep in the state (the penalty), and one that comes out too low would otherwise select a collision. Like the
-threshold it does not change training and is stored in the checkpoint. ``selected`` gives the selected head's class
-(head mod C), ``selected_head`` the head.
+threshold it does not change training and is stored in the checkpoint. ``clean_controls`` (also a selection-time
+setting, stored) takes a selected colliding head's controls from its class's collision-free costate (head k mod C):
+the value stays the colliding equilibrium's, as the BVP's, and the players follow the class's clean strategy.
+``selected`` gives the selected head's class (head mod C), ``selected_head`` the head.
 
 A checkpoint is a ``torch.save`` of a plain dict (``weights_only`` loadable)::
 
     {"format": FORMAT, "game": game_parameters(game), "heads": [{architecture, normalisation, state_dict}, ...],
      "feasibility": {"hidden": [...], "state_dict": {...}, "threshold": p}, "metadata": {...},
-     "colliding_heads": bool, "colliding_margin": M, "costate_heads": [{architecture, state_dict}, ...]}   (the last with control="costate"
-                                                                                      only)
+     "colliding_heads": bool, "colliding_margin": M, "clean_controls": bool,
+     "costate_heads": [{architecture, state_dict}, ...]}      (the last with control="costate" only)
 """
 
 from __future__ import annotations
@@ -76,6 +78,16 @@ def check_colliding_margin(margin: float, colliding_heads: bool) -> float:
         raise ValueError("colliding_margin (--colliding-margin) applies to models with colliding heads "
                          "(--colliding-heads true)")
     return float(margin)
+
+
+def check_clean_controls(clean_controls: bool, colliding_heads: bool) -> bool:
+    """``clean_controls`` as a bool, False unless the model has colliding heads; ValueError otherwise."""
+    if not isinstance(clean_controls, (bool, np.bool_)):
+        raise ValueError(f"clean_controls (--clean-controls) must be true or false, got {clean_controls!r}")
+    if clean_controls and not colliding_heads:
+        raise ValueError("clean_controls (--clean-controls) applies to models with colliding heads "
+                         "(--colliding-heads true)")
+    return bool(clean_controls)
 
 
 def logit(probability: float) -> float:
@@ -125,12 +137,14 @@ class BranchValueNetwork(nn.Module):
     """Per-head values ``(B,), (B, n) -> (B, H, 2)`` and feasibility logits ``(B, H)``, H = C heads (2C with
     ``colliding_heads``); V = V_k* ``(B, 2)``; with ``control="costate"`` also per-head costates ``(B, H, 2, n)``
     (``costate_heads``, same widths as the heads). ``feasibility_threshold``: the probability above which a head
-    counts as feasible in the argmin; ``colliding_margin``: the cost added to a colliding head's total there."""
+    counts as feasible in the argmin; ``colliding_margin``: the cost added to a colliding head's total there;
+    ``clean_controls``: a colliding head's controls from its class's clean costate (module docstring)."""
 
     def __init__(self, game: Game, hidden: Sequence[int] = (64, 64, 64), activation: str = "tanh",
                  structure: str = "joint", feasibility_hidden: Sequence[int] = (32, 32), control: str = "gradient",
                  feasibility_threshold: float = DEFAULT_FEASIBILITY_THRESHOLD, colliding_heads: bool = False,
-                 colliding_margin: float = DEFAULT_COLLIDING_MARGIN, **network_options) -> None:
+                 colliding_margin: float = DEFAULT_COLLIDING_MARGIN, clean_controls: bool = False,
+                 **network_options) -> None:
         super().__init__()
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
@@ -140,6 +154,7 @@ class BranchValueNetwork(nn.Module):
         self.classes = classes_of(game)
         self.colliding_heads = bool(colliding_heads)
         self.colliding_margin = check_colliding_margin(colliding_margin, self.colliding_heads)
+        self.clean_controls = check_clean_controls(clean_controls, self.colliding_heads)
         heads = head_count(game, self.colliding_heads)
         self.heads = nn.ModuleList(ValueNetwork(game, hidden, activation, structure=structure, **network_options)
                                    for _ in range(heads))
@@ -283,10 +298,12 @@ class BranchValueFunction:
         return self.selected_head(time_to_go, state) % self.network.classes
 
     def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or head k*'s costate head; each class's candidate head's
-        values, the costate of each row's selected head alone."""
+        """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or head k*'s costate head (head k* mod C's with
+        ``clean_controls``); each class's candidate head's values, the costate of each row's selected head alone."""
         time_to_go, state = _inputs(time_to_go, state)
         choice, values = self._select(time_to_go, state)
+        if self.network.clean_controls:
+            choice = choice % self.network.classes
         costate = np.empty((len(state), 2, state.shape[1]))
         for k, head in enumerate(self.heads):
             rows = np.flatnonzero(choice == k)
@@ -317,7 +334,7 @@ def save(path: str | os.PathLike, network: BranchValueNetwork, metadata: dict | 
                "feasibility": {"hidden": network.feasibility_hidden, "state_dict": _state_dict(network.feasibility),
                                "threshold": network.feasibility_threshold},
                "metadata": plain(dict(metadata or {})), "colliding_heads": network.colliding_heads,
-               "colliding_margin": network.colliding_margin}
+               "colliding_margin": network.colliding_margin, "clean_controls": network.clean_controls}
     if network.costate_heads:
         payload["costate_heads"] = [{"architecture": dict(head.architecture), "state_dict": _state_dict(head)}
                                     for head in network.costate_heads]
@@ -346,15 +363,17 @@ def is_branch(path: str | os.PathLike) -> bool:
 
 
 def load(path: str | os.PathLike, game: Game | None = None, feasibility_threshold: float | None = None,
-         colliding_margin: float | None = None) -> BranchValueFunction:
+         colliding_margin: float | None = None, clean_controls: bool | None = None) -> BranchValueFunction:
     """The :class:`BranchValueFunction` of a checkpoint (``game``, if given, must match exactly), with its stored
-    feasibility threshold (0.5 where it stores none) and colliding margin (0), or ``feasibility_threshold`` and
-    ``colliding_margin`` instead."""
+    feasibility threshold (0.5 where it stores none), colliding margin (0) and clean controls (False), or
+    ``feasibility_threshold``, ``colliding_margin`` and ``clean_controls`` instead."""
     payload = read(path)
     if feasibility_threshold is None:
         feasibility_threshold = payload["feasibility"].get("threshold", DEFAULT_FEASIBILITY_THRESHOLD)
     if colliding_margin is None:
         colliding_margin = payload.get("colliding_margin", DEFAULT_COLLIDING_MARGIN)
+    if clean_controls is None:
+        clean_controls = payload.get("clean_controls", False)
     stored = canonical_parameters(payload["game"])
     if game is not None and game_parameters(game) != stored:
         raise ValueError(f"checkpoint {path} is for another game: {payload['game']} vs {game_parameters(game)}")
@@ -365,7 +384,8 @@ def load(path: str | os.PathLike, game: Game | None = None, feasibility_threshol
     colliding_heads = bool(payload.get("colliding_heads", False))
     network = BranchValueNetwork(stored_game, first["hidden"], first["activation"], first["structure"],
                                  payload["feasibility"]["hidden"], "costate" if costate_heads else "gradient",
-                                 feasibility_threshold, colliding_heads, colliding_margin, **options)
+                                 feasibility_threshold, colliding_heads, colliding_margin, clean_controls,
+                                 **options)
     if len(payload["heads"]) != len(network.heads):
         raise ValueError(f"checkpoint {path} has {len(payload['heads'])} heads; {stored_game.name} declares "
                          f"{network.classes} interaction classes, so a branch model has {len(network.heads)} "

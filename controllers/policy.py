@@ -74,17 +74,19 @@ class ValuePolicy:
 
     @classmethod
     def load(cls, path: str | os.PathLike, game: Game | None = None, fast: bool = True,
-             feasibility_threshold: float | None = None, colliding_margin: float | None = None) -> "ValuePolicy":
+             feasibility_threshold: float | None = None, colliding_margin: float | None = None,
+             clean_controls: bool | None = None) -> "ValuePolicy":
         """The policy of a checkpoint (validated against ``game`` when given); EL and branch checkpoints load too.
-        ``feasibility_threshold``, ``colliding_margin``: a branch model's argmin threshold and colliding margin
-        instead of the stored ones (branch only)."""
+        ``feasibility_threshold``, ``colliding_margin``, ``clean_controls``: a branch model's selection settings
+        instead of the stored ones (branch only; controllers.branch)."""
         from . import branch, epigraph
 
-        if (feasibility_threshold is not None or colliding_margin is not None) and not branch.is_branch(path):
-            raise ValueError(f"a feasibility threshold or colliding margin applies to branch checkpoints (--method "
-                             f"branch); {path} is not one")
+        overrides = (feasibility_threshold, colliding_margin, clean_controls)
+        if any(value is not None for value in overrides) and not branch.is_branch(path):
+            raise ValueError(f"a feasibility threshold, colliding margin or clean controls applies to branch "
+                             f"checkpoints (--method branch); {path} is not one")
         if branch.is_branch(path):
-            value_function = branch.load(path, game, feasibility_threshold, colliding_margin)
+            value_function = branch.load(path, game, *overrides)
             policy = cls(value_function)
             policy.metadata = value_function.metadata
             return policy

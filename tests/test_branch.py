@@ -514,6 +514,40 @@ def test_the_colliding_margin_is_added_to_colliding_candidates_and_stored_in_the
         BranchValueNetwork(GAME, colliding_margin=10.0)
 
 
+def test_clean_controls_take_a_colliding_heads_costate_from_its_classes_clean_head(tmp_path):
+    from controllers.branch import load, read, save
+
+    torch.manual_seed(0)
+    network = BranchValueNetwork(GAME, hidden=(8, 8), feasibility_hidden=(4,), value_scale=50.0, control="costate",
+                                 colliding_heads=True).double()
+    with torch.no_grad():  # class 0 on its clean side, class 1 on its colliding side, both feasible
+        network.feasibility.layers[-1].weight.mul_(0.01)
+        network.feasibility.layers[-1].bias.copy_(torch.tensor([3.0, -3.0, -3.0, 3.0]))
+    states = sample_states(GAME, "xp", 128, np.random.default_rng(6))
+    tau = np.linspace(0.1, GAME.horizon, 128)
+    with torch.no_grad():  # shift head 3's totals onto head 0's median: each wins at some states
+        totals = network.head_values(torch.as_tensor(tau), torch.as_tensor(states)).sum(-1).numpy()
+        network.heads[3].mlp.layers[-1].bias.add_(float(np.median(totals[:, 0] - totals[:, 3])) / (2 * 50.0))
+    own = load(save(tmp_path / "own.pt", network), GAME)
+    network.clean_controls = True
+    clean = load(save(tmp_path / "clean.pt", network), GAME)
+    assert read(tmp_path / "clean.pt")["clean_controls"] and not own.network.clean_controls
+    head = own.selected_head(tau, states)
+    assert set(head) == {0, 3}
+    own_values, own_costate = own.value_and_costate(tau, states)
+    clean_values, clean_costate = clean.value_and_costate(tau, states)
+    np.testing.assert_array_equal(clean_values, own_values)  # the values stay the selected head's
+    with torch.no_grad():
+        heads = network.head_costates(torch.as_tensor(tau), torch.as_tensor(states)).numpy()  # (B, 4, 2, n)
+    rows = np.arange(len(states))
+    np.testing.assert_allclose(own_costate, heads[rows, head], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(clean_costate, heads[rows, head % 2], rtol=1e-4, atol=1e-4)
+    assert not np.allclose(clean_costate[head == 3], own_costate[head == 3])
+    assert load(tmp_path / "clean.pt", GAME, clean_controls=False).network.clean_controls is False  # override
+    with pytest.raises(ValueError, match="applies to models with colliding heads"):
+        BranchSettings(clean_controls=True)
+
+
 def test_candidate_heads_take_each_classes_side_by_the_larger_logit():
     from controllers.branch import candidate_heads
 
@@ -737,5 +771,10 @@ def test_a_resume_may_change_the_feasibility_threshold_and_evaluate_overrides_it
     assert main([*evaluate, "--checkpoint", str(colliding), "--out", str(tmp_path / "m"),
                  "--colliding-margin", "0"]) == 0
     assert json.loads((tmp_path / "m" / "metrics.json").read_text())["colliding_margin"] == 0.0
+    assert main([*options, "--resume", "--clean-controls", "true"]) == 0
+    assert read(colliding)["clean_controls"] is True
+    assert main([*evaluate, "--checkpoint", str(colliding), "--out", str(tmp_path / "c"),
+                 "--clean-controls", "false"]) == 0
+    assert json.loads((tmp_path / "c" / "metrics.json").read_text())["clean_controls"] is False
     with pytest.raises(ValueError, match="applies to models with colliding heads"):
         ValuePolicy.load(model, colliding_margin=10.0)

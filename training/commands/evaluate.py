@@ -34,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--colliding-margin", type=float, default=None, metavar="M",
                         help="branch checkpoints with colliding heads: add M to a colliding head's total in the "
                              "argmin instead of the stored margin (cost units, >= 0)")
+    parser.add_argument("--clean-controls", choices=("true", "false"), default=None,
+                        help="branch checkpoints with colliding heads: a selected colliding head's controls from "
+                             "its class's collision-free costate (true) or its own (false) instead of the stored "
+                             "choice")
 
 
 def write_json(path: Path, payload: dict) -> None:
@@ -56,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
     game = game_from_parameters(metadata["game"])
     policy = ValuePolicy.load(args.checkpoint, game=game, fast=not args.autograd,
                               feasibility_threshold=args.feasibility_threshold,
-                              colliding_margin=args.colliding_margin)
+                              colliding_margin=args.colliding_margin,
+                              clean_controls=None if args.clean_controls is None else args.clean_controls == "true")
     result = evaluate(policy, dataset, EvaluationSettings(dt=args.dt, samples=args.samples))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -67,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     if threshold is not None:
         metrics["feasibility_threshold"] = threshold
         metrics["colliding_margin"] = policy.value_function.network.colliding_margin
+        metrics["clean_controls"] = policy.value_function.network.clean_controls
     write_json(out / "metrics.json", metrics)
     (out / "metrics.md").write_text(f"# Closed-loop evaluation\n\ncheckpoint `{args.checkpoint}`, test set "
                                     f"`{args.test_set}`\n\n" + markdown_table(result.metrics))
