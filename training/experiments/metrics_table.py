@@ -4,7 +4,8 @@
 
 Each argument is ``LABEL=FOLDER`` (a folder holding ``metrics.json``). Columns: the test set, avoidable
 collisions (closed-loop collisions of the collision-free equilibria) over collision-free equilibria with the rate,
-value MAE and MAE at tau = T (mean and median) over collision-free equilibria, and the control MAE.
+value MAE over collision-free equilibria and over all trajectories (the paper's measure), MAE at tau = T (mean and
+median) and the control MAE over collision-free equilibria.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import pathlib
 
 from training.runtime import atomic
 
-COLUMNS = ("run", "set", "avoidable col.", "value MAE", "MAE at tau = T (median)", "control MAE")
+COLUMNS = ("run", "set", "avoidable col.", "value MAE", "value MAE, all trajectories", "MAE at tau = T (median)",
+           "control MAE")
 
 
 def row(label: str, metrics: dict) -> list[str]:
@@ -24,7 +26,7 @@ def row(label: str, metrics: dict) -> list[str]:
     avoidable = round(metrics["collision_rate"] * free)
     return [label, pathlib.Path(str(metrics.get("test_set", "?"))).name,
             f"{avoidable} / {free} ({100 * metrics['collision_rate']:.2f} %)",
-            f"{metrics['value_mae_collision_free']:.3g}",
+            f"{metrics['value_mae_collision_free']:.3g}", f"{metrics['value_mae']:.3g}",
             f"{metrics['initial_value_mae_collision_free']:.3g} "
             f"({metrics['initial_value_error_median_collision_free']:.3g})",
             f"{metrics['control_mae_collision_free']:.3g}"]
