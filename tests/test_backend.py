@@ -29,9 +29,10 @@ def sleeper(seconds: float):
 
 
 def test_fastest_of_two_fakes():
-    """Of a 0.2 ms and a 3 ms candidate, in either order, the 0.2 ms one is chosen."""
-    assert calibration.fastest({"slow": sleeper(3e-3), "fast": sleeper(2e-4)}) == "fast"
-    assert calibration.fastest({"fast": sleeper(2e-4), "slow": sleeper(3e-3)}) == "fast"
+    """Of a 0.2 ms and a 30 ms candidate, in either order, the 0.2 ms one is chosen (30 ms: more than the scheduling
+    delays of a loaded CPU)."""
+    assert calibration.fastest({"slow": sleeper(3e-2), "fast": sleeper(2e-4)}) == "fast"
+    assert calibration.fastest({"fast": sleeper(2e-4), "slow": sleeper(3e-2)}) == "fast"
 
 
 def test_choice_is_cached_per_key(cache):
@@ -39,20 +40,20 @@ def test_choice_is_cached_per_key(cache):
     key is timed afresh."""
     calls = []
     counted = lambda name, seconds: lambda: (calls.append(name), time.sleep(seconds))  # noqa: E731
-    assert calibration.choose("key", {"a": counted("a", 3e-3), "b": counted("b", 2e-4)}) == "b"
+    assert calibration.choose("key", {"a": counted("a", 3e-2), "b": counted("b", 2e-4)}) == "b"
     assert (cache / calibration.CACHE_NAME).exists()
     calls.clear()
-    assert calibration.choose("key", {"a": counted("a", 2e-4), "b": counted("b", 3e-3)}) == "b"
+    assert calibration.choose("key", {"a": counted("a", 2e-4), "b": counted("b", 3e-2)}) == "b"
     assert calls == []
-    assert calibration.choose("other", {"a": counted("a", 2e-4), "b": counted("b", 3e-3)}) == "a"
+    assert calibration.choose("other", {"a": counted("a", 2e-4), "b": counted("b", 3e-2)}) == "a"
 
 
 def test_override_names_the_backend(cache, monkeypatch):
     """HJGAMES_BACKEND picks the named candidate without timing; a name that is no candidate is ignored."""
     monkeypatch.setenv(calibration.OVERRIDE, "slow")
-    assert calibration.choose("key", {"slow": sleeper(3e-3), "fast": sleeper(2e-4)}) == "slow"
+    assert calibration.choose("key", {"slow": sleeper(3e-2), "fast": sleeper(2e-4)}) == "slow"
     monkeypatch.setenv(calibration.OVERRIDE, "neither")
-    assert calibration.choose("key", {"slow": sleeper(3e-3), "fast": sleeper(2e-4)}) == "fast"
+    assert calibration.choose("key", {"slow": sleeper(3e-2), "fast": sleeper(2e-4)}) == "fast"
 
 
 def test_machine_key_holds_versions_and_parts(monkeypatch):
