@@ -107,17 +107,13 @@ def select_branch(totals: np.ndarray | torch.Tensor, feasible: np.ndarray | torc
 def candidate_heads(logits: np.ndarray | torch.Tensor, classes: int):
     """Each class's candidate head and its logit: ``(B, H) -> (B, C) long, (B, C)``. H = C: head k itself;
     H = 2C (colliding heads): head k or k + C, whichever has the larger logit (ties: k)."""
-    if logits.shape[-1] == classes:
-        index = np.arange(classes)
-        heads = (np.broadcast_to(index, logits.shape).copy() if isinstance(logits, np.ndarray)
-                 else torch.as_tensor(index, device=logits.device).expand(logits.shape).clone())
-        return heads, logits
+    numpy = isinstance(logits, np.ndarray)
+    index = np.arange(classes) if numpy else torch.arange(classes, device=logits.device)
+    if logits.shape[-1] == classes:  # no colliding heads: every class's own head
+        return (np.broadcast_to(index, logits.shape).copy() if numpy else index.expand(logits.shape).clone()), logits
     clean, colliding = logits[..., :classes], logits[..., classes:]
     side = colliding > clean
-    heads = side * classes + (np.arange(classes) if isinstance(logits, np.ndarray)
-                              else torch.arange(classes, device=logits.device))
-    xp = np if isinstance(logits, np.ndarray) else torch
-    return heads, xp.where(side, colliding, clean)
+    return index + classes * side, (np if numpy else torch).where(side, colliding, clean)
 
 
 def classes_of(game: Game) -> int:
