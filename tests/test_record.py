@@ -23,7 +23,8 @@ def test_record_writes_a_row_and_the_method_activation_grid(tmp_path):
                              "data_seconds": 12.6, "data_cpu_seconds": 3.0})
     results = tmp_path / "results"
     assert main(["record", "--checkpoint", str(model), "--label", "hl-sin", "--results", str(results),
-                 "--command", "hjgames train ...", "--test", f"gt={test_set}", "--figures"]) == 0
+                 "--command", "hjgames train ...\n    --seed 4 | tee log", "--test", f"gt={test_set}",
+                 "--figures"]) == 0
     row = json.loads((results / "rows" / "hl-sin_seed4.json").read_text())
     assert row["game"] == "lane_change" and row["method"] == "hl" and row["activation"] == "sin"
     assert row["tests"]["gt"]["n_test_states"] == 2 and (results / row["tests"]["gt"]["figure"]).exists()
@@ -32,7 +33,7 @@ def test_record_writes_a_row_and_the_method_activation_grid(tmp_path):
     cell = "n/a" if rate is None else f"{100 * rate:.2f}%"
     assert f"| sin | {cell}* (0.50%) |" in tables  # ours (chosen on the test set: no validation), the paper's
     assert "| tanh | - (0.00%) |" in tables  # not run: a dash beside the paper's figure
-    assert "`hjgames train ...`" in tables
+    assert "`hjgames train ... --seed 4 \\| tee log` |" in tables  # a multi-line command stays in its row
     assert row["data_minutes"] == 0.21 and row["data_cpu_minutes"] == 0.05 and "| 0.21 (0.05) |" in tables
 
 

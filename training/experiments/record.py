@@ -287,6 +287,12 @@ def cost_table(rows: list[dict]) -> list[str]:
     return lines
 
 
+def table_text(text: str) -> str:
+    """``text`` fit for one markdown table cell: whitespace runs (newlines of a shell command) as one space, ``|``
+    escaped."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
 def write_tables(results: pathlib.Path) -> pathlib.Path:
     """Regenerate ``results/tables.md`` from every stored row."""
     rows = [json.loads(path.read_text()) for path in sorted((results / "rows").glob("*.json"))]
@@ -331,7 +337,7 @@ def write_tables(results: pathlib.Path) -> pathlib.Path:
                          f"{show(gt, 'initial_value_mae_collision_free')} | {show(gt, 'control_mae')} | "
                          f"{percent(xp.get('collision_rate'))} | {show(xp, 'value_mae')} | "
                          f"{show(xp, 'initial_value_mae_collision_free')} | {show(xp, 'control_mae')} | "
-                         f"{describe(gt)}/{describe(xp)} | `{row['command']}` |")
+                         f"{describe(gt)}/{describe(xp)} | `{table_text(row['command'])}` |")
         lines.append("")
     figures = sorted({(row["label"], name, test["figure"]) for row in rows for name, test in row["tests"].items()
                       if test.get("figure")})
