@@ -160,3 +160,41 @@ def test_a_fresh_run_into_a_used_output_needs_overwrite_and_starts_a_new_log(tmp
     first = log_rows(tmp_path / "m.csv")
     fit(game, "sl", SETTINGS, out, data, progress=False)
     assert log_rows(tmp_path / "m.csv") == first and first.count(first[0]) == 1
+
+
+def test_a_second_run_on_one_output_is_refused_while_the_first_trains(tmp_path, monkeypatch):
+    """Run A pauses inside its fifth step; run B on the same --out (with --overwrite, or resuming) is refused and
+    writes nothing; A then finishes as a run alone does. A run on another output is not held up."""
+    import threading
+
+    from training.runtime.atomic import FolderBusy
+
+    game, data = ScalarLQ(), exact_dataset(ScalarLQ())
+    out = tmp_path / "run.pt"
+    original = trainer_module.Trainer.step
+    stepping, release = threading.Event(), threading.Event()
+
+    def paused_step(self, terms, weights):
+        if self.iteration == 4 and self.out == out:
+            stepping.set()
+            assert release.wait(60)
+        return original(self, terms, weights)
+
+    monkeypatch.setattr(trainer_module.Trainer, "step", paused_step)
+    first = threading.Thread(target=fit, args=(game, "sl", SETTINGS, out, data), kwargs={"seed": 2, "progress": False})
+    first.start()
+    assert stepping.wait(60)
+    try:
+        before = sorted(path.name for path in tmp_path.iterdir())
+        for resume in (False, True):
+            with pytest.raises(FolderBusy, match=f"{out} is being trained by another process"):
+                fit(game, "sl", SETTINGS, out, data, seed=3, progress=False, resume=resume)
+        assert sorted(path.name for path in tmp_path.iterdir()) == before
+        fit(game, "sl", SETTINGS, tmp_path / "other.pt", data, seed=2, progress=False)
+    finally:
+        release.set()
+        first.join(120)
+    monkeypatch.undo()
+    fit(game, "sl", SETTINGS, tmp_path / "alone.pt", data, seed=2, progress=False)
+    alone, shared = (checkpoint.read(tmp_path / name)["state_dict"] for name in ("alone.pt", "run.pt"))
+    assert all(torch.equal(alone[key], shared[key]) for key in alone)

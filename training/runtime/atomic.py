@@ -1,4 +1,4 @@
-"""One writer per output folder (an advisory ``flock``) and atomic file writes (temporary file, fsync, rename).
+"""One writer per output folder or file (an advisory ``flock``) and atomic file writes (temporary file, fsync, rename).
 
 A reader never sees a half-written file: every file is written under a temporary name in the same folder, flushed
 to disk and moved into place with ``os.replace``. The lock is released by the kernel when its holder exits, so a
@@ -81,19 +81,36 @@ def exclusive_folder(directory: str | os.PathLike, purpose: str = "written") -> 
     """Hold ``directory``'s writer lock (created if needed) for the block; :class:`FolderBusy` if another holds it."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    handle = open(directory / LOCK_NAME, "a+")
+    with _writer_lock(directory / LOCK_NAME, f"{directory} is being {purpose}", "another output folder"):
+        yield directory
+
+
+@contextlib.contextmanager
+def exclusive_file(path: str | os.PathLike, purpose: str = "written") -> Iterator[Path]:
+    """Hold the writer lock of output ``path`` (the hidden ``.<name>.lock`` beside it, its folder created if needed)
+    for the block; :class:`FolderBusy` if another process holds it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with _writer_lock(path.with_name(f".{path.name}.lock"), f"{path} is being {purpose}", "another output path"):
+        yield path
+
+
+@contextlib.contextmanager
+def _writer_lock(lock: Path, busy: str, elsewhere: str) -> Iterator[None]:
+    """flock ``lock`` (non-blocking) with this process's pid in it; FolderBusy "<busy> by another process ..."."""
+    handle = open(lock, "a+")
     try:
         try:
             fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             handle.seek(0)
             holder = handle.read().strip() or "unknown"
-            raise FolderBusy(f"{directory} is being {purpose} by another process (pid {holder}); wait for it to "
-                             "finish or use another output folder") from None
+            raise FolderBusy(f"{busy} by another process (pid {holder}); wait for it to finish or use "
+                             f"{elsewhere}") from None
         handle.seek(0)
         handle.truncate()
         handle.write(str(os.getpid()))
         handle.flush()
-        yield directory
+        yield
     finally:
         handle.close()

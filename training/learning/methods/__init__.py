@@ -15,6 +15,7 @@ from hjgames_env.games import Game, game_parameters
 from training.groundtruth.dataset import Dataset
 from training.learning.methods import branch, el, hl, pinn, sl, vh
 from training.learning.trainer import Trainer
+from training.runtime.atomic import exclusive_file
 
 #: method name -> its module, in the order of the paper's tables
 METHODS: dict[str, ModuleType] = {"hl": hl, "vh": vh, "el": el, "sl": sl, "pinn": pinn, "branch": branch}
@@ -79,9 +80,10 @@ def fit(game: Game, method: str, settings, out: str | os.PathLike, dataset: Data
                             "training_cpu_seconds": initial.get("training_cpu_seconds")}
     if dataset is not None:
         metadata["data_metadata"] = _data_summary(dataset)
-    trainer = Trainer(modules, settings, pathlib.Path(out), export=exporter(method, modules), metadata=metadata,
-                      seed=seed, minutes=minutes, resume=resume, progress=progress)
-    module.train(game, settings, trainer, dataset)
+    with exclusive_file(out, "trained"):  # one run per output: a second would mix its checkpoints into this one's
+        trainer = Trainer(modules, settings, pathlib.Path(out), export=exporter(method, modules), metadata=metadata,
+                          seed=seed, minutes=minutes, resume=resume, progress=progress)
+        module.train(game, settings, trainer, dataset)
     return trainer
 
 
