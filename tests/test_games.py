@@ -12,6 +12,8 @@ from hjgames_env.games import (
     make_game, running_cost, sample_states, sigmoid, state_dim, step, swap_players,
 )
 
+from hjgames_env.games.core import clipped_exp_times, reversed_axes
+
 ALL_GAMES = sorted(GAMES)
 
 
@@ -208,6 +210,31 @@ def test_sigmoid_is_the_logistic_function_without_overflow():
     np.testing.assert_allclose(values, expected, rtol=1e-15)
     assert values[0] < 5e-18 and values[-1] == 1.0 and values[4] == 0.5
     np.testing.assert_allclose(sigmoid(torch.tensor(z)).numpy(), values, rtol=1e-15)
+
+
+def test_clipped_exp_times_is_the_clipped_exp_of_the_shifted_exponent():
+    """min(exp(min(z, 40)) f, exp(40)) = exp(min(z + log f, 40)) for f >= 1, written out with math.exp; in float32
+    torch the value and its autograd gradient stay finite far past the clip."""
+    z = np.array([-1e4, -745.0, -60.0, -3.0, 0.0, 24.9, 25.1, 39.0, 40.0, 55.0, 1e4])
+    factors = np.array([1.0, math.exp(0.5), math.exp(15.0)])
+    expected = [[math.exp(min(value + math.log(factor), 40.0)) for factor in factors] for value in z]
+    np.testing.assert_allclose(clipped_exp_times(z[:, None], factors), expected, rtol=1e-14, atol=1e-300)
+    tensor = torch.tensor(z[:, None], dtype=torch.float32, requires_grad=True)
+    result = clipped_exp_times(tensor, torch.tensor(factors, dtype=torch.float32))
+    result.sum().backward()
+    assert torch.isfinite(result).all() and torch.isfinite(tensor.grad).all()
+    np.testing.assert_allclose(result.detach().numpy(), expected, rtol=1e-6, atol=1e-37)
+    assert (tensor.grad[z > 40.0] == 0).all()  # flat past the clip, as clipped_exp
+
+
+def test_reversed_axes_is_a_c_ordered_transpose_in_numpy_and_torch():
+    x = np.arange(24.0).reshape(2, 3, 4)[..., ::2]
+    for array in (x, torch.tensor(x)):
+        result = reversed_axes(array)
+        assert tuple(result.shape) == (2, 3, 2)
+        np.testing.assert_array_equal(np.asarray(result), x.T)
+        assert result.flags["C_CONTIGUOUS"] if isinstance(result, np.ndarray) else result.is_contiguous()
+    np.testing.assert_array_equal(reversed_axes(reversed_axes(x)), x)
 
 
 @pytest.mark.parametrize("types", [("a", "a"), ("a", "na"), ("na", "a"), ("na", "na")])

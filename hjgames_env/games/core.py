@@ -33,6 +33,14 @@ def namespace(*arrays: Array) -> ModuleType:
     return np
 
 
+def reversed_axes(array: Array) -> Array:
+    """A C-ordered copy with every axis reversed, ``(a, ..., z) -> (z, ..., a)``: elementwise work on it (and on its
+    broadcasts over new leading axes) runs in one loop over the former leading axes."""
+    if type(array) is np.ndarray:
+        return np.ascontiguousarray(array.T)
+    return array.permute(*range(array.ndim - 1, -1, -1)).contiguous()
+
+
 def stack_last(arrays: list[Array]) -> Array:
     """Stack same-shaped arrays along a new last axis (concatenate of expanded views: 3x faster than np.stack)."""
     return namespace(arrays[0]).concatenate([array[..., None] for array in arrays], axis=-1)
@@ -41,6 +49,7 @@ def stack_last(arrays: list[Array]) -> Array:
 #: Largest exponent :func:`clipped_exp` takes: exp(40) ~ 2.4e17, so a product of four (1 + e) factors stays
 #: finite in float64 and two in float32, and 1 / (1 + e) < 5e-18 is the flat tail past it.
 EXPONENT_LIMIT = 40.0
+_EXPONENT_CAP = float(np.exp(EXPONENT_LIMIT))
 
 
 def clipped_exp(z: Array) -> Array:
@@ -50,6 +59,16 @@ def clipped_exp(z: Array) -> Array:
     if xp is np:
         return np.exp(np.minimum(z, EXPONENT_LIMIT))
     return xp.exp(xp.clamp(z, max=EXPONENT_LIMIT))
+
+
+def clipped_exp_times(z: Array, factor: Array) -> Array:
+    """exp(min(z + log factor, 40)) for factors >= 1 broadcast against ``z``, from the one exponential exp(min(z, 40)):
+    min(exp(min(z, 40)) factor, exp(40)), equal to rounding, so a family of exponents z + c_k (c_k >= 0) costs one
+    exp. Intermediates stay below exp(40) max(factor) (finite in float32 for factors up to exp(48))."""
+    scaled = clipped_exp(z) * factor
+    if type(scaled) is np.ndarray:
+        return np.minimum(scaled, _EXPONENT_CAP)
+    return scaled.clamp(max=_EXPONENT_CAP)
 
 
 def sigmoid(z: Array) -> Array:

@@ -8,7 +8,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from .core import Array, Box, as_array_like, clipped_exp, namespace, per_player
+from .core import (Array, Box, as_array_like, clipped_exp, clipped_exp_times, namespace, per_player,
+                   reversed_axes)
 from .presets import SolverPreset
 from .validation import check_parameters
 from .vehicles import acceleration_control, acceleration_effort, both_players, double_integrator_dynamics
@@ -18,10 +19,6 @@ TYPE_FACTORS = {"a": 1.0, "na": 5.0}
 
 #: The four type pairs (theta_1, theta_2); pair index = 2 * type_1 + type_2 (a = 0, na = 1).
 TYPE_PAIRS = (("a", "a"), ("a", "na"), ("na", "a"), ("na", "na"))
-
-
-#: The position entry of each of the penalty's four soft boxes: d1, d2 for player 1, then d2, d1 for player 2.
-_PENALTY_POSITIONS = np.array([0, 2, 2, 0])
 
 
 def _check_types(types: tuple[str, str]) -> tuple[str, str]:
@@ -124,24 +121,27 @@ class Intersection:
         return acceleration_effort(u)
 
     @functools.cached_property
-    def _penalty_edges(self) -> tuple[np.ndarray, float]:
-        """gamma x the lower box edges of the penalty's four soft boxes, (d1, d2) for player 1 then (d2, d1) for
-        player 2 with :attr:`penalty_factors`, and gamma x their common upper edge."""
-        (first_d1, first_d2), (second_d1, second_d2) = self.penalty_factors
-        lower = np.array([self.box_edges(theta)[0] for theta in (first_d1, first_d2, second_d2, second_d1)])
-        return self.penalty_slope * lower, self.penalty_slope * self.box_edges(1.0)[1]
+    def _penalty_edges(self) -> tuple[float, np.ndarray, float]:
+        """gamma x the least lower box edge of the penalty's soft boxes; the factors exp(gamma (lower - least)) >= 1
+        of each player's box on each car, ``(2, 2)`` [player, car] with :attr:`penalty_factors`; gamma x the common
+        upper edge."""
+        lower = self.penalty_slope * np.array([[self.box_edges(theta)[0] for theta in thetas]
+                                               for thetas in self.penalty_factors])
+        least = float(lower.min())
+        return least, np.exp(lower - least), self.penalty_slope * self.box_edges(1.0)[1]
 
     def penalty(self, x: Array) -> Array:
-        # b sigma(d1, .) sigma(d2, .) for each player with its penalty_factors, all four soft boxes in one pass:
-        # sigma(d) = S(gamma (d - lower)) S(gamma (upper - d)) with S(z) = 1 / (1 + exp(-z)), so each player's
-        # penalty is b over the product of its two boxes' (1 + exp)(1 + exp) denominators.
-        xp = namespace(x)
-        lower, upper = self._penalty_edges
-        if xp is not np:
-            lower = as_array_like(lower, x)
-        scaled = self.penalty_slope * x[..., _PENALTY_POSITIONS]
-        denominator = (1.0 + clipped_exp(lower - scaled)) * (1.0 + clipped_exp(scaled - upper))  # 1 / sigma(d)
-        return self.penalty_weight / (denominator[..., 0::2] * denominator[..., 1::2])
+        # b sigma(d1, .) sigma(d2, .) for each player with its penalty_factors: sigma(d) = S(gamma (d - lower))
+        # S(gamma (upper - d)) with S(z) = 1 / (1 + exp(-z)), so each player's penalty is b over the product of its
+        # two boxes' (1 + exp)(1 + exp) denominators. The boxes' lower edges differ by constants, so each car needs
+        # two exponentials (clipped_exp_times); the arrays run car-first, so every operation is one loop over the
+        # batch.
+        least, factors, upper = self._penalty_edges
+        scaled = self.penalty_slope * reversed_axes(x[..., 0::2])  # (2, ...): gamma d of each car
+        factors = as_array_like(factors, x).reshape((2, 2) + (1,) * (scaled.ndim - 1))
+        lower = 1.0 + clipped_exp_times(least - scaled, factors)  # (2, 2, ...) [player, car, ...]
+        denominator = lower * (1.0 + clipped_exp(scaled - upper))  # 1 / sigma(d), car by car
+        return reversed_axes(self.penalty_weight / (denominator[:, 0] * denominator[:, 1]))
 
     @functools.cached_property
     def _aggressive_box(self) -> tuple[float, float]:
