@@ -11,7 +11,6 @@ from hjgames_env.games import (
     GAMES, Intersection, clip_control, collided, control_dim, control_hamiltonian, game_from_parameters, game_parameters, hamiltonian,
     make_game, running_cost, sample_states, sigmoid, state_dim, step, swap_players,
 )
-
 from hjgames_env.games.core import clipped_exp_times, reversed_axes
 
 ALL_GAMES = sorted(GAMES)

@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -20,6 +21,7 @@ from training.learning import trainer as trainer_module
 from training.learning.methods import fit
 from training.learning.settings import HybridSettings, SupervisedSettings
 from training.learning.trainer import check_fresh_output, state_path
+from training.runtime.atomic import FolderBusy
 
 TESTS = Path(__file__).resolve().parent
 #: 50 supervised steps; the state is saved every 5 (a tenth of the run), the CSV log every 2 steps
@@ -165,10 +167,6 @@ def test_a_fresh_run_into_a_used_output_needs_overwrite_and_starts_a_new_log(tmp
 def test_a_second_run_on_one_output_is_refused_while_the_first_trains(tmp_path, monkeypatch):
     """Run A pauses inside its fifth step; run B on the same --out (with --overwrite, or resuming) is refused and
     writes nothing; A then finishes as a run alone does. A run on another output is not held up."""
-    import threading
-
-    from training.runtime.atomic import FolderBusy
-
     game, data = ScalarLQ(), exact_dataset(ScalarLQ())
     out = tmp_path / "run.pt"
     original = trainer_module.Trainer.step
