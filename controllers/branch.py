@@ -74,9 +74,7 @@ def check_colliding_margin(margin: float, colliding_heads: bool) -> float:
     """``margin`` as a finite float >= 0, and 0 unless the model has colliding heads; ValueError otherwise."""
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0.0 <= margin < math.inf:
         raise ValueError(f"colliding_margin (--colliding-margin) must be a finite cost >= 0, got {margin!r}")
-    if margin and not colliding_heads:
-        raise ValueError("colliding_margin (--colliding-margin) applies to models with colliding heads "
-                         "(--colliding-heads true)")
+    _needs_colliding_heads("colliding_margin (--colliding-margin)", margin, colliding_heads)
     return float(margin)
 
 
@@ -84,10 +82,14 @@ def check_clean_controls(clean_controls: bool, colliding_heads: bool) -> bool:
     """``clean_controls`` as a bool, False unless the model has colliding heads; ValueError otherwise."""
     if not isinstance(clean_controls, (bool, np.bool_)):
         raise ValueError(f"clean_controls (--clean-controls) must be true or false, got {clean_controls!r}")
-    if clean_controls and not colliding_heads:
-        raise ValueError("clean_controls (--clean-controls) applies to models with colliding heads "
-                         "(--colliding-heads true)")
+    _needs_colliding_heads("clean_controls (--clean-controls)", clean_controls, colliding_heads)
     return bool(clean_controls)
+
+
+def _needs_colliding_heads(name: str, value, colliding_heads: bool) -> None:
+    """ValueError where a colliding-heads selection setting ``name`` is set (nonzero) on a model without them."""
+    if value and not colliding_heads:
+        raise ValueError(f"{name} applies to models with colliding heads (--colliding-heads true)")
 
 
 def logit(probability: float) -> float:

@@ -22,7 +22,8 @@ LOCK_NAME = ".lock"
 
 
 class FolderBusy(RuntimeError):
-    """Another process holds the folder's writer lock."""
+    """Another process holds the writer lock of an output folder (:func:`exclusive_folder`) or file
+    (:func:`exclusive_file`)."""
 
 
 def temporary_path(path: Path) -> Path:
