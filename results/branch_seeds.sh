@@ -1,0 +1,36 @@
+#!/bin/bash
+# Branch value model of a game without type pairs (lane_change, narrow_road, two_drones) over three training seeds,
+# chosen on the validation set and reported on the test set beside the shipped smooth HL and SL (rows *-seeds of
+# results/<game>/seeds.sh, the same test set):
+#   data:   TRAIN_N (300) X_GT states with every class's equilibrium (--branches: the game's interaction classes),
+#           the validation set (VALIDATION_N states; empty: the full 600) and the test set where missing
+#   branch: a value head and a costate head per class (3 x 128 tanh, controls from the costate heads), feasibility
+#           (32 x 32), SL 20k iterations, batch 512, C2 = 0.3, and OPTIONS (more `hjgames train` flags) under LABEL
+#   bash results/branch_seeds.sh GAME   (DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2", TRAIN_N=300, VALIDATION_N=,
+#                                        OPTIONS=, LABEL=, SHIP=--ship or empty)
+set -e
+GAME=${1:?usage: bash results/branch_seeds.sh GAME (a game without type pairs: lane_change, narrow_road, two_drones)}
+cd "$(dirname "$0")/.."
+[ -d results/$GAME ] || { echo "results/$GAME does not exist: GAME is a game's name (hjgames_env.games.GAMES)" >&2; exit 2; }
+TRAIN_N=${TRAIN_N:-300}
+VALIDATION_N=${VALIDATION_N:-}
+OPTIONS=${OPTIONS:-}
+LABEL=${LABEL:-branch-costate-heads-h128-20k-$TRAIN_N-states-seeds}
+SHIP=${SHIP---ship}  # empty: record without shipping
+R=${RUNS:-runs/$GAME/$LABEL}
+source results/seeds_common.sh
+data() { $H data --game $GAME "$@" --workers 2 --quiet; }
+data --n $TRAIN_N --domain gt --seed 0 --branches --out $D/${GAME}_branches_$TRAIN_N
+data --validation-set ${VALIDATION_N:+--n $VALIDATION_N} --domain gt --out $D/${GAME}_validation_gt
+data --test-set --domain gt --out $D/${GAME}_test_gt
+BRANCH="--game $GAME --method branch --data $D/${GAME}_branches_$TRAIN_N --iterations 20000
+    --learning-rate 2e-3 --activation tanh --control costate --costate-weight 0.3 --hidden 128,128,128 $OPTIONS
+    --threads 1 --quiet"
+for seed in $SEEDS; do
+    $H train $BRANCH --seed $seed --out $R/branch_s$seed.pt $(again $R/branch_s$seed.pt) &
+done
+wait
+$H record --checkpoint $(for s in $SEEDS; do echo $R/branch_s$s.pt; done) --label $LABEL \
+    --results results/$GAME --test gt=$D/${GAME}_test_gt --validation gt=$D/${GAME}_validation_gt $SHIP \
+    --command "TRAIN_N=$TRAIN_N VALIDATION_N=$VALIDATION_N OPTIONS='$OPTIONS' bash results/branch_seeds.sh $GAME (branch: $BRANCH)"
+$H record --summary --results results --readme README.md
