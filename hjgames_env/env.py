@@ -191,7 +191,8 @@ class GameEnv(ParallelEnv):
             outside = outside_bounds_message(self.game, state)
             if outside is not None:
                 raise ValueError(f"options['state'] lies outside {self.game.name}'s state bounds (its sampling "
-                                 f"boxes widened by STATE_MARGIN widths on each side; env.state_space): {outside}")
+                                 f"boxes widened by STATE_MARGIN widths on each side and by its reach; "
+                                 f"env.state_space): {outside}")
         state.flags.writeable = False
         self._state = state
         self._cycle = 0

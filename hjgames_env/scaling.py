@@ -4,7 +4,8 @@ Observation of player i: ego-first ``[time_to_go, own state, other state]`` (phy
 its affine image under the game's ``hj`` box (time to go: 2 tau / T - 1), so states in the sampling boxes map
 into [-1, 1]; with ``indicator`` a player flag (-1 player_0, +1 player_1) is appended in either unit.
 The observation space is the image of [0, T] x :func:`~hjgames_env.games.state_bounds` (the hull of the
-sampling boxes widened by ``STATE_MARGIN`` of its width on each side), one Box for both players.
+sampling boxes widened by ``STATE_MARGIN`` of its width on each side and by the game's reach within the horizon),
+one Box for both players.
 Action: physical controls in the game's bounds or, with ``normalize``, [-1, 1] mapped affinely onto them.
 """
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from hjgames_env import ENVS, GameEnv, registration
-from hjgames_env.games import AGENTS, GAMES, make_game, state_bounds
+from hjgames_env.games import AGENTS, GAMES, domain_hull, make_game, state_bounds
 from hjgames_env.rendering import COLOURS
 from hjgames_env.scaling import REWARD_SCALE
 from hjgames_env.single_agent import SingleAgentEnv
@@ -24,7 +24,7 @@ ALL = sorted(GAMES)
 @pytest.mark.parametrize("name", ALL)
 @pytest.mark.parametrize("normalize", [False, True])
 def test_observation_spaces_are_finite_and_hold_random_episodes(name, normalize):
-    """Finite bounds (from the sampling boxes widened by STATE_MARGIN) hold every observation of random play."""
+    """Finite bounds (the sampling boxes widened by STATE_MARGIN and the game's reach) hold random play's observations."""
     env = ENVS[name].parallel_env(normalize=normalize, init_domain="hj")
     space = env.observation_space("player_0")
     assert np.isfinite(space.low).all() and np.isfinite(space.high).all()
@@ -184,6 +184,56 @@ def test_frames_label_each_player_in_its_colour():
     legend = frame[:40, -90:]
     for colour in COLOURS:
         assert np.all(legend == colour, axis=-1).sum() >= 50  # a filled legend swatch per player
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_every_state_reached_from_the_sampling_hull_lies_in_the_games_reach_and_bounds(name):
+    """From the hull's corners and random states, 4,096 rollouts over the horizon (the env's steps): half hold one
+    control (each entry at its low, middle or high bound: the extremes that attain a reach), half switch every step
+    between bang-bang and uniform controls. Every state lies in game.reach(hull) to rounding, and in state_bounds."""
+    from hjgames_env.games import control_dim, state_dim, step
+
+    game, generator = make_game(name), np.random.default_rng(0)
+    hull, n, m = domain_hull(game), state_dim(game), control_dim(game)
+    low, high = np.asarray(hull.low), np.asarray(hull.high)
+    corners = np.where(generator.integers(0, 2, (2048, n)).astype(bool), low, high)
+    x = np.concatenate([corners, generator.uniform(low, high, (2048, n))])
+    reach, bounds = game.reach(hull), state_bounds(game)
+    assert reach.contains(x).all()
+    assert np.all(np.asarray(bounds.low) <= reach.low) and np.all(np.asarray(bounds.high) >= reach.high)
+    levels = np.stack([game.control_low, 0.5 * (np.asarray(game.control_low) + game.control_high), game.control_high])
+    held = np.take_along_axis(levels, generator.integers(0, 3, (len(x) * 2, m)), axis=0).reshape(len(x), 2, m)
+    switching = np.arange(len(x)) % 2 == 1
+    env = GameEnv(game)
+    for index in range(env.horizon_steps):
+        if index % 2:
+            varying = generator.uniform(game.control_low, game.control_high, (len(x), 2, m))
+        else:
+            varying = levels[2 * generator.integers(0, 2, (len(x) * 2, m)), np.arange(m)].reshape(len(x), 2, m)
+        u = np.where(switching[:, None, None], varying, held)
+        x = step(game, x, u, env.dt).state
+        outside = ~bounds.contains(x)
+        assert not outside.any(), (index, x[outside][:3], bounds)
+        np.testing.assert_array_less(reach.low - 1e-9 * np.abs(reach.low) - 1e-12, x.min(axis=0))
+        np.testing.assert_array_less(x.max(axis=0), reach.high + 1e-9 * np.abs(reach.high) + 1e-12)
+
+
+def test_the_integrators_reach_is_its_closed_form_and_attained_by_constant_extreme_controls():
+    from hjgames_env.games.vehicles import integrator_reach
+
+    # p = 0, v = -3, a = 1 over 4 s: p(t) = -3 t + t^2 / 2 has its minimum -4.5 at t = 3; a = 2 at most: p(4) = 4
+    (position_low, position_high), (velocity_low, velocity_high) = integrator_reach(
+        (np.array(0.0), np.array(0.0)), (np.array(-3.0), np.array(-3.0)), (1.0, 2.0), 4.0)
+    assert (position_low, position_high, velocity_low, velocity_high) == (-4.5, 4.0, -3.0, 5.0)
+    # batched: each entry its own interval; a = 0 keeps the position linear
+    (low, high), _ = integrator_reach((np.array([1.0, 0.0]), np.array([2.0, 0.0])),
+                                      (np.array([1.0, 0.0]), np.array([1.0, 0.0])), (0.0, 0.0), 2.0)
+    np.testing.assert_array_equal(low, [1.0, 0.0])
+    np.testing.assert_array_equal(high, [4.0, 0.0])
+    # the intersection's reach from its hull is attained: full braking from the lowest corner stops at v = 0
+    game = make_game("intersection")
+    reach = game.reach(domain_hull(game))
+    assert reach.low[1] == 15.0 - 5.0 * 3.0 and reach.high[0] == 105.0 + 32.0 * 3.0 + 0.5 * 10.0 * 9.0
 
 
 def test_state_bounds_are_the_sampling_hull_widened_by_the_margin():

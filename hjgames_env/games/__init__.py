@@ -21,6 +21,7 @@ from .core import (
     namespace,
     norm,
     per_player,
+    per_player_reach,
     running_cost,
     sigmoid,
     split_players,
@@ -116,7 +117,7 @@ __all__ = [
     "LaneChange", "NarrowRoad", "SolverPreset", "Step", "TwoDrones", "both", "both_players", "canonical_parameters",
     "clip_control", "collided", "control_dim", "domain_hull", "ego_observations", "ego_permutation",
     "game_from_parameters", "game_parameters", "control_hamiltonian", "hamiltonian", "make_game", "namespace", "norm",
-    "outside_bounds_message", "parameter_names", "per_player", "register_game", "running_cost", "sample_states",
-    "separation_collision_margin", "separation_constraint", "separation_penalty", "sigmoid", "solver_preset",
+    "outside_bounds_message", "parameter_names", "per_player", "per_player_reach", "register_game", "running_cost",
+    "sample_states", "separation_collision_margin", "separation_constraint", "separation_penalty", "sigmoid", "solver_preset",
     "split_players", "stack_last", "state_bounds", "state_dim", "step", "swap_players",
 ]

@@ -225,6 +225,14 @@ def per_player(player_dynamics, x: Array, u: Array) -> Array:
     return player_dynamics(x.reshape(*x.shape[:-1], 2, -1), u).reshape(x.shape)
 
 
+def per_player_reach(player_reach, game: Game, box: Box) -> Box:
+    """A box holding every state reached within the horizon from ``box`` under the control bounds, from one player's
+    reach ``(low, high (..., n/2), control_low, control_high (m,), T) -> (low, high)`` applied to each block."""
+    low, high = player_reach(np.reshape(box.low, (2, -1)), np.reshape(box.high, (2, -1)), np.asarray(game.control_low),
+                             np.asarray(game.control_high), game.horizon)
+    return Box(tuple(np.reshape(low, -1).tolist()), tuple(np.reshape(high, -1).tolist()))
+
+
 def clip_control(game: Game, u: Array) -> Array:
     """Clip controls ``(..., 2, m)`` to the game's bounds."""
     if type(u) is np.ndarray:

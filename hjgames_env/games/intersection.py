@@ -9,10 +9,11 @@ from typing import ClassVar
 import numpy as np
 
 from .core import (Array, Box, as_array_like, clipped_exp, clipped_exp_times, namespace, per_player,
-                   reversed_axes)
+                   per_player_reach, reversed_axes)
 from .presets import SolverPreset
 from .validation import check_parameters
-from .vehicles import acceleration_control, acceleration_effort, both_players, double_integrator_dynamics
+from .vehicles import (acceleration_control, acceleration_effort, both_players, double_integrator_dynamics,
+                       double_integrator_reach)
 
 #: Player types and their collision-box factor theta (paper: aggressive 1, non-aggressive 5).
 TYPE_FACTORS = {"a": 1.0, "na": 5.0}
@@ -116,6 +117,10 @@ class Intersection:
 
     def dynamics(self, x: Array, u: Array) -> Array:
         return per_player(double_integrator_dynamics, x, u)
+
+    def reach(self, box: Box) -> Box:
+        """A box holding every state reached within the horizon from ``box`` (:func:`~.vehicles.double_integrator_reach`)."""
+        return per_player_reach(double_integrator_reach, self, box)
 
     def control_cost(self, u: Array) -> Array:
         return acceleration_effort(u)

@@ -10,12 +10,12 @@ import dataclasses
 import math
 from typing import ClassVar
 
-from .core import Array, Box, as_array_like, namespace, norm, per_player
+from .core import Array, Box, as_array_like, namespace, norm, per_player, per_player_reach
 from .presets import SolverPreset
 from .separation import (separation_collision_margin, separation_constraint, separation_interaction_class,
                          separation_penalty)
 from .validation import check_parameters
-from .vehicles import unicycle_dynamics, unicycle_effort, unicycle_optimal_control
+from .vehicles import unicycle_dynamics, unicycle_effort, unicycle_optimal_control, unicycle_reach
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +82,10 @@ class LaneChange:
 
     def dynamics(self, x: Array, u: Array) -> Array:
         return per_player(unicycle_dynamics, x, u)
+
+    def reach(self, box: Box) -> Box:
+        """A box holding every state reached within the horizon from ``box`` (:func:`~.vehicles.unicycle_reach`)."""
+        return per_player_reach(unicycle_reach, self, box)
 
     def control_cost(self, u: Array) -> Array:
         return unicycle_effort(u, self.turn_weight)

@@ -8,12 +8,12 @@ from __future__ import annotations
 import dataclasses
 from typing import ClassVar
 
-from .core import Array, Box, norm, per_player, stack_last
+from .core import Array, Box, norm, per_player, per_player_reach, stack_last
 from .presets import SolverPreset
 from .separation import (separation_collision_margin, separation_constraint, separation_interaction_class,
                          separation_penalty)
 from .validation import check_parameters
-from .vehicles import GRAVITY, drone_dynamics, drone_effort, drone_optimal_control
+from .vehicles import GRAVITY, drone_dynamics, drone_effort, drone_optimal_control, drone_reach
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,6 +87,10 @@ class TwoDrones:
 
     def dynamics(self, x: Array, u: Array) -> Array:
         return per_player(drone_dynamics, x, u)
+
+    def reach(self, box: Box) -> Box:
+        """A box holding every state reached within the horizon from ``box`` (:func:`~.vehicles.drone_reach`)."""
+        return per_player_reach(drone_reach, self, box)
 
     def control_cost(self, u: Array) -> Array:
         return drone_effort(u, self.tilt_weight)

@@ -6,6 +6,8 @@ Each function acts on one player's block: state ``(..., n/2)``, control ``(..., 
 
 from __future__ import annotations
 
+import numpy as np
+
 from .core import Array, namespace, stack_last
 
 GRAVITY = 9.81
@@ -98,3 +100,55 @@ def both_players(player_control, costate: Array) -> Array:
     """Stack one player's control law applied to each player's own costate block: ``-> (..., 2, m)``."""
     first, second = own_blocks(costate)
     return namespace(costate).stack([player_control(first), player_control(second)], axis=-2)
+
+
+def integrator_reach(position: tuple, velocity: tuple, acceleration: tuple, horizon: float) -> tuple[tuple, tuple]:
+    """Bounds over t in [0, T] of p(t) = p + v t + int_0^t (t - s) a(s) ds and v(t) = v + int_0^t a(s) ds.
+
+    p, v and each a(s) lie in intervals, given as ``(low, high)`` pairs of numpy arrays (batched, broadcast). The
+    integral's kernel t - s is nonnegative, so the lowest p(t) is the constant lowest acceleration's,
+    p + v t + a t^2 / 2 at the interval's low ends, and its minimum over [0, T] lies at an end or at the vertex
+    t = -v / a; likewise the highest. Returns ``((p_low, p_high), (v_low, v_high))``.
+    """
+
+    def extreme(p, v, a, pick):  # pick (np.minimum or np.maximum) over t in {0, T, clip(-v / a)} of the quadratic
+        v, a = np.asarray(v, dtype=float), np.asarray(a, dtype=float)
+        vertex = np.clip(np.divide(-v, a, out=np.zeros(np.broadcast(v, a).shape), where=a != 0), 0.0, horizon)
+        return pick(pick(p, p + v * horizon + 0.5 * a * horizon**2), p + v * vertex + 0.5 * a * vertex**2)
+
+    (p_low, p_high), (v_low, v_high), (a_low, a_high) = position, velocity, acceleration
+    positions = extreme(p_low, v_low, a_low, np.minimum), extreme(p_high, v_high, a_high, np.maximum)
+    velocities = np.minimum(v_low, v_low + a_low * horizon), np.maximum(v_high, v_high + a_high * horizon)
+    return positions, velocities
+
+
+def double_integrator_reach(low, high, control_low, control_high, horizon: float) -> tuple:
+    """A box holding every (d, v) reached within T from [low, high] under a in [a_low, a_high]: ``(..., 2)`` bounds."""
+    (d_low, d_high), (v_low, v_high) = integrator_reach((low[..., 0], high[..., 0]), (low[..., 1], high[..., 1]),
+                                                        (control_low[0], control_high[0]), horizon)
+    return np.stack([d_low, v_low], axis=-1), np.stack([d_high, v_high], axis=-1)
+
+
+def unicycle_reach(low, high, control_low, control_high, horizon: float) -> tuple:
+    """A box holding every (px, py, psi, v) reached within T from [low, high] under (a, omega) in their bounds.
+
+    v(t) stays in the integrator's velocity bounds, so each position moves by at most max |v| T; psi moves by
+    omega's bounds times T. ``(..., 4)`` bounds in and out."""
+    _, (v_low, v_high) = integrator_reach((0.0, 0.0), (low[..., 3], high[..., 3]), (control_low[0], control_high[0]),
+                                          horizon)
+    distance = np.maximum(np.abs(v_low), np.abs(v_high)) * horizon
+    heading_low = np.minimum(low[..., 2], low[..., 2] + control_low[1] * horizon)
+    heading_high = np.maximum(high[..., 2], high[..., 2] + control_high[1] * horizon)
+    return (np.stack([low[..., 0] - distance, low[..., 1] - distance, heading_low, v_low], axis=-1),
+            np.stack([high[..., 0] + distance, high[..., 1] + distance, heading_high, v_high], axis=-1))
+
+
+def drone_reach(low, high, control_low, control_high, horizon: float) -> tuple:
+    """A box holding every (p, v) reached within T from [low, high]: each axis a double integrator whose
+    acceleration bounds are g tan(theta), -g tan(phi) and thrust - g at the control bounds. ``(..., 6)`` bounds."""
+    acceleration_low = (GRAVITY * np.tan(control_low[0]), -GRAVITY * np.tan(control_high[1]), control_low[2] - GRAVITY)
+    acceleration_high = (GRAVITY * np.tan(control_high[0]), -GRAVITY * np.tan(control_low[1]), control_high[2] - GRAVITY)
+    (p_low, p_high), (v_low, v_high) = integrator_reach(
+        (low[..., 0:3], high[..., 0:3]), (low[..., 3:6], high[..., 3:6]),
+        (np.asarray(acceleration_low), np.asarray(acceleration_high)), horizon)
+    return np.concatenate([p_low, v_low], axis=-1), np.concatenate([p_high, v_high], axis=-1)
