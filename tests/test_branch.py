@@ -694,6 +694,39 @@ def test_the_selection_report_splits_the_initial_error_by_the_selected_class(bvp
     np.testing.assert_allclose(report.mae_by_time[1:], 2.0)
 
 
+def test_the_branch_data_report_counts_head_errors_and_absent_classes_that_win_by_hand():
+    """Three states by hand: class 0 clean at 0 and 1, absent at 2; class 1 colliding at 0, absent at 1, clean at 2.
+    Absent class 1 at state 1 is feasible and cheaper than the BVP's selection: one undercut; with colliding heads
+    whose colliding candidate wins there, the margin lifts it above the selection."""
+    from types import SimpleNamespace
+
+    from training.experiments.branch_diagnostics import branch_data_report
+
+    totals = np.array([[10.0, 30.0], [20.0, 0.0], [0.0, 40.0]])  # the BVP's (B, C) totals where converged
+    dataset = SimpleNamespace(extras={
+        "branch_converged": np.array([[True, True], [True, False], [False, True]]),
+        "branch_collision": np.array([[False, True], [False, False], [False, False]]),
+        "branch_value": np.repeat(totals[:, :, None, None] / 2, 2, axis=-1)})
+    predicted = np.array([[12.0, 25.0], [19.0, 5.0], [50.0, 41.0]])
+    logits = np.array([[2.0, 2.0], [2.0, 1.0], [-3.0, 2.0]])
+    report = branch_data_report(np.repeat(predicted[..., None] / 2, 2, -1), logits, 0.0, 0.0, dataset)
+    np.testing.assert_array_equal(report.clean, [2, 1])
+    np.testing.assert_allclose(report.clean_bias, [0.5, 1.0])
+    np.testing.assert_allclose(report.clean_mae, [1.5, 1.0])
+    np.testing.assert_array_equal(report.colliding, [0, 1])
+    assert np.isnan(report.colliding_bias[0]) and report.colliding_bias[1] == -5.0
+    np.testing.assert_array_equal(report.absent, [1, 1])
+    np.testing.assert_array_equal(report.absent_feasible, [0, 1])
+    np.testing.assert_array_equal(report.undercuts, [0, 1])
+    # colliding heads (H = 4): class 1's colliding side is head 3, which holds state 0's colliding equilibrium
+    wide = np.concatenate([predicted, predicted + np.array([0.0, 4.0])], 1)  # head 3 at state 0: 29, error -1
+    wide_logits = np.concatenate([logits, np.array([[-5.0, 3.0], [-5.0, 3.0], [-5.0, -5.0]])], 1)
+    report = branch_data_report(np.repeat(wide[..., None] / 2, 2, -1), wide_logits, 0.0, 400.0, dataset)
+    assert report.colliding_bias[1] == -1.0
+    np.testing.assert_array_equal(report.absent_feasible, [0, 1])
+    np.testing.assert_array_equal(report.undercuts, [0, 0])  # 9 + 400 > 20
+
+
 def test_the_feasibility_threshold_decides_which_classes_compete_and_is_stored_in_the_checkpoint(tmp_path):
     from controllers.branch import load, logit, read, save
 

@@ -5,7 +5,11 @@
 For the collision-free converged equilibria of a BVP set (validation or test): how many initial states select
 another interaction class than the equilibrium's (``game.interaction_class`` of its trajectory), the value MAE at
 tau = T over the states of the right class and of the wrong one, the share of the MAE the wrong ones carry, and the
-value MAE along the trajectories against time.
+value MAE along the trajectories against time. With ``--branches DATA`` (a dataset made with ``hjgames data
+--branches``, e.g. the training data), at its initial states and per class: each head's error of the class's
+predicted total on the class's collision-free and colliding equilibria, and where the class has no equilibrium, how
+often it counts as feasible and how often it would then undercut the BVP's selection (its candidate's total below
+the selected equilibrium's): the two ways a wrong class wins the argmin.
 """
 
 from __future__ import annotations
@@ -54,6 +58,65 @@ def selection_report(value_function, dataset: Dataset) -> SelectionReport:
         mae_by_time=errors.mean((0, 2)), times=times)
 
 
+@dataclasses.dataclass(frozen=True)
+class BranchDataReport:
+    """Per class (C,) at the initial states of a dataset with branches: head errors, absent classes' feasibility."""
+
+    clean: np.ndarray  # states where the class's equilibrium is collision-free
+    clean_bias: np.ndarray  # mean over them of (predicted - BVP) total cost (both players), the class's clean head
+    clean_mae: np.ndarray  # mean |predicted - BVP| total there
+    colliding: np.ndarray  # states where the class's equilibrium collides
+    colliding_bias: np.ndarray  # the same with the head that holds it (head k + C with colliding heads, else k)
+    colliding_mae: np.ndarray
+    absent: np.ndarray  # states where the class has no converged equilibrium
+    absent_feasible: np.ndarray  # ... of which the model counts it feasible
+    undercuts: np.ndarray  # ... and its candidate's total (plus the colliding margin) is below the BVP's selection
+
+
+def branch_data_report(values: np.ndarray, logits: np.ndarray, logit_threshold: float, colliding_margin: float,
+                       dataset: Dataset) -> BranchDataReport:
+    """The :class:`BranchDataReport` from every head's values ``(B, H, 2)`` and feasibility logits ``(B, H)`` at the
+    dataset's initial states (H = C heads, or 2C with colliding heads: head k + C for class k's colliding side)."""
+    from controllers.branch import candidate_heads
+
+    extras = dataset.extras
+    if "branch_converged" not in extras or "branch_collision" not in extras:
+        raise ValueError("the dataset has no branch arrays: make it with `hjgames data --branches`")
+    exists, collides = extras["branch_converged"].astype(bool), extras["branch_collision"].astype(bool)
+    truth = extras["branch_value"][:, :, 0].sum(-1)  # (B, C) total cost of each class's equilibrium
+    classes, totals = exists.shape[1], values.sum(-1)
+    colliding_head = np.arange(classes) + (classes if values.shape[1] == 2 * classes else 0)
+    errors = {side: totals[:, heads] - truth for side, heads in (("clean", np.arange(classes)),
+                                                                  ("colliding", colliding_head))}
+    heads, candidate_logits = candidate_heads(logits, classes)
+    rows = np.arange(len(heads))[:, None]
+    candidates = totals[rows, heads] + colliding_margin * (heads >= classes)
+    feasible = candidate_logits > logit_threshold
+    selected = np.where(exists, truth, np.inf).min(1)  # the BVP's: the cheapest converged class equilibrium
+    absent = ~exists
+
+    def mean(values, mask):
+        return np.array([values[mask[:, k], k].mean() if mask[:, k].any() else np.nan for k in range(classes)])
+
+    clean, colliding = exists & ~collides, exists & collides
+    return BranchDataReport(
+        clean=clean.sum(0), clean_bias=mean(errors["clean"], clean), clean_mae=mean(np.abs(errors["clean"]), clean),
+        colliding=colliding.sum(0), colliding_bias=mean(errors["colliding"], colliding),
+        colliding_mae=mean(np.abs(errors["colliding"]), colliding), absent=absent.sum(0),
+        absent_feasible=(absent & feasible).sum(0),
+        undercuts=(absent & feasible & (candidates < selected[:, None])).sum(0))
+
+
+def value_function_branch_report(value_function, dataset: Dataset) -> BranchDataReport:
+    """:func:`branch_data_report` of a branch value function (``controllers.branch.BranchValueFunction``)."""
+    x0 = dataset.x0
+    time_to_go = np.full(len(x0), value_function.game.horizon)
+    values, _, _ = value_function.branches(time_to_go, x0)
+    network = value_function.network
+    return branch_data_report(values, value_function.feasibility_function(time_to_go, x0),
+                              network.feasibility_logit_threshold, network.colliding_margin, dataset)
+
+
 def main() -> None:
     """The command line of the module docstring."""
     from controllers import ValuePolicy
@@ -62,10 +125,15 @@ def main() -> None:
     parser.add_argument("dataset", help="a BVP set (hjgames data), e.g. a validation set")
     parser.add_argument("checkpoints", nargs="+", help="branch checkpoints")
     parser.add_argument("--every", type=float, default=0.1, help="seconds between the printed MAE-by-time figures")
+    parser.add_argument("--branches", default=None,
+                        help="a dataset with branches (e.g. the training data): each class's head errors and "
+                             "absent classes there")
     args = parser.parse_args()
     dataset = Dataset.load(args.dataset)
+    branches = Dataset.load(args.branches) if args.branches else None
     for checkpoint in args.checkpoints:
-        report = selection_report(ValuePolicy.load(checkpoint).value_function, dataset)
+        value_function = ValuePolicy.load(checkpoint).value_function
+        report = selection_report(value_function, dataset)
         print(f"{checkpoint}: {report.states} states, {report.wrong} select another class "
               f"({100 * report.wrong / report.states:.1f} %); MAE at tau = T {report.initial_mae:.3g} (right class "
               f"{report.right_mae:.3g}, wrong {report.wrong_mae:.3g}; {100 * report.wrong_share:.0f} % of it from the "
@@ -73,6 +141,14 @@ def main() -> None:
         stride = max(1, int(round(args.every / float(report.times[1] - report.times[0]))))
         print("  MAE by time: " + ", ".join(f"t={t:.1f} s {mae:.3g}" for t, mae in
                                             zip(report.times[::stride], report.mae_by_time[::stride])))
+        if branches is not None:
+            data = value_function_branch_report(value_function, branches)
+            for k in range(len(data.clean)):
+                print(f"  {args.branches}, class {k} at tau = T: clean {data.clean[k]} (total error mean "
+                      f"{data.clean_bias[k]:.3g}, MAE {data.clean_mae[k]:.3g}), colliding {data.colliding[k]} (mean "
+                      f"{data.colliding_bias[k]:.3g}, MAE {data.colliding_mae[k]:.3g}), absent {data.absent[k]}: "
+                      f"{data.absent_feasible[k]} called feasible, {data.undercuts[k]} of them undercut the BVP's "
+                      "selection")
 
 
 if __name__ == "__main__":
