@@ -122,10 +122,19 @@ def integrator_reach(position: tuple, velocity: tuple, acceleration: tuple, hori
     return positions, velocities
 
 
+def _rate_bounds(player_dynamics, state_size: int, control_low, control_high) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of a player's state derivative at rest over the control box, where each derivative entry is monotone
+    in one control entry (so the box's two corners bound it): ``player_dynamics`` at zero state, min and max."""
+    at_low = np.asarray(player_dynamics(np.zeros(state_size), np.asarray(control_low, dtype=float)))
+    at_high = np.asarray(player_dynamics(np.zeros(state_size), np.asarray(control_high, dtype=float)))
+    return np.minimum(at_low, at_high), np.maximum(at_low, at_high)
+
+
 def double_integrator_reach(low, high, control_low, control_high, horizon: float) -> tuple:
     """A box holding every (d, v) reached within T from [low, high] under a in [a_low, a_high]: ``(..., 2)`` bounds."""
+    rate_low, rate_high = _rate_bounds(double_integrator_dynamics, 2, control_low, control_high)
     (d_low, d_high), (v_low, v_high) = integrator_reach((low[..., 0], high[..., 0]), (low[..., 1], high[..., 1]),
-                                                        (control_low[0], control_high[0]), horizon)
+                                                        (rate_low[1], rate_high[1]), horizon)
     return np.stack([d_low, v_low], axis=-1), np.stack([d_high, v_high], axis=-1)
 
 
@@ -134,21 +143,20 @@ def unicycle_reach(low, high, control_low, control_high, horizon: float) -> tupl
 
     v(t) stays in the integrator's velocity bounds, so each position moves by at most max |v| T; psi moves by
     omega's bounds times T. ``(..., 4)`` bounds in and out."""
-    _, (v_low, v_high) = integrator_reach((0.0, 0.0), (low[..., 3], high[..., 3]), (control_low[0], control_high[0]),
+    rate_low, rate_high = _rate_bounds(unicycle_dynamics, 4, control_low, control_high)  # (0, 0, omega, a) bounds
+    _, (v_low, v_high) = integrator_reach((0.0, 0.0), (low[..., 3], high[..., 3]), (rate_low[3], rate_high[3]),
                                           horizon)
     distance = np.maximum(np.abs(v_low), np.abs(v_high)) * horizon
-    heading_low = np.minimum(low[..., 2], low[..., 2] + control_low[1] * horizon)
-    heading_high = np.maximum(high[..., 2], high[..., 2] + control_high[1] * horizon)
+    heading_low = np.minimum(low[..., 2], low[..., 2] + rate_low[2] * horizon)
+    heading_high = np.maximum(high[..., 2], high[..., 2] + rate_high[2] * horizon)
     return (np.stack([low[..., 0] - distance, low[..., 1] - distance, heading_low, v_low], axis=-1),
             np.stack([high[..., 0] + distance, high[..., 1] + distance, heading_high, v_high], axis=-1))
 
 
 def drone_reach(low, high, control_low, control_high, horizon: float) -> tuple:
     """A box holding every (p, v) reached within T from [low, high]: each axis a double integrator whose
-    acceleration bounds are g tan(theta), -g tan(phi) and thrust - g at the control bounds. ``(..., 6)`` bounds."""
-    acceleration_low = (GRAVITY * np.tan(control_low[0]), -GRAVITY * np.tan(control_high[1]), control_low[2] - GRAVITY)
-    acceleration_high = (GRAVITY * np.tan(control_high[0]), -GRAVITY * np.tan(control_low[1]), control_high[2] - GRAVITY)
+    acceleration (g tan(theta), -g tan(phi), thrust - g) is bounded at the control box's corners. ``(..., 6)``."""
+    rate_low, rate_high = _rate_bounds(drone_dynamics, 6, control_low, control_high)
     (p_low, p_high), (v_low, v_high) = integrator_reach(
-        (low[..., 0:3], high[..., 0:3]), (low[..., 3:6], high[..., 3:6]),
-        (np.asarray(acceleration_low), np.asarray(acceleration_high)), horizon)
+        (low[..., 0:3], high[..., 0:3]), (low[..., 3:6], high[..., 3:6]), (rate_low[3:6], rate_high[3:6]), horizon)
     return np.concatenate([p_low, v_low], axis=-1), np.concatenate([p_high, v_high], axis=-1)
