@@ -9,9 +9,9 @@
 #   bash results/branch_seeds.sh GAME   (DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2", TRAIN_N=300, VALIDATION_N=,
 #                                        OPTIONS=, LABEL=, SHIP=--ship or empty)
 set -e
-GAME=${1:?usage: bash results/branch_seeds.sh GAME (a game without type pairs: lane_change, narrow_road, two_drones)}
+GAME=${1:?usage: bash results/branch_seeds.sh GAME (a game without type pairs: lane_change, narrow_road or two_drones)}
 cd "$(dirname "$0")/.."
-[ -d results/$GAME ] || { echo "results/$GAME does not exist: GAME is a game's name (hjgames_env.games.GAMES)" >&2; exit 2; }
+[ -d results/$GAME ] || { echo "no results/$GAME: GAME is a game's name (hjgames_env.games.GAMES)" >&2; exit 2; }
 TRAIN_N=${TRAIN_N:-300}
 VALIDATION_N=${VALIDATION_N:-}
 OPTIONS=${OPTIONS:-}
@@ -32,5 +32,6 @@ done
 wait
 $H record --checkpoint $(for s in $SEEDS; do echo $R/branch_s$s.pt; done) --label $LABEL \
     --results results/$GAME --test gt=$D/${GAME}_test_gt --validation gt=$D/${GAME}_validation_gt $SHIP \
-    --command "TRAIN_N=$TRAIN_N VALIDATION_N=$VALIDATION_N OPTIONS='$OPTIONS' bash results/branch_seeds.sh $GAME (branch: $BRANCH)"
+    --command "TRAIN_N=$TRAIN_N VALIDATION_N=$VALIDATION_N OPTIONS='$OPTIONS' bash results/branch_seeds.sh $GAME \
+(branch: $BRANCH)"
 $H record --summary --results results --readme README.md

@@ -24,7 +24,7 @@ ALL = sorted(GAMES)
 @pytest.mark.parametrize("name", ALL)
 @pytest.mark.parametrize("normalize", [False, True])
 def test_observation_spaces_are_finite_and_hold_random_episodes(name, normalize):
-    """Finite bounds (the sampling boxes widened by STATE_MARGIN and the game's reach) hold random play's observations."""
+    """Finite bounds (the sampling boxes widened by STATE_MARGIN, and the game's reach) hold random observations."""
     env = ENVS[name].parallel_env(normalize=normalize, init_domain="hj")
     space = env.observation_space("player_0")
     assert np.isfinite(space.low).all() and np.isfinite(space.high).all()

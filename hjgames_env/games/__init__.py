@@ -118,6 +118,6 @@ __all__ = [
     "clip_control", "collided", "control_dim", "domain_hull", "ego_observations", "ego_permutation",
     "game_from_parameters", "game_parameters", "control_hamiltonian", "hamiltonian", "make_game", "namespace", "norm",
     "outside_bounds_message", "parameter_names", "per_player", "per_player_reach", "register_game", "running_cost",
-    "sample_states", "separation_collision_margin", "separation_constraint", "separation_penalty", "sigmoid", "solver_preset",
-    "split_players", "stack_last", "state_bounds", "state_dim", "step", "swap_players",
+    "sample_states", "separation_collision_margin", "separation_constraint", "separation_penalty", "sigmoid",
+    "solver_preset", "split_players", "stack_last", "state_bounds", "state_dim", "step", "swap_players",
 ]

@@ -119,7 +119,7 @@ class Intersection:
         return per_player(double_integrator_dynamics, x, u)
 
     def reach(self, box: Box) -> Box:
-        """A box holding every state reached within the horizon from ``box`` (:func:`~.vehicles.double_integrator_reach`)."""
+        """A box holding every state reached within the horizon from ``box`` (``vehicles.double_integrator_reach``)."""
         return per_player_reach(double_integrator_reach, self, box)
 
     def control_cost(self, u: Array) -> Array:
