@@ -811,3 +811,46 @@ def test_a_resume_may_change_the_feasibility_threshold_and_evaluate_overrides_it
     assert json.loads((tmp_path / "c" / "metrics.json").read_text())["clean_controls"] is False
     with pytest.raises(ValueError, match="applies to models with colliding heads"):
         ValuePolicy.load(model, colliding_margin=10.0)
+
+
+def test_absent_pairs_are_the_selected_trajectorys_points_against_each_class_without_an_equilibrium():
+    count, steps = 40, 4
+    dataset = jump_dataset(count, steps)
+    points = BranchPoints(dataset, GAME)
+    exists = dataset.extras["branch_converged"].astype(bool)
+    rows = np.flatnonzero(~exists[:, 0])  # class 0 absent there; class 1, selected, exists everywhere
+    assert 0 < len(rows) < count
+    time_to_go, state, total, absent = points.absent
+    assert len(absent) == len(rows) * steps and set(absent.tolist()) == {0}
+    np.testing.assert_array_equal(state.numpy(), dataset.extras["branch_x"][rows, 1].reshape(-1, 4).astype(np.float32))
+    expected_time = np.tile(GAME.horizon - dataset.t[0], len(rows)).astype(np.float32)
+    np.testing.assert_array_equal(time_to_go.numpy(), expected_time)
+    assert np.all(total.numpy() == 1020.0)
+    everywhere = jump_dataset(count, steps)
+    everywhere.extras["branch_converged"][:] = True
+    everywhere.extras["branch_x"][:, 0] = everywhere.extras["branch_x"][:, 1]
+    everywhere.extras["branch_value"][:, 0] = [10.0, 1000.0]
+    assert BranchPoints(everywhere, GAME).absent is None
+    assert points.sample_absent(8, torch.Generator().manual_seed(0))[0].shape == (8,)
+
+
+@pytest.mark.parametrize("absent_weight", [0.0, 1.0])
+def test_the_absent_hinge_keeps_an_absent_classs_head_above_the_selection(tmp_path, absent_weight):
+    """Class 0 (total 1010) exists where d1 > d2 alone, class 1 (1020) everywhere, and every class counts feasible
+    (untrained feasibility, threshold 1e-6): head 0 extrapolates 1010 to d1 < d2 and wins the argmin there, unless the
+    hinge lifts it above the selected 1020 where class 0 is absent."""
+    settings = dataclasses.replace(BranchSettings.tiny(), iterations=600, batch_size=128, hidden=(16, 16),
+                                   feasibility_hidden=(16,), learning_rate=1e-2, final_learning_rate=1e-3,
+                                   feasibility_weight=0.0, feasibility_threshold=1e-6, absent_weight=absent_weight,
+                                   absent_margin=5.0)
+    trainer = fit(GAME, "branch", settings, tmp_path / "absent.pt", jump_dataset(), progress=False)
+    assert ("absent" in trainer.last_terms) == (absent_weight > 0)
+    function = ValuePolicy.load(tmp_path / "absent.pt").value_function
+    probe = sample_states(GAME, "hj", 400, np.random.default_rng(2))
+    tau = np.full(len(probe), GAME.horizon)
+    absent = probe[:, 0] < probe[:, 2] - 5.0
+    right = np.mean(function.selected(tau, probe)[absent] == 1)
+    if absent_weight:
+        assert right > 0.95
+    else:
+        assert right < 0.2  # the failure the hinge removes

@@ -24,6 +24,7 @@ LIMITS: dict[str, tuple[float, bool]] = {
     "value_weight": (0.0, True), "costate_weight": (0.0, True), "boundary_weight": (0.0, True),
     "residual_weight": (0.0, True), "constraint_weight": (0.0, True), "feasibility_weight": (0.0, True),
     "order_weight": (0.0, True), "order_margin": (0.0, True), "initial_weight": (0.0, True),
+    "absent_weight": (0.0, True), "absent_margin": (0.0, True),
     "costate_head_weight": (0.0, True), "initial_costate_head_weight": (0.0, True),
 }
 
@@ -170,6 +171,9 @@ class BranchSettings(SupervisedSettings):
     feasibility_weight: float = 1.0  # C_f
     order_weight: float = 0.0  # C_o of the hinge max(0, T_selected - T_other + order_margin) at initial states
     order_margin: float = 0.0  # cost units
+    absent_weight: float = 0.0  # C_a of the hinge max(0, T*_selected + absent_margin - T_k) where class k has no
+    # equilibrium (along the selected trajectories; T* the BVP's total), so an absent class's head cannot undercut
+    absent_margin: float = 0.0  # cost units
     initial_weight: float = 0.0  # C_0: each head's supervised loss again on its class's initial states (tau = T)
     initial_batch_size: int | None = None  # points per head of the C_0 terms' minibatch (None: batch_size)
     control: str = "gradient"  # the control costate: "gradient" (dV_k/dx) or "costate" (a costate head per class)

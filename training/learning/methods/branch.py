@@ -4,7 +4,10 @@ Loss = sum_k [ |V_k - V^k| + C2 ||dV_k/dx - lambda^k|| (+ C_p ||p_k - lambda^k||
 class k's costate head) ] on points of class-k equilibria (``hjgames data --branches``) + C_0 sum_k [the same on
 class k's initial states alone (tau = T); the costate heads' part there weighted C_0p, default C_0 C_p] + C_f
 BCE(feasibility logits, labels) + C_o mean max(0, T_s - T_o + margin) over initial states where the selected class s
-and another class o both have equilibria (T = the heads' predicted totals V_k,1 + V_k,2).
+and another class o both have equilibria (T = the heads' predicted totals V_k,1 + V_k,2) + C_a mean max(0, T*_s + margin
+- T_k) over the points of the selected equilibrium's trajectories and the classes k with no equilibrium from their
+initial state (T*_s the BVP's selected total there): an absent class's head stays above the selection, so it cannot
+win the argmin where the feasibility network calls it feasible.
 
 HL phase (``residual_weight > 0``, after ``pretrain_iterations``): + sum_k [ C_r mean_b w_k(b) mean_i |r_k,i(b)|
 + C1 phi(V_k(x, 0) - g(x)) ] on collocation points (tau in the growing window [0, tau_max], x in
@@ -123,6 +126,15 @@ class BranchPoints:
             rows, winners, losers = (np.array(column) for column in zip(*pairs))
             self.order = (tensor(np.full(len(rows), game.horizon)), tensor(x[rows, winners, 0]),
                           torch.as_tensor(winners), torch.as_tensor(losers))
+        # absent classes: every point of the selected trajectory, against each class with no equilibrium from its start
+        pairs = [(row, absent) for row in np.flatnonzero(selected >= 0) for absent in np.flatnonzero(~exists[row])]
+        self.absent = None
+        if pairs:
+            rows, absent = (np.array(column) for column in zip(*pairs))
+            winners = selected[rows]
+            self.absent = (tensor(time_to_go[rows].reshape(-1)), tensor(x[rows, winners].reshape(-1, n)),
+                           tensor(value[rows, winners].sum(-1).reshape(-1)),
+                           torch.as_tensor(np.repeat(absent, steps)))
 
     def sample_head(self, k: int, count: int, generator: torch.Generator,
                     initial: bool = False) -> tuple[torch.Tensor, ...] | None:
@@ -138,6 +150,14 @@ class BranchPoints:
         """A minibatch (tau, x, labels (B, C), known (B, C))."""
         index = torch.randint(len(self.feasibility[0]), (count,), generator=generator)
         return tuple(part[index] for part in self.feasibility)
+
+    def sample_absent(self, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...] | None:
+        """A minibatch (tau, x, the BVP's selected total, absent class) of the selected trajectories' points, None
+        where every class exists at every state."""
+        if self.absent is None:
+            return None
+        index = torch.randint(len(self.absent[0]), (count,), generator=generator)
+        return tuple(part[index] for part in self.absent)
 
     def sample_order(self, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...] | None:
         """A minibatch (tau, x, winner class, loser class) of initial-state orders, None where there are none."""
@@ -173,7 +193,7 @@ def residual_terms(game: Game, network: BranchValueNetwork, time_to_go: torch.Te
 
 
 def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Dataset) -> None:
-    """Minibatch Adam on every head's supervised loss, the feasibility BCE and the order hinge for
+    """Minibatch Adam on every head's supervised loss, the feasibility BCE, the order and absence hinges for
     ``pretrain_iterations + iterations`` steps; with ``residual_weight > 0`` the last ``iterations`` add
     :func:`residual_terms` (HL's loop: the tau-window grows over ``growth_fraction`` of them). Head terms weighted 0
     are neither computed nor logged (the same steps: a zero-weighted term adds exact zeros to the gradients)."""
@@ -189,7 +209,7 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
         initial_costate = settings.initial_weight * settings.costate_head_weight
     weights.update({f"costate_head_{k}": settings.costate_head_weight for k in heads})
     weights.update({f"initial_costate_head_{k}": initial_costate for k in heads})
-    weights.update(feasibility=settings.feasibility_weight, order=settings.order_weight)
+    weights.update(feasibility=settings.feasibility_weight, order=settings.order_weight, absent=settings.absent_weight)
     weights.update({f"residual_{k}": settings.residual_weight for k in heads})
     weights.update({f"boundary_{k}": settings.boundary_weight for k in heads})
     start = settings.pretrain_iterations
@@ -222,6 +242,12 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
             rows = torch.arange(len(winners))
             margin = settings.order_margin
             terms["order"] = torch.relu(totals[rows, winners] - totals[rows, losers] + margin).mean()
+        absent = points.sample_absent(settings.batch_size, trainer.generator) if settings.absent_weight > 0 else None
+        if absent is not None:
+            time_to_go, state, selected_total, classes = absent
+            totals = network.head_values(time_to_go, state).sum(-1)
+            below = selected_total + settings.absent_margin - totals[torch.arange(len(classes)), classes]
+            terms["absent"] = torch.relu(below).mean()
         if settings.residual_weight > 0 and iteration >= start:
             tau_max = window(iteration, start, settings.iterations, settings.growth_fraction, game.horizon)
             time_to_go, state = sample_collocation(game, settings.collocation_size, tau_max, trainer.generator,
