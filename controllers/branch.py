@@ -29,11 +29,19 @@ setting, stored) takes a selected colliding head's controls from its class's col
 the value stays the colliding equilibrium's, as the BVP's, and the players follow the class's clean strategy.
 ``selected`` gives the selected head's class (head mod C), ``selected_head`` the head.
 
+In a closed loop the argmin is taken again at every decision, and where two classes' totals nearly tie, errors of
+the heads can flip it from step to step: each flip turns both players towards the other class's passage, and the
+rollout can slide along the tie into a collision. ``hysteresis`` H >= 0 (cost units, default 0: the BVP's rule at
+every step; ``inf``: the class chosen at the episode's first decision is kept while it is feasible) lets a closed
+loop keep its previous class while that class is feasible and its total is within H of the argmin's
+(:class:`SelectionMemory`, held by :class:`~controllers.policy.ValuePolicy` for its controls; values and costates
+asked for directly are always the argmin's). It is a selection-time setting, stored in the checkpoint.
+
 A checkpoint is a ``torch.save`` of a plain dict (``weights_only`` loadable)::
 
     {"format": FORMAT, "game": game_parameters(game), "heads": [{architecture, normalisation, state_dict}, ...],
      "feasibility": {"hidden": [...], "state_dict": {...}, "threshold": p}, "metadata": {...},
-     "colliding_heads": bool, "colliding_margin": M, "clean_controls": bool,
+     "colliding_heads": bool, "colliding_margin": M, "clean_controls": bool, "hysteresis": H,
      "costate_heads": [{architecture, state_dict}, ...]}      (the last with control="costate" only)
 """
 
@@ -60,6 +68,7 @@ FORMAT = "hjgames-branch-value/1"
 CONTROLS = ("gradient", "costate")  # where a branch model's control costate comes from (module docstring)
 DEFAULT_FEASIBILITY_THRESHOLD = 0.5  # a class is feasible where its feasibility probability exceeds this
 DEFAULT_COLLIDING_MARGIN = 0.0  # cost added to a colliding head's total in the argmin (0: the BVP's rule)
+DEFAULT_HYSTERESIS = 0.0  # cost within which a closed loop keeps its previous class (0: the argmin at every step)
 
 
 def check_feasibility_threshold(threshold: float) -> float:
@@ -76,6 +85,53 @@ def check_colliding_margin(margin: float, colliding_heads: bool) -> float:
         raise ValueError(f"colliding_margin (--colliding-margin) must be a finite cost >= 0, got {margin!r}")
     _needs_colliding_heads("colliding_margin (--colliding-margin)", margin, colliding_heads)
     return float(margin)
+
+
+def check_hysteresis(hysteresis: float) -> float:
+    """``hysteresis`` as a float >= 0 (``inf`` allowed: keep the first class while it is feasible); ValueError
+    otherwise."""
+    if isinstance(hysteresis, bool) or not isinstance(hysteresis, (int, float)) or not hysteresis >= 0.0:
+        raise ValueError(f"hysteresis (--hysteresis) must be a cost >= 0 (inf: keep the first decision's class), "
+                         f"got {hysteresis!r}")
+    return float(hysteresis)
+
+
+class SelectionMemory:
+    """A closed loop's last selected class and time to go per batch row, for ``hysteresis``: a row whose time to go
+    rose (a new episode) or a batch of another size starts afresh, as after :meth:`reset`."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every row (the next decision is the argmin's)."""
+        self.time_to_go: np.ndarray | None = None
+        self.classes: np.ndarray | None = None
+
+    def previous(self, time_to_go: np.ndarray) -> np.ndarray:
+        """Each row's last selected class ``(B,)`` int, -1 where it has none."""
+        if self.classes is None or len(self.classes) != len(time_to_go):
+            return np.full(len(time_to_go), -1)
+        return np.where(time_to_go <= self.time_to_go, self.classes, -1)
+
+    def remember(self, time_to_go: np.ndarray, classes: np.ndarray) -> None:
+        """Store this decision's time to go (B,) and selected classes (B,)."""
+        self.time_to_go, self.classes = np.array(time_to_go, dtype=np.float64), np.array(classes)
+
+
+def keep_previous(choice: np.ndarray, totals: np.ndarray, feasible: np.ndarray, previous: np.ndarray,
+                  hysteresis: float) -> np.ndarray:
+    """The choice (B,) with each row's previous class (B,), -1 for none, kept where it is allowed (feasible, or no
+    class is) and its total (B, C) is within ``hysteresis`` of the chosen one's."""
+    rows = np.flatnonzero(previous >= 0)
+    if not len(rows) or hysteresis <= 0.0:
+        return choice
+    kept = previous[rows]
+    allowed = feasible | ~feasible.any(1, keepdims=True)
+    keep = allowed[rows, kept] & (totals[rows, kept] <= totals[rows, choice[rows]] + hysteresis)
+    choice = choice.copy()
+    choice[rows[keep]] = kept[keep]
+    return choice
 
 
 def check_clean_controls(clean_controls: bool, colliding_heads: bool) -> bool:
@@ -136,13 +192,14 @@ class BranchValueNetwork(nn.Module):
     ``colliding_heads``); V = V_k* ``(B, 2)``; with ``control="costate"`` also per-head costates ``(B, H, 2, n)``
     (``costate_heads``, same widths as the heads). ``feasibility_threshold``: the probability above which a head
     counts as feasible in the argmin; ``colliding_margin``: the cost added to a colliding head's total there;
-    ``clean_controls``: a colliding head's controls from its class's clean costate (module docstring)."""
+    ``clean_controls``: a colliding head's controls from its class's clean costate; ``hysteresis``: the cost within
+    which a closed loop keeps its previous class (module docstring)."""
 
     def __init__(self, game: Game, hidden: Sequence[int] = (64, 64, 64), activation: str = "tanh",
                  structure: str = "joint", feasibility_hidden: Sequence[int] = (32, 32), control: str = "gradient",
                  feasibility_threshold: float = DEFAULT_FEASIBILITY_THRESHOLD, colliding_heads: bool = False,
                  colliding_margin: float = DEFAULT_COLLIDING_MARGIN, clean_controls: bool = False,
-                 **network_options) -> None:
+                 hysteresis: float = DEFAULT_HYSTERESIS, **network_options) -> None:
         super().__init__()
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
@@ -153,6 +210,7 @@ class BranchValueNetwork(nn.Module):
         self.colliding_heads = bool(colliding_heads)
         self.colliding_margin = check_colliding_margin(colliding_margin, self.colliding_heads)
         self.clean_controls = check_clean_controls(clean_controls, self.colliding_heads)
+        self.hysteresis = check_hysteresis(hysteresis)
         heads = head_count(game, self.colliding_heads)
         self.heads = nn.ModuleList(ValueNetwork(game, hidden, activation, structure=structure, **network_options)
                                    for _ in range(heads))
@@ -279,11 +337,17 @@ class BranchValueFunction:
                     values[rows, k % self.network.classes] = head.values(time_to_go[rows], state[rows])
         return heads, values, logits > self.network.feasibility_logit_threshold
 
-    def _select(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The selected head (B,) int and its values (B, 2) (a colliding candidate's total plus the margin)."""
+    def _select(self, time_to_go: np.ndarray, state: np.ndarray,
+                memory: SelectionMemory | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The selected head (B,) int and its values (B, 2) (a colliding candidate's total plus the margin); with a
+        ``memory``, each row's previous class kept within the network's ``hysteresis`` (:func:`keep_previous`), and
+        the choice remembered."""
         heads, values, feasible = self._candidates(time_to_go, state)
-        margin = self.network.colliding_margin * (heads >= self.network.classes)
-        choice = select_branch(values.sum(-1) + margin, feasible)
+        totals = values.sum(-1) + self.network.colliding_margin * (heads >= self.network.classes)
+        choice = select_branch(totals, feasible)
+        if memory is not None:
+            choice = keep_previous(choice, totals, feasible, memory.previous(time_to_go), self.network.hysteresis)
+            memory.remember(time_to_go, choice)
         rows = np.arange(len(state))
         return heads[rows, choice], values[rows, choice]
 
@@ -295,11 +359,13 @@ class BranchValueFunction:
         """The selected head's interaction class, k* mod C: (B,) int."""
         return self.selected_head(time_to_go, state) % self.network.classes
 
-    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray,
+                          memory: SelectionMemory | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(V_k* (B, 2), p_k* (B, 2, n)): dV_k*/dx, or head k*'s costate head (head k* mod C's with
-        ``clean_controls``); each class's candidate head's values, the costate of each row's selected head alone."""
+        ``clean_controls``); each class's candidate head's values, the costate of each row's selected head alone.
+        ``memory``: a closed loop's (:class:`SelectionMemory`), for the network's ``hysteresis``."""
         time_to_go, state = _inputs(time_to_go, state)
-        choice, values = self._select(time_to_go, state)
+        choice, values = self._select(time_to_go, state, memory)
         if self.network.clean_controls:
             choice = choice % self.network.classes
         costate = np.empty((len(state), 2, state.shape[1]))
@@ -332,7 +398,8 @@ def save(path: str | os.PathLike, network: BranchValueNetwork, metadata: dict | 
                "feasibility": {"hidden": network.feasibility_hidden, "state_dict": _state_dict(network.feasibility),
                                "threshold": network.feasibility_threshold},
                "metadata": plain(dict(metadata or {})), "colliding_heads": network.colliding_heads,
-               "colliding_margin": network.colliding_margin, "clean_controls": network.clean_controls}
+               "colliding_margin": network.colliding_margin, "clean_controls": network.clean_controls,
+               "hysteresis": network.hysteresis}
     if network.costate_heads:
         payload["costate_heads"] = [{"architecture": dict(head.architecture), "state_dict": _state_dict(head)}
                                     for head in network.costate_heads]
@@ -361,10 +428,11 @@ def is_branch(path: str | os.PathLike) -> bool:
 
 
 def load(path: str | os.PathLike, game: Game | None = None, feasibility_threshold: float | None = None,
-         colliding_margin: float | None = None, clean_controls: bool | None = None) -> BranchValueFunction:
+         colliding_margin: float | None = None, clean_controls: bool | None = None,
+         hysteresis: float | None = None) -> BranchValueFunction:
     """The :class:`BranchValueFunction` of a checkpoint (``game``, if given, must match exactly), with its stored
-    feasibility threshold (0.5 where it stores none), colliding margin (0) and clean controls (False), or
-    ``feasibility_threshold``, ``colliding_margin`` and ``clean_controls`` instead."""
+    feasibility threshold (0.5 where it stores none), colliding margin (0), clean controls (False) and hysteresis (0),
+    or ``feasibility_threshold``, ``colliding_margin``, ``clean_controls`` and ``hysteresis`` instead."""
     payload = read(path)
     if feasibility_threshold is None:
         feasibility_threshold = payload["feasibility"].get("threshold", DEFAULT_FEASIBILITY_THRESHOLD)
@@ -372,6 +440,8 @@ def load(path: str | os.PathLike, game: Game | None = None, feasibility_threshol
         colliding_margin = payload.get("colliding_margin", DEFAULT_COLLIDING_MARGIN)
     if clean_controls is None:
         clean_controls = payload.get("clean_controls", False)
+    if hysteresis is None:
+        hysteresis = payload.get("hysteresis", DEFAULT_HYSTERESIS)
     stored = canonical_parameters(payload["game"])
     if game is not None and game_parameters(game) != stored:
         raise ValueError(f"checkpoint {path} is for another game: {payload['game']} vs {game_parameters(game)}")
@@ -383,7 +453,7 @@ def load(path: str | os.PathLike, game: Game | None = None, feasibility_threshol
     network = BranchValueNetwork(stored_game, first["hidden"], first["activation"], first["structure"],
                                  payload["feasibility"]["hidden"], "costate" if costate_heads else "gradient",
                                  feasibility_threshold, colliding_heads, colliding_margin, clean_controls,
-                                 **options)
+                                 hysteresis, **options)
     if len(payload["heads"]) != len(network.heads):
         raise ValueError(f"checkpoint {path} has {len(payload['heads'])} heads; {stored_game.name} declares "
                          f"{network.classes} interaction classes, so a branch model has {len(network.heads)} "

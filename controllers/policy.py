@@ -52,12 +52,14 @@ class ValuePolicy:
     """Both players' feedback controls u*(tau, x) = game.optimal_control(x, dV/dx (tau, x)).
 
     A ValueNetwork is wrapped in a :class:`FastValueFunction` (``fast``, a snapshot of its weights: rebuild the
-    policy after further training) or an :class:`AutogradValueFunction` (live weights, torch autograd).
+    policy after further training) or an :class:`AutogradValueFunction` (live weights, torch autograd). A branch
+    model's controls remember each row's selected class for its ``hysteresis`` (controllers.branch): a rising time
+    to go or another batch size starts a new episode, and :meth:`reset` forgets explicitly.
     """
 
     def __init__(self, value_function: ValueFunction | ValueNetwork, game: Game | None = None,
                  fast: bool = True) -> None:
-        from .branch import BranchValueFunction, BranchValueNetwork
+        from .branch import BranchValueFunction, BranchValueNetwork, SelectionMemory
 
         if isinstance(value_function, BranchValueNetwork):
             value_function = BranchValueFunction(value_function)
@@ -66,6 +68,7 @@ class ValuePolicy:
         if not callable(getattr(value_function, "value_and_costate", None)):
             raise ValueError(f"{type(value_function).__name__} has no value_and_costate(time_to_go, state)")
         self.value_function = value_function
+        self.selection_memory = SelectionMemory() if isinstance(value_function, BranchValueFunction) else None
         self.game = value_function.game if game is None else game
         if game is not None and getattr(value_function, "game", game) != game:
             raise ValueError(f"the value function is for {value_function.game}, not {game}")
@@ -75,16 +78,16 @@ class ValuePolicy:
     @classmethod
     def load(cls, path: str | os.PathLike, game: Game | None = None, fast: bool = True,
              feasibility_threshold: float | None = None, colliding_margin: float | None = None,
-             clean_controls: bool | None = None) -> "ValuePolicy":
+             clean_controls: bool | None = None, hysteresis: float | None = None) -> "ValuePolicy":
         """The policy of a checkpoint (validated against ``game`` when given); EL and branch checkpoints load too.
-        ``feasibility_threshold``, ``colliding_margin``, ``clean_controls``: a branch model's selection settings
-        instead of the stored ones (branch only; controllers.branch)."""
+        ``feasibility_threshold``, ``colliding_margin``, ``clean_controls``, ``hysteresis``: a branch model's
+        selection settings instead of the stored ones (branch only; controllers.branch)."""
         from . import branch, epigraph
 
-        overrides = (feasibility_threshold, colliding_margin, clean_controls)
+        overrides = (feasibility_threshold, colliding_margin, clean_controls, hysteresis)
         if any(value is not None for value in overrides) and not branch.is_branch(path):
-            raise ValueError(f"a feasibility threshold, colliding margin or clean controls applies to branch "
-                             f"checkpoints (--method branch); {path} is not one")
+            raise ValueError(f"a feasibility threshold, colliding margin, clean controls or hysteresis applies to "
+                             f"branch checkpoints (--method branch); {path} is not one")
         if branch.is_branch(path):
             value_function = branch.load(path, game, *overrides)
             policy = cls(value_function)
@@ -120,8 +123,17 @@ class ValuePolicy:
             time_to_go = np.full(state.shape[:1], float(time_to_go))
         if isinstance(self.value_function, FastValueFunction):  # its game is self.game (checked in __init__)
             return self.value_function.controls(time_to_go, state)
-        _, costate = self.value_function.value_and_costate(time_to_go, state)
+        if self.selection_memory is not None:
+            _, costate = self.value_function.value_and_costate(time_to_go, state, self.selection_memory)
+        else:
+            _, costate = self.value_function.value_and_costate(time_to_go, state)
         return self.game.optimal_control(state, costate)
+
+    def reset(self) -> "ValuePolicy":
+        """Start new episodes: forget a branch model's remembered classes (a no-op otherwise); returns self."""
+        if self.selection_memory is not None:
+            self.selection_memory.reset()
+        return self
 
     def joint_controls(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
         """Both players' controls (2, m) at one joint state ``(n,)`` (fast path when available)."""

@@ -854,3 +854,74 @@ def test_the_absent_hinge_keeps_an_absent_classs_head_above_the_selection(tmp_pa
         assert right > 0.95
     else:
         assert right < 0.2  # the failure the hinge removes
+
+
+def test_keep_previous_is_the_brute_force_rule():
+    from controllers.branch import keep_previous
+
+    generator = np.random.default_rng(7)
+    totals = generator.normal(size=(400, 3)) * 10
+    feasible = generator.random((400, 3)) < 0.6
+    previous = generator.integers(-1, 3, 400)
+    choice = select_branch(totals, feasible)
+    for hysteresis in (0.0, 5.0, np.inf):
+        expected = []
+        for row, allowed, before, chosen in zip(totals, feasible, previous, choice):
+            allowed = allowed if allowed.any() else np.ones(3, bool)
+            keep = before >= 0 and allowed[before] and row[before] <= row[chosen] + hysteresis
+            expected.append(before if keep else chosen)
+        assert keep_previous(choice, totals, feasible, previous, hysteresis).tolist() == expected
+    assert np.mean(keep_previous(choice, totals, feasible, previous, np.inf) != choice) > 0.2  # the rule bites
+
+
+def test_the_selection_memory_starts_afresh_on_a_rising_time_to_go_another_batch_or_reset():
+    from controllers.branch import SelectionMemory
+
+    memory = SelectionMemory()
+    assert memory.previous(np.array([3.0, 3.0])).tolist() == [-1, -1]
+    memory.remember(np.array([3.0, 2.0]), np.array([1, 0]))
+    assert memory.previous(np.array([2.9, 2.0])).tolist() == [1, 0]  # time goes on (or stays: another agent)
+    assert memory.previous(np.array([2.9, 3.0])).tolist() == [1, -1]  # row 1 started a new episode
+    assert memory.previous(np.array([2.0])).tolist() == [-1]
+    memory.reset()
+    assert memory.previous(np.array([2.9, 2.0])).tolist() == [-1, -1]
+
+
+def test_hysteresis_keeps_a_closed_loops_class_and_leaves_values_asked_directly_the_argmins(tmp_path):
+    from controllers.branch import load, save
+
+    network = untrained()
+    with torch.no_grad():
+        network.feasibility.layers[-1].bias.fill_(10.0)  # every class feasible
+    states = sample_states(GAME, "xp", 256, np.random.default_rng(8))
+    tau = np.full(len(states), 2.0)
+    with torch.no_grad():  # shift head 0 so that each class wins at about half of the states
+        totals = network.head_values(torch.as_tensor(tau), torch.as_tensor(states)).sum(-1).numpy()
+        network.heads[0].mlp.layers[-1].bias.add_(np.median(totals[:, 1] - totals[:, 0]) / (2 * 50.0))
+    choice = BranchValueFunction(network).selected(tau, states)
+    first, second = states[choice == 0][:1], states[choice == 1][:1]  # the argmin selects class 0, class 1
+    assert len(first) and len(second)
+    head_controls = lambda k, time, state: GAME.optimal_control(  # noqa: E731 - class k's controls
+        state, network.heads[k].value_and_costate_torch(torch.as_tensor([time]), torch.as_tensor(state))[1]
+        .detach().numpy())
+    for hysteresis, kept in ((0.0, 1), (np.inf, 0)):
+        network.hysteresis = hysteresis
+        policy = ValuePolicy(network)
+        policy.controls(np.array([2.0]), first)
+        np.testing.assert_allclose(policy.controls(np.array([2.0]), second), head_controls(kept, 2.0, second))
+        values, _ = policy.value_and_costate(np.array([2.0]), second)  # a value query is the argmin's
+        expected = network.heads[1](torch.tensor([2.0]), torch.as_tensor(second)).detach()
+        np.testing.assert_allclose(values, expected, rtol=1e-5)
+        policy.controls(np.array([2.0]), first)
+        np.testing.assert_allclose(policy.reset().controls(np.array([2.0]), second), head_controls(1, 2.0, second))
+        policy.controls(np.array([2.0]), first)
+        later = BranchValueFunction(network).selected(np.array([2.5]), second)[0]  # a new episode: the argmin's
+        np.testing.assert_allclose(policy.controls(np.array([2.5]), second), head_controls(later, 2.5, second))
+    network.hysteresis = 3.0
+    path = save(tmp_path / "hysteresis.pt", network, {"method": "branch"})
+    assert load(path, GAME).network.hysteresis == 3.0 and load(path, GAME, hysteresis=0.5).network.hysteresis == 0.5
+    assert ValuePolicy.load(path, hysteresis=np.inf).value_function.network.hysteresis == np.inf
+    with pytest.raises(ValueError, match="hysteresis"):
+        BranchSettings(hysteresis=-1.0)
+    with pytest.raises(ValueError, match="hysteresis"):
+        BranchValueNetwork(GAME, hysteresis=float("nan"))

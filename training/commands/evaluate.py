@@ -38,6 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="branch checkpoints with colliding heads: a selected colliding head's controls from "
                              "its class's collision-free costate (true) or its own (false) instead of the stored "
                              "choice")
+    parser.add_argument("--hysteresis", type=float, default=None, metavar="H",
+                        help="branch checkpoints: the closed loop keeps its previous class while it is feasible and "
+                             "within H of the argmin's total (cost units, >= 0; inf: the first decision's class) "
+                             "instead of the stored hysteresis")
 
 
 def write_json(path: Path, payload: dict) -> None:
@@ -61,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
     policy = ValuePolicy.load(args.checkpoint, game=game, fast=not args.autograd,
                               feasibility_threshold=args.feasibility_threshold,
                               colliding_margin=args.colliding_margin,
-                              clean_controls=None if args.clean_controls is None else args.clean_controls == "true")
+                              clean_controls=None if args.clean_controls is None else args.clean_controls == "true",
+                              hysteresis=args.hysteresis)
     result = evaluate(policy, dataset, EvaluationSettings(dt=args.dt, samples=args.samples))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -73,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
         metrics["feasibility_threshold"] = threshold
         metrics["colliding_margin"] = policy.value_function.network.colliding_margin
         metrics["clean_controls"] = policy.value_function.network.clean_controls
+        metrics["hysteresis"] = policy.value_function.network.hysteresis
     write_json(out / "metrics.json", metrics)
     (out / "metrics.md").write_text(f"# Closed-loop evaluation\n\ncheckpoint `{args.checkpoint}`, test set "
                                     f"`{args.test_set}`\n\n" + markdown_table(result.metrics))

@@ -64,6 +64,8 @@ def evaluate(policy, dataset: Dataset, settings: EvaluationSettings = Evaluation
     bvp_collision = arrays["collision"].astype(bool)[used]
 
     rollout_start = time.perf_counter()
+    if hasattr(policy, "reset"):  # new episodes: a branch model's remembered classes are forgotten
+        policy.reset()
     result = rollout(game, policy.controls, x0, dt=settings.dt, samples=settings.samples)
     rollout_s = time.perf_counter() - rollout_start
 

@@ -185,6 +185,8 @@ class BranchSettings(SupervisedSettings):
     colliding_margin: float = 0.0  # the selection's: cost added to a colliding head's total in the argmin (not
     # used in training; stored in the checkpoint; may change on resume, as the threshold)
     clean_controls: bool = False  # the selection's: a colliding head's controls from its class's clean costate head
+    hysteresis: float = 0.0  # the closed loop's: keep the previous class while within this cost of the argmin (not
+    # used in training; stored in the checkpoint; may change on resume)
     initial_costate_head_weight: float | None = None  # the costate heads' term on the initial states (None: C_0 C_p;
     # 0: C_0 weighs the value heads alone)
     feasibility_threshold: float = 0.5  # the selection's: class k is feasible where sigmoid(logit k) exceeds it (not
@@ -201,13 +203,14 @@ class BranchSettings(SupervisedSettings):
     def __post_init__(self) -> None:
         super().__post_init__()
         from controllers.branch import (CONTROLS, check_clean_controls, check_colliding_margin,
-                                        check_feasibility_threshold)
+                                        check_feasibility_threshold, check_hysteresis)
 
         if self.control not in CONTROLS:
             raise ValueError(f"control (--control) must be one of {CONTROLS}, got {self.control!r}")
         check_feasibility_threshold(self.feasibility_threshold)
         check_colliding_margin(self.colliding_margin, self.colliding_heads)
         check_clean_controls(self.clean_controls, self.colliding_heads)
+        check_hysteresis(self.hysteresis)
         if self.colliding_heads and self.collision_free_branches:
             raise ValueError("colliding_heads (--colliding-heads) gives colliding equilibria their own heads and "
                              "collision_free_branches (--collision-free-branches) drops them: choose one")

@@ -53,7 +53,8 @@ LOG_COLUMNS = ("iteration", "elapsed_s", "learning_rate", "term", "value")
 #: Settings fields that a resumed run may change (they change what is written when, or how the exported model
 #: selects, not what is learnt); the
 #: train command's --minutes, --threads and --quiet may change too, and --data may point to a moved copy of the data.
-SAFE_TO_CHANGE = ("checkpoint_every", "log_every", "feasibility_threshold", "colliding_margin", "clean_controls")
+SAFE_TO_CHANGE = ("checkpoint_every", "log_every", "feasibility_threshold", "colliding_margin", "clean_controls",
+                  "hysteresis")
 
 #: Least number of checkpoints of a run: the period is min(checkpoint_every, total // CHECKPOINTS_PER_RUN).
 CHECKPOINTS_PER_RUN = 10

@@ -49,7 +49,7 @@ def networks(game: Game, settings: BranchSettings) -> dict:
                                         feasibility_threshold=settings.feasibility_threshold,
                                         colliding_heads=settings.colliding_heads,
                                         colliding_margin=settings.colliding_margin,
-                                        clean_controls=settings.clean_controls,
+                                        clean_controls=settings.clean_controls, hysteresis=settings.hysteresis,
                                         terminal_form=settings.terminal_form,
                                         value_scale=settings.value_scale, input_frequency=settings.input_frequency)}
 
