@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
+import math
 import pickle
 from typing import ClassVar
 
@@ -811,6 +812,16 @@ def test_a_resume_may_change_the_feasibility_threshold_and_evaluate_overrides_it
     assert json.loads((tmp_path / "c" / "metrics.json").read_text())["clean_controls"] is False
     with pytest.raises(ValueError, match="applies to models with colliding heads"):
         ValuePolicy.load(model, colliding_margin=10.0)
+    copied = tmp_path / "copied"  # results/branch_seeds.sh FROM=: a finished run copied, resumed with a hysteresis
+    copied.mkdir()
+    for name in ("branch.pt", "branch.pt.train.pt", "branch.csv"):
+        (copied / name).write_bytes((tmp_path / name).read_bytes())
+    assert main([*common[:9], "--out", str(copied / "branch.pt"), *common[11:], "--resume", "--hysteresis",
+                 "inf"]) == 0
+    assert read(copied / "branch.pt")["hysteresis"] == math.inf and read(model).get("hysteresis") == 0.0
+    assert main([*evaluate, "--checkpoint", str(copied / "branch.pt"), "--out", str(tmp_path / "h"),
+                 "--hysteresis", "2"]) == 0
+    assert json.loads((tmp_path / "h" / "metrics.json").read_text())["hysteresis"] == 2.0
 
 
 def test_absent_pairs_are_the_selected_trajectorys_points_against_each_class_without_an_equilibrium():
