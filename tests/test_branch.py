@@ -695,6 +695,36 @@ def test_the_selection_report_splits_the_initial_error_by_the_selected_class(bvp
     np.testing.assert_allclose(report.mae_by_time[1:], 2.0)
 
 
+def test_the_switch_report_counts_the_argmins_class_changes_along_the_rollouts(bvp_data):
+    """A stand-in policy (zero controls) whose argmin changes class once, at tau = T / 2 (``changes`` 1), or never."""
+    from types import SimpleNamespace
+
+    from training.experiments.branch_diagnostics import switch_report
+
+    dataset = Dataset.load(bvp_data["plain"])
+    game = make_game("intersection", types=("na", "na"))
+
+    class StandIn:
+        def __init__(self, changes: int):
+            self.game = game
+            self.value_function = SimpleNamespace(
+                selected=lambda time_to_go, state: changes * (time_to_go < game.horizon / 2).astype(int))
+
+        def controls(self, time_to_go, state):
+            return np.zeros((len(state), 2, 1))
+
+        def value_and_costate(self, time_to_go, state):
+            return np.zeros((len(state), 2)), np.zeros((len(state), 2, state.shape[1]))
+
+    for changes in (0, 1):
+        report = switch_report(StandIn(changes), dataset)
+        assert report.colliding + report.passing == 2  # both states' equilibria are collision-free
+        for mean, share, count in ((report.colliding_switches, report.colliding_switching, report.colliding),
+                                   (report.passing_switches, report.passing_switching, report.passing)):
+            assert (mean, share) == ((float(changes), float(changes)) if count else (pytest.approx(np.nan,
+                                                                                                    nan_ok=True),) * 2)
+
+
 def test_the_branch_data_report_counts_head_errors_and_absent_classes_that_win_by_hand():
     """Three states by hand: class 0 clean at 0 and 1, absent at 2; class 1 colliding at 0, absent at 1, clean at 2.
     Absent class 1 at state 1 is feasible and cheaper than the BVP's selection: one undercut; with colliding heads

@@ -9,7 +9,9 @@ value MAE along the trajectories against time. With ``--branches DATA`` (a datas
 --branches``, e.g. the training data), at its initial states and per class: each head's error of the class's
 predicted total on the class's collision-free and colliding equilibria, and where the class has no equilibrium, how
 often it counts as feasible and how often it would then undercut the BVP's selection (its candidate's total below
-the selected equilibrium's): the two ways a wrong class wins the argmin.
+the selected equilibrium's): the two ways a wrong class wins the argmin. With ``--closed-loop``, the rollouts of
+``hjgames evaluate`` (the checkpoint's own selection settings, hysteresis included): how often the argmin's class
+changes along the rollouts that collide where the BVP's equilibrium does not, and along those that pass.
 """
 
 from __future__ import annotations
@@ -107,6 +109,36 @@ def branch_data_report(values: np.ndarray, logits: np.ndarray, logit_threshold: 
         undercuts=(absent & feasible & (candidates < selected[:, None])).sum(0))
 
 
+@dataclasses.dataclass(frozen=True)
+class SwitchReport:
+    """How often the argmin's class changes along closed-loop rollouts, split by whether they collide (over the
+    states whose BVP equilibrium is collision-free)."""
+
+    colliding: int  # rollouts that collide
+    passing: int  # rollouts that do not
+    colliding_switches: float  # mean number of steps at which the argmin's class changes, colliding rollouts
+    passing_switches: float
+    colliding_switching: float  # share of the colliding rollouts whose argmin changes at least once
+    passing_switching: float
+
+
+def switch_report(policy, dataset: Dataset) -> SwitchReport:
+    """The :class:`SwitchReport` of a branch ``policy`` (a ValuePolicy) rolled out from ``dataset``'s states."""
+    from training.experiments.evaluation import evaluate
+
+    evaluation = evaluate(policy, dataset)
+    states = evaluation.rollout.states  # (M, K + 1, n)
+    count, steps, n = states.shape
+    time_to_go = np.broadcast_to(policy.game.horizon - evaluation.rollout.times, (count, steps)).reshape(-1)
+    classes = policy.value_function.selected(time_to_go, states.reshape(-1, n)).reshape(count, steps)
+    switches = (np.diff(classes, axis=1) != 0).sum(1)
+    free = ~evaluation.bvp_collision
+    colliding, passing = free & evaluation.rollout.collision, free & ~evaluation.rollout.collision
+    mean = lambda values: float(values.mean()) if values.size else float("nan")  # noqa: E731
+    return SwitchReport(int(colliding.sum()), int(passing.sum()), mean(switches[colliding]), mean(switches[passing]),
+                        mean(switches[colliding] > 0), mean(switches[passing] > 0))
+
+
 def value_function_branch_report(value_function, dataset: Dataset) -> BranchDataReport:
     """:func:`branch_data_report` of a branch value function (``controllers.branch.BranchValueFunction``)."""
     x0 = dataset.x0
@@ -128,11 +160,15 @@ def main() -> None:
     parser.add_argument("--branches", default=None,
                         help="a dataset with branches (e.g. the training data): each class's head errors and "
                              "absent classes there")
+    parser.add_argument("--closed-loop", action="store_true",
+                        help="roll the checkpoints out from the set's states and count the argmin's class changes "
+                             "along the colliding and the passing rollouts")
     args = parser.parse_args()
     dataset = Dataset.load(args.dataset)
     branches = Dataset.load(args.branches) if args.branches else None
     for checkpoint in args.checkpoints:
-        value_function = ValuePolicy.load(checkpoint).value_function
+        policy = ValuePolicy.load(checkpoint)
+        value_function = policy.value_function
         report = selection_report(value_function, dataset)
         print(f"{checkpoint}: {report.states} states, {report.wrong} select another class "
               f"({100 * report.wrong / report.states:.1f} %); MAE at tau = T {report.initial_mae:.3g} (right class "
@@ -149,6 +185,11 @@ def main() -> None:
                       f"{data.colliding_bias[k]:.3g}, MAE {data.colliding_mae[k]:.3g}), absent {data.absent[k]}: "
                       f"{data.absent_feasible[k]} called feasible, {data.undercuts[k]} of them undercut the BVP's "
                       "selection")
+        if args.closed_loop:
+            loop = switch_report(policy, dataset)
+            print(f"  closed loop: {loop.colliding} rollouts collide (argmin class changes: mean "
+                  f"{loop.colliding_switches:.3g}, {100 * loop.colliding_switching:.0f} % change at all), "
+                  f"{loop.passing} pass (mean {loop.passing_switches:.3g}, {100 * loop.passing_switching:.0f} %)")
 
 
 if __name__ == "__main__":
