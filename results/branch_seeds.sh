@@ -23,9 +23,8 @@ SHIP=${SHIP---ship}  # empty: record without shipping
 R=${RUNS:-runs/$GAME/$LABEL}
 FROM=${FROM:-}
 source results/seeds_common.sh
-for seed in $SEEDS; do
-    trained="$(dirname $R)/$FROM/branch_s$seed"
-    [ -z "$FROM" ] || [ -f $R/branch_s$seed.pt.train.pt ] || cp "$trained".{pt,pt.train.pt,csv} $R/
+for seed in ${FROM:+$SEEDS}; do
+    [ -f $R/branch_s$seed.pt.train.pt ] || cp "$(dirname $R)/$FROM/branch_s$seed".{pt,pt.train.pt,csv} $R/
 done
 data() { $H data --game $GAME "$@" --workers 2 --quiet; }
 data --n $TRAIN_N --domain gt --seed 0 --branches --out $D/${GAME}_branches_$TRAIN_N

@@ -245,9 +245,13 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
         absent = points.sample_absent(settings.batch_size, trainer.generator) if settings.absent_weight > 0 else None
         if absent is not None:
             time_to_go, state, selected_total, classes = absent
-            totals = network.head_values(time_to_go, state).sum(-1)
-            below = selected_total + settings.absent_margin - totals[torch.arange(len(classes)), classes]
-            terms["absent"] = torch.relu(below).mean()
+            below = []  # each head on its own absent points alone
+            for k, head in enumerate(network.heads):
+                rows = classes == k
+                if rows.any():
+                    total = head(time_to_go[rows], state[rows]).sum(-1)
+                    below.append(selected_total[rows] + settings.absent_margin - total)
+            terms["absent"] = torch.relu(torch.cat(below)).mean()
         if settings.residual_weight > 0 and iteration >= start:
             tau_max = window(iteration, start, settings.iterations, settings.growth_fraction, game.horizon)
             time_to_go, state = sample_collocation(game, settings.collocation_size, tau_max, trainer.generator,
