@@ -44,6 +44,7 @@ from scipy.special import expit
 from hjgames_env.games import TYPE_FACTORS, TYPE_PAIRS, Game, Intersection, control_hamiltonian, state_dim
 
 from .belief_rules import RULES, Decision, map_pairs
+from .branch import BranchValueFunction, BranchValueNetwork, SelectionMemory
 from .fast import FastValueFunction
 from .network import ValueNetwork
 from .policy import ValueFunction, ValuePolicy
@@ -162,9 +163,14 @@ class SwappedValueFunction:
         n = state_dim(self.game)
         self.permutation = np.r_[n // 2:n, 0:n // 2]  # an involution: x[permutation] = swap_players(x)
 
-    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(V' (B, 2), p' (B, 2, n)) with p'_i = (dV_{1-i}/dz)[permutation] at z = swap_players(x)."""
-        values, costate = self.inner.value_and_costate(time_to_go, np.asarray(state)[:, self.permutation])
+    def value_and_costate(self, time_to_go: np.ndarray, state: np.ndarray,
+                          memory: SelectionMemory | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(V' (B, 2), p' (B, 2, n)) with p'_i = (dV_{1-i}/dz)[permutation] at z = swap_players(x); ``memory``
+        (a branch model inside): the closed loop's selected classes, as :meth:`BranchValueFunction.value_and_costate`
+        keeps them."""
+        swapped = np.asarray(state)[:, self.permutation]
+        values, costate = (self.inner.value_and_costate(time_to_go, swapped) if memory is None
+                           else self.inner.value_and_costate(time_to_go, swapped, memory))
         return values[:, ::-1].copy(), costate[:, ::-1][:, :, self.permutation]
 
     def costate_single(self, time_to_go: float, state: np.ndarray) -> np.ndarray:
@@ -188,11 +194,18 @@ def _single_path(value_function) -> bool:
     return isinstance(value_function, FastValueFunction)
 
 
+def _selects(value_function) -> bool:
+    """Whether ``value_function`` is a branch model (its closed loop keeps a :class:`SelectionMemory`)."""
+    if isinstance(value_function, SwappedValueFunction):
+        return _selects(value_function.inner)
+    return isinstance(value_function, BranchValueFunction)
+
+
 def _as_value_function(value_function) -> ValueFunction:
     if isinstance(value_function, ValuePolicy):
         return value_function.value_function
-    if isinstance(value_function, ValueNetwork):
-        return FastValueFunction(value_function)
+    if isinstance(value_function, (ValueNetwork, BranchValueNetwork)):
+        return ValuePolicy(value_function).value_function  # its fast path, as a policy wraps a network
     if not callable(getattr(value_function, "value_and_costate", None)):
         raise ValueError(f"{type(value_function).__name__} is not a value function (no value_and_costate)")
     return value_function
@@ -203,7 +216,9 @@ class BeliefAgents:
 
     Call it as a simulator policy ``(time_to_go (B,), state (B, n)) -> controls (B, 2, 1)``: it decides on the
     current beliefs, then updates them on the actions just taken. :attr:`belief_history` holds every step's
-    beliefs ``(steps + 1, B, 2)``, :attr:`pair_history` the pairs acted on ``(steps, B, 2)``.
+    beliefs ``(steps + 1, B, 2)``, :attr:`pair_history` the pairs acted on ``(steps, B, 2)``. A branch model's
+    costates keep each game's selected class for the model's ``hysteresis``, as :class:`ValuePolicy`'s controls do
+    (one :class:`~controllers.branch.SelectionMemory` per type pair, forgotten by :meth:`reset`).
     """
 
     def __init__(self, value_functions: Mapping, settings: BeliefSettings = BeliefSettings()) -> None:
@@ -213,6 +228,7 @@ class BeliefAgents:
                              "(complete_pairs fills a mixed pair from its mirror)")
         self.value_functions = [_as_value_function(keys[pair]) for pair in TYPE_PAIRS]
         self.games = [vf.game for vf in self.value_functions]
+        self.memories = [SelectionMemory() if _selects(vf) else None for vf in self.value_functions]
         for pair, game in zip(TYPE_PAIRS, self.games):
             if not isinstance(game, Intersection) or tuple(game.types) != pair:
                 raise ValueError(f"the value function for {pair} is for {game}")
@@ -239,12 +255,17 @@ class BeliefAgents:
         self.pair_history: list[np.ndarray] = []
         self.rng = np.random.default_rng(seed)
         self._cache: tuple | None = None
+        for memory in self.memories:
+            if memory is not None:
+                memory.reset()
 
     def costates(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Every pair's costates at (tau, x): ``(B,), (B, n) -> (B, 4, 2, n)`` (batch-1 fast path when possible)."""
         if len(state) == 1 and all(_single_path(vf) for vf in self.value_functions):
             return np.stack([vf.costate_single(float(time_to_go[0]), state[0]) for vf in self.value_functions])[None]
-        return np.stack([vf.value_and_costate(time_to_go, state)[1] for vf in self.value_functions], axis=1)
+        return np.stack([(vf.value_and_costate(time_to_go, state) if memory is None
+                          else vf.value_and_costate(time_to_go, state, memory))[1]
+                         for vf, memory in zip(self.value_functions, self.memories)], axis=1)
 
     def _costates_at(self, time_to_go: np.ndarray, state: np.ndarray) -> np.ndarray:
         if self._cache is not None and np.array_equal(self._cache[0], time_to_go) and np.array_equal(

@@ -928,23 +928,34 @@ def test_the_selection_memory_starts_afresh_on_a_rising_time_to_go_another_batch
     assert memory.previous(np.array([2.9, 2.0])).tolist() == [-1, -1]
 
 
-def test_hysteresis_keeps_a_closed_loops_class_and_leaves_values_asked_directly_the_argmins(tmp_path):
-    from controllers.branch import load, save
-
-    network = untrained()
+def flipping(game=GAME) -> tuple[BranchValueNetwork, np.ndarray, np.ndarray]:
+    """An untrained branch model with every class feasible, whose argmin selects class 0 at ``first`` (1, n) and
+    class 1 at ``second`` (1, n), both at time to go 2: ``(network, first, second)``."""
+    network = untrained(game)
     with torch.no_grad():
         network.feasibility.layers[-1].bias.fill_(10.0)  # every class feasible
-    states = sample_states(GAME, "xp", 256, np.random.default_rng(8))
+    states = sample_states(game, "xp", 256, np.random.default_rng(8))
     tau = np.full(len(states), 2.0)
     with torch.no_grad():  # shift head 0 so that each class wins at about half of the states
         totals = network.head_values(torch.as_tensor(tau), torch.as_tensor(states)).sum(-1).numpy()
         network.heads[0].mlp.layers[-1].bias.add_(np.median(totals[:, 1] - totals[:, 0]) / (2 * 50.0))
     choice = BranchValueFunction(network).selected(tau, states)
-    first, second = states[choice == 0][:1], states[choice == 1][:1]  # the argmin selects class 0, class 1
+    first, second = states[choice == 0][:1], states[choice == 1][:1]
     assert len(first) and len(second)
+    return network, first, second
+
+
+def head_costate(network: BranchValueNetwork, k: int, time: float, state: np.ndarray) -> np.ndarray:
+    """Head k's costate dV_k/dx ``(1, 2, n)`` at one state (1, n)."""
+    return network.heads[k].value_and_costate_torch(torch.as_tensor([time]), torch.as_tensor(state))[1].detach().numpy()
+
+
+def test_hysteresis_keeps_a_closed_loops_class_and_leaves_values_asked_directly_the_argmins(tmp_path):
+    from controllers.branch import load, save
+
+    network, first, second = flipping()  # the argmin selects class 0 at first, class 1 at second
     head_controls = lambda k, time, state: GAME.optimal_control(  # noqa: E731 - class k's controls
-        state, network.heads[k].value_and_costate_torch(torch.as_tensor([time]), torch.as_tensor(state))[1]
-        .detach().numpy())
+        state, head_costate(network, k, time, state))
     for hysteresis, kept in ((0.0, 1), (np.inf, 0)):
         network.hysteresis = hysteresis
         policy = ValuePolicy(network)
@@ -966,3 +977,21 @@ def test_hysteresis_keeps_a_closed_loops_class_and_leaves_values_asked_directly_
         BranchSettings(hysteresis=-1.0)
     with pytest.raises(ValueError, match="hysteresis"):
         BranchValueNetwork(GAME, hysteresis=float("nan"))
+
+
+def test_belief_agents_keep_a_branch_models_class_for_its_hysteresis_and_forget_it_on_reset():
+    from hjgames_env.games import TYPE_PAIRS
+
+    network, first, second = flipping()  # (a, a): the argmin selects class 0 at first, class 1 at second
+    index = TYPE_PAIRS.index(("a", "a"))
+    for hysteresis, kept in ((0.0, 1), (np.inf, 0)):
+        network.hysteresis = hysteresis
+        others = {pair: untrained(make_game("intersection", types=pair)) for pair in TYPE_PAIRS if pair != ("a", "a")}
+        agents = BeliefAgents({("a", "a"): network, **others})
+        agents.reset(("a", "a"), count=1, seed=0)
+        agents(np.array([2.0]), first)
+        np.testing.assert_allclose(agents.costates(np.array([2.0]), second)[:, index],
+                                   head_costate(network, kept, 2.0, second), rtol=1e-6)
+        agents.reset(("a", "a"), count=1, seed=0)  # a new game: the argmin's class
+        np.testing.assert_allclose(agents.costates(np.array([2.0]), second)[:, index],
+                                   head_costate(network, 1, 2.0, second), rtol=1e-6)
