@@ -719,10 +719,29 @@ def test_the_switch_report_counts_the_argmins_class_changes_along_the_rollouts(b
     for changes in (0, 1):
         report = switch_report(StandIn(changes), dataset)
         assert report.colliding + report.passing == 2  # both states' equilibria are collision-free
+        assert report.colliding == 1 and len(report.colliding_states) == 1  # zero controls: one rollout collides
+        assert report.equilibrium_margins[0] > 0 > report.rollout_margins[0]  # where the equilibrium passes
+        assert report.state_switches.tolist() == [changes] and len(report.free_margins) == 2
+        assert report.equilibrium_margins[0] in report.free_margins
         for mean, share, count in ((report.colliding_switches, report.colliding_switching, report.colliding),
                                    (report.passing_switches, report.passing_switching, report.passing)):
             assert (mean, share) == ((float(changes), float(changes)) if count else (pytest.approx(np.nan,
                                                                                                     nan_ok=True),) * 2)
+
+
+def test_the_least_margin_finds_a_closest_approach_between_the_stored_points():
+    """Drone 1 flies straight through x = 2.5 under drone 2 (held at (2.5, 2.5, 1) globally): the margin at the two
+    stored ends is large, the sampled midpoint's is the closest approach's, |dz| - eta; at 1 sample it is the ends'."""
+    from training.experiments.branch_diagnostics import least_margin
+
+    game = make_game("two_drones")
+    first, second = np.zeros((2, 12)), np.zeros((2, 12))
+    first[:, 6:9] = second[:, 6:9] = (2.5, 2.5, 1.0)  # drone 2 at global (5 - 2.5, 5 - 2.5, 1)
+    first[:, 0:3], second[:, 0:3] = (0.5, 2.5, 0.0), (4.5, 2.5, 0.0)
+    states = np.stack([first, second], axis=1)  # (1, 2, 12): one trajectory of two points
+    ends = float(np.asarray(game.collision_margin(states)).min())
+    assert least_margin(game, states, samples=20)[0] == pytest.approx(1.0 - game.threshold)
+    assert least_margin(game, states, samples=1)[0] == pytest.approx(ends) and ends > 1.0
 
 
 def test_the_branch_data_report_counts_head_errors_and_absent_classes_that_win_by_hand():

@@ -11,7 +11,10 @@ predicted total on the class's collision-free and colliding equilibria, and wher
 often it counts as feasible and how often it would then undercut the BVP's selection (its candidate's total below
 the selected equilibrium's): the two ways a wrong class wins the argmin. With ``--closed-loop``, the rollouts of
 ``hjgames evaluate`` (the checkpoint's own selection settings, hysteresis included): how often the argmin's class
-changes along the rollouts that collide where the BVP's equilibrium does not, and along those that pass.
+changes along the rollouts that collide where the BVP's equilibrium does not, and along those that pass, and for
+each colliding rollout the equilibrium's least collision margin (between its stored points too, as
+:func:`least_margin` interpolates) against the rollout's: a grazing equilibrium (a margin of millimetres) is missed by
+small control errors, a selection error by more.
 """
 
 from __future__ import annotations
@@ -120,6 +123,21 @@ class SwitchReport:
     passing_switches: float
     colliding_switching: float  # share of the colliding rollouts whose argmin changes at least once
     passing_switching: float
+    colliding_states: np.ndarray  # (c,) int: the colliding rollouts' indices in the set
+    equilibrium_margins: np.ndarray  # (c,): their equilibria's least collision margins (least_margin)
+    rollout_margins: np.ndarray  # (c,): the rollouts' own (negative: they entered the collision set)
+    state_switches: np.ndarray  # (c,) int: the argmin's class changes along each
+    free_margins: np.ndarray  # (F,): the least margins of every collision-free equilibrium of the set
+
+
+def least_margin(game, states: np.ndarray, samples: int = 20) -> np.ndarray:
+    """min over t of game.collision_margin along trajectories ``(M, K, n) -> (M,)``, each of the K - 1 intervals
+    sampled at ``samples`` points of the straight line between its ends (the rollouts' collision check samples a
+    step as finely)."""
+    weights = (np.arange(samples) / samples)[:, None]
+    inner = states[:, :-1, None, :] * (1.0 - weights) + states[:, 1:, None, :] * weights  # (M, K - 1, S, n)
+    points = np.concatenate([inner.reshape(len(states), -1, states.shape[-1]), states[:, -1:]], axis=1)
+    return np.asarray(game.collision_margin(points)).min(-1)
 
 
 def switch_report(policy, dataset: Dataset) -> SwitchReport:
@@ -135,8 +153,12 @@ def switch_report(policy, dataset: Dataset) -> SwitchReport:
     free = ~evaluation.bvp_collision
     colliding, passing = free & evaluation.rollout.collision, free & ~evaluation.rollout.collision
     mean = lambda values: float(values.mean()) if values.size else float("nan")  # noqa: E731
+    margins = least_margin(policy.game, np.asarray(dataset.x)[evaluation.used])
+    indices = np.flatnonzero(colliding)
     return SwitchReport(int(colliding.sum()), int(passing.sum()), mean(switches[colliding]), mean(switches[passing]),
-                        mean(switches[colliding] > 0), mean(switches[passing] > 0))
+                        mean(switches[colliding] > 0), mean(switches[passing] > 0),
+                        np.flatnonzero(evaluation.used)[indices], margins[indices],
+                        np.asarray(evaluation.rollout.margin)[indices], switches[indices], margins[free])
 
 
 def value_function_branch_report(value_function, dataset: Dataset) -> BranchDataReport:
@@ -190,6 +212,13 @@ def main() -> None:
             print(f"  closed loop: {loop.colliding} rollouts collide (argmin class changes: mean "
                   f"{loop.colliding_switches:.3g}, {100 * loop.colliding_switching:.0f} % change at all), "
                   f"{loop.passing} pass (mean {loop.passing_switches:.3g}, {100 * loop.passing_switching:.0f} %)")
+            print(f"    collision-free equilibria whose least collision margin is below 0.005 / 0.01 / 0.05: "
+                  + " / ".join(str(int((loop.free_margins < bound).sum())) for bound in (0.005, 0.01, 0.05))
+                  + f" of {len(loop.free_margins)}")
+            for state, equilibrium, closed, changes in zip(loop.colliding_states, loop.equilibrium_margins,
+                                                           loop.rollout_margins, loop.state_switches):
+                print(f"    state {state}: the equilibrium's least collision margin {equilibrium:.4g}, the "
+                      f"rollout's {closed:.4g}, {changes} class changes")
 
 
 if __name__ == "__main__":
