@@ -5,7 +5,8 @@
 Each argument is ``LABEL=FOLDER`` (a folder holding ``metrics.json``). Columns: the test set, avoidable
 collisions (closed-loop collisions of the collision-free equilibria) over collision-free equilibria with the rate,
 value MAE over collision-free equilibria and over all trajectories (the paper's measure), MAE at tau = T (mean and
-median) and the control MAE over collision-free equilibria.
+median), the control MAE over collision-free equilibria and the closed loop's realised cost less the equilibrium's
+(mean over the collision-free equilibria, player 1 / player 2; what selection settings such as the hysteresis change).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pathlib
 from training.runtime import atomic
 
 COLUMNS = ("run", "set", "avoidable col.", "value MAE", "value MAE, all trajectories", "MAE at tau = T (median)",
-           "control MAE")
+           "control MAE", "realised - equilibrium cost")
 
 
 def row(label: str, metrics: dict) -> list[str]:
@@ -29,7 +30,12 @@ def row(label: str, metrics: dict) -> list[str]:
             f"{metrics['value_mae_collision_free']:.3g}", f"{metrics['value_mae']:.3g}",
             f"{metrics['initial_value_mae_collision_free']:.3g} "
             f"({metrics['initial_value_error_median_collision_free']:.3g})",
-            f"{metrics['control_mae_collision_free']:.3g}"]
+            f"{metrics['control_mae_collision_free']:.3g}", _gap(metrics.get("cost_gap_mean_collision_free"))]
+
+
+def _gap(gap: list[float] | None) -> str:
+    """The per-player cost gap cell: ``"g1 / g2"``, or ``"-"`` for metrics without one."""
+    return "-" if gap is None else " / ".join(f"{value:.3g}" for value in gap)
 
 
 def table(runs: list[tuple[str, dict]]) -> str:
