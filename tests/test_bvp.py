@@ -101,6 +101,12 @@ def lq_closed_form(game: LinearQuadratic, x0: np.ndarray, times: np.ndarray):
     return x, p, value
 
 
+def test_searching_each_interaction_class_needs_a_game_that_declares_them():
+    with pytest.raises(ValueError, match="declares none"):
+        solve_equilibrium(LinearQuadratic(), np.array([0.7, -0.3, -0.4, 0.5]), skip_within_class=True,
+                          skip_colliding=True, guess_levels=(2,))
+
+
 def test_lq_game_matches_closed_form_open_loop_nash():
     game = LinearQuadratic()
     x0 = np.array([0.7, -0.3, -0.4, 0.5])
@@ -303,6 +309,24 @@ def test_intersection_searches_colliding_rollouts_for_a_cheaper_grazing_equilibr
 
 
 @pytest.mark.slow
+def test_drones_search_each_side_until_it_has_a_collision_free_equilibrium():
+    """Drones validation state 220 (seed 2000): drone 1 starts below drone 2, and every constant-thrust rollout that
+    lifts it over collides. Skipping colliding rollouts once any collision-free equilibrium converged keeps the
+    passage below (total about 1,504); searching each side keeps the passage above (about 575), at or below what
+    solving every colliding rollout too finds."""
+    from training.groundtruth.bvp import solution_class
+
+    game = make_game("two_drones")
+    x0 = sample_states(game, "gt", 221, np.random.default_rng(2000))[220]
+    each_side, any_side = solve_equilibrium(game, x0), solve_equilibrium(game, x0, skip_within_class=False)
+    every = solve_equilibrium(game, x0, skip_colliding=False)
+    assert each_side.value0.sum() < 0.5 * any_side.value0.sum()
+    assert each_side.value0.sum() <= every.value0.sum() * (1 + 1e-3)
+    assert not each_side.collision and not any_side.collision
+    assert (solution_class(game, each_side.solution), solution_class(game, any_side.solution)) == (0, 1)
+
+
+@pytest.mark.slow
 def test_colliding_classes_are_searched_for_a_second_equilibrium():
     """(na,na) state 4 of the sample above, on a 16-node guess mesh: the first converging guess of a class reaches a
     colliding equilibrium costing 3069; the class's next converging guess reaches 1557 (the all-guess optimum)."""
@@ -480,6 +504,9 @@ def test_resolved_settings_fill_each_games_defaults_and_keep_explicit_values():
     intersection = resolved(make_game("intersection"), BVPSettings())
     assert (intersection.class_tries, intersection.initial_nodes, intersection.guess_levels) == (8, 32, (6,))
     assert intersection.coarse_max_nodes == 200 and intersection.skip_colliding is False
+    assert intersection.skip_within_class is False
     drones = resolved(make_game("two_drones"), BVPSettings(class_tries=2, max_nodes=500))
     assert (drones.class_tries, drones.initial_nodes, drones.coarse_max_nodes, drones.skip_colliding) == (2, 16, 500, True)
+    assert drones.skip_within_class is True
+    assert resolved(make_game("two_drones"), BVPSettings(skip_within_class=False)).skip_within_class is False
     assert resolved(make_game("intersection"), intersection) == intersection

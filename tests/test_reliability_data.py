@@ -152,7 +152,7 @@ def test_a_manifest_from_before_a_new_solver_setting_resumes_and_other_settings_
     not."""
     manifest = dataset / "manifest.json"
     metadata = json.loads(manifest.read_text())["metadata"]
-    del metadata["settings"]["branches"]
+    del metadata["settings"]["branches"], metadata["settings"]["skip_within_class"]
     manifest.write_text(json.dumps({"metadata": metadata}))
     (dataset / "shard_00001.npz").unlink()
     make(game, states, dataset)  # completes the missing shard
@@ -161,3 +161,30 @@ def test_a_manifest_from_before_a_new_solver_setting_resumes_and_other_settings_
     manifest.write_text(json.dumps({"metadata": metadata}))
     with pytest.raises(DatasetError, match="holds a different dataset"):
         make(game, states, dataset)
+
+
+def test_a_manifest_from_before_a_search_change_of_its_game_is_refused(tmp_path):
+    """A stored manifest without ``skip_within_class`` was solved without it: where the game's preset turns it on
+    (the drones), the folder holds a different dataset; where it is off, the same one."""
+    import dataclasses
+
+    from hjgames_env.games import game_parameters, make_game
+    from training.groundtruth.bvp import BVPSettings, resolved
+
+    defaults = {**dataclasses.asdict(BVPSettings()), **BVPSettings.ABSENT}
+    for name, refused in (("two_drones", True), ("intersection", False)):
+        game = make_game(name)
+        states = np.zeros((1, 12 if name == "two_drones" else 4))
+        settings = resolved(game, BVPSettings())
+        manifest = {"game": game_parameters(game), "settings": dataclasses.asdict(settings), "count": 1,
+                    "shard_size": 1, "states_sha256": None}
+        directory = tmp_path / name
+        directory.mkdir()
+        old = {**manifest, "settings": {k: v for k, v in manifest["settings"].items() if k != "skip_within_class"}}
+        (directory / "manifest.json").write_text(json.dumps({"metadata": old}))
+        np.save(directory / "states.npy", states)
+        if refused:
+            with pytest.raises(DatasetError, match="holds a different dataset"):
+                data_module._check_or_write_manifest(directory, manifest, states, defaults)
+        else:
+            data_module._check_or_write_manifest(directory, manifest, states, defaults)

@@ -18,6 +18,7 @@ class SolverPreset:
     coarse_max_nodes: int | None = None  # screening mesh cap (None: the settings' max_nodes)
     class_tries: int = 5  # most guesses tried per interaction class
     search_colliding: bool = False  # colliding rollouts stay in the search once a collision-free one converged
+    skip_within_class: bool = False  # ... or stay until a collision-free one of their own interaction class converged
     pattern_classes: bool = False  # classes by the passing pattern alone, without the rollout's collision flag
     every_guess: bool = False  # every guess its own class (the interaction classes are too coarse to screen by)
 

@@ -54,6 +54,9 @@ class TwoDrones:
         coarse_max_nodes=1000,
         # two passing classes of nine guesses each are too coarse to find the cheapest equilibrium by
         every_guess=True,
+        # where one drone starts below the other, every constant-thrust rollout that lifts it over collides, yet the
+        # equilibrium passing over can be the cheapest: each side is searched until it has a collision-free one
+        skip_within_class=True,
     )
 
     def __post_init__(self) -> None:

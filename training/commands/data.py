@@ -77,6 +77,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--skip-colliding", default="auto", choices=("auto", "yes", "no"),
                         help="skip colliding-rollout guesses once a collision-free equilibrium converged (auto: "
                              "per game, searched on the intersection, where grazing equilibria can be cheapest)")
+    parser.add_argument("--skip-within-class", default="auto", choices=("auto", "yes", "no"),
+                        help="skip a colliding-rollout guess only once a collision-free equilibrium of its own "
+                             "interaction class converged (auto: per game, on for the drones, whose side of passage "
+                             "above can start only from colliding rollouts)")
     parser.add_argument("--branches", action="store_true",
                         help="also keep the cheapest equilibrium of every interaction class (who passes first; "
                              "arrays branch_*), the data of branch value models (hjgames train --method branch)")
@@ -115,11 +119,12 @@ def run(args: argparse.Namespace) -> int:
         count = args.n if args.n is not None else held_out.count(args.domain) if held_out else DEFAULT_COUNT
         states = initial_states(game, count, args.domain, seed, args.method)
         origin = {"domain": args.domain, "method": args.method, "seed": seed}
-    skip_colliding = {"auto": None, "yes": True, "no": False}[args.skip_colliding]
+    choice = {"auto": None, "yes": True, "no": False}
+    skip_colliding, skip_within_class = choice[args.skip_colliding], choice[args.skip_within_class]
     searched = {name: getattr(args, name) for name in ("class_tries", "class_solutions", "colliding_class_solutions")
                 if getattr(args, name) is not None}
     settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=skip_colliding,
-                           branches=args.branches, **searched)
+                           skip_within_class=skip_within_class, branches=args.branches, **searched)
     dataset = make_dataset(game, states, origin, args.out, settings, held_out, shard_size=args.shard_size,
                            workers=args.workers, backend=args.backend, progress=not args.quiet,
                            address=args.address)

@@ -14,7 +14,9 @@ guesses are solved cheapest first at a coarse tolerance on a small mesh until ``
 ``colliding_class_solutions`` while every equilibrium the class reached collides (at most ``class_tries``
 solves; the screening mesh is capped at ``coarse_max_nodes``; both per game from its preset). Unless the preset
 sets ``search_colliding``, collision-free rollouts go first and colliding ones are skipped once a
-collision-free equilibrium has converged. Coarse equilibria are refined (warm start) to ``tolerance`` cheapest
+collision-free equilibrium has converged; of their own interaction class (``game.interaction_class`` of the rollout
+and of the solution) where the preset sets ``skip_within_class``, so that a class whose constant-control rollouts all
+collide (the drones' side of passage that starts below the other) is still searched. Coarse equilibria are refined (warm start) to ``tolerance`` cheapest
 first: one that another guess already reached (same cost and path) is refined once, and one whose coarse cost
 exceeds the best refined cost by more than ``refine_margin`` plus the observed coarse-to-fine cost change is
 skipped. The converged one with the lowest total cost J_1 + J_2 is kept (the paper's Pareto choice). If none
@@ -28,7 +30,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import time
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -57,12 +59,18 @@ class BVPSettings:
     # collision set (colliding equilibria are many: the first found can cost 2x a later one of the same class)
     skip_colliding: bool | None = None  # classes: skip colliding rollouts once a collision-free equilibrium
     # converged (None: per game, off where the preset sets search_colliding)
+    skip_within_class: bool | None = None  # skip_colliding counts only a collision-free equilibrium of the colliding
+    # rollout's own interaction class (game.interaction_class), so each class is searched until one of its
+    # collision-free equilibria converged (None: per game, on where the preset sets it)
     jacobian: str = "differences"  # "differences" (batched, fast) or "autodiff" (exact torch.func)
     derivatives: str = "numpy"  # dH/dx by the complex step in numpy (fast) or "torch" (torch.func.vjp)
     time_step: float = 0.1  # output grid
     collision_step: float = 1e-3  # grid on which the collision flag is checked
     branches: bool = False  # also keep the cheapest equilibrium of every interaction class the game declares
     # (game.interaction_classes): the cheapest coarse solution of each class not yet refined is refined too
+
+    #: the value a field added to the solver later had before it existed: what a stored manifest without it means
+    ABSENT: ClassVar[dict] = {"skip_within_class": False}
 
     def __post_init__(self) -> None:
         if self.search not in ("classes", "all"):
@@ -275,7 +283,9 @@ def resolved(game, settings: BVPSettings) -> BVPSettings:
                              settings.max_nodes),
         class_tries=settings.class_tries or preset.class_tries,
         initial_nodes=settings.initial_nodes or preset.initial_nodes,
-        skip_colliding=(not preset.search_colliding if settings.skip_colliding is None else settings.skip_colliding))
+        skip_colliding=(not preset.search_colliding if settings.skip_colliding is None else settings.skip_colliding),
+        skip_within_class=(preset.skip_within_class if settings.skip_within_class is None
+                           else settings.skip_within_class))
 
 
 def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides) -> Equilibrium:
@@ -291,6 +301,11 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
     cap = settings.coarse_max_nodes
     collides = rolled["collides"]
     skip = settings.search == "classes" and settings.skip_colliding
+    within = skip and settings.skip_within_class
+    if within and not getattr(game, "interaction_classes", None):
+        raise ValueError(f"skip_within_class needs a game that declares interaction_classes; {game.name} declares "
+                         "none")
+    rollout_class = game.interaction_class(rolled["times"], rolled["x"]) if within else np.zeros(len(controls), int)
     if settings.search == "classes":
         keys = list(range(len(controls))) if solver_preset(game).every_guess else interaction_classes(
             game, rolled, not solver_preset(game).pattern_classes)
@@ -318,7 +333,8 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
             for index in group:
                 if attempts == stage_tries:
                     break
-                if skip and collides[index] and any(free for _, _, _, free in coarse):
+                if skip and collides[index] and any(free and label == rollout_class[index]
+                                                    for _, _, _, free, label in coarse):
                     continue
                 attempts += 1
                 tried.add(index)
@@ -328,7 +344,8 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
                 records.append(_record(system, index, controls[index], "coarse", result))
                 if result.status == 0:
                     free = _collision_free(game, result)
-                    coarse.append((records[-1].total_cost, index, result, free))
+                    label = solution_class(game, result) if within else 0
+                    coarse.append((records[-1].total_cost, index, result, free, label))
                     solutions, free_solutions = solutions + 1, free_solutions + free
                     needed = settings.class_solutions if free_solutions else max(settings.class_solutions,
                                                                                 settings.colliding_class_solutions)
