@@ -10,8 +10,11 @@
 #   FROM:   a label whose trained seeds (in RUNS's parent folder) are copied in and resumed with OPTIONS, which then
 #           may change only what a resume may (the selection: --feasibility-threshold, --colliding-margin,
 #           --clean-controls, --hysteresis): a finished run is exported again with them, at no training cost
+#   TRAIN_DATA_OPTIONS: more `hjgames data` flags for the branch states (e.g. "--skip-within-class no"), which then go
+#           to TRAIN_DATA (a folder name under DATA; by default GAME_branches_TRAIN_N)
 #   bash results/branch_seeds.sh GAME   (DATA=..., RUNS=..., HJGAMES=..., SEEDS="0 1 2", TRAIN_N=300, VALIDATION_N=,
-#                                        VALIDATION=, OPTIONS=, LABEL=, SHIP=--ship or empty, FROM=)
+#                                        VALIDATION=, OPTIONS=, LABEL=, SHIP=--ship or empty, FROM=,
+#                                        TRAIN_DATA_OPTIONS=, TRAIN_DATA=)
 set -e
 GAME=${1:?usage: bash results/branch_seeds.sh GAME (a game without type pairs: lane_change, narrow_road or two_drones)}
 cd "$(dirname "$0")/.."
@@ -25,14 +28,16 @@ R=${RUNS:-runs/$GAME/$LABEL}
 FROM=${FROM:-}
 source results/seeds_common.sh
 VALIDATION=${VALIDATION:-$D/${GAME}_validation_gt}
+TRAIN_DATA_OPTIONS=${TRAIN_DATA_OPTIONS:-}
+TRAIN=$D/${TRAIN_DATA:-${GAME}_branches_$TRAIN_N}
 for seed in ${FROM:+$SEEDS}; do
     [ -f $R/branch_s$seed.pt.train.pt ] || cp "$(dirname $R)/$FROM/branch_s$seed".{pt,pt.train.pt,csv} $R/
 done
 data() { $H data --game $GAME "$@" --workers 2 --quiet; }
-data --n $TRAIN_N --domain gt --seed 0 --branches --out $D/${GAME}_branches_$TRAIN_N
+data --n $TRAIN_N --domain gt --seed 0 --branches $TRAIN_DATA_OPTIONS --out $TRAIN
 data --validation-set ${VALIDATION_N:+--n $VALIDATION_N} --domain gt --out $VALIDATION
 data --test-set --domain gt --out $D/${GAME}_test_gt
-BRANCH="--game $GAME --method branch --data $D/${GAME}_branches_$TRAIN_N --iterations 20000
+BRANCH="--game $GAME --method branch --data $TRAIN --iterations 20000
     --learning-rate 2e-3 --activation tanh --control costate --costate-weight 0.3 --hidden 128,128,128 $OPTIONS
     --threads 1 --quiet"
 for seed in $SEEDS; do
@@ -42,6 +47,7 @@ wait
 $H record --checkpoint $(for s in $SEEDS; do echo $R/branch_s$s.pt; done) --label $LABEL \
     --results results/$GAME --test gt=$D/${GAME}_test_gt --validation gt=$VALIDATION $SHIP \
     --command "TRAIN_N=$TRAIN_N VALIDATION_N=$VALIDATION_N VALIDATION=$VALIDATION OPTIONS='$OPTIONS' \
+${TRAIN_DATA_OPTIONS:+TRAIN_DATA_OPTIONS='$TRAIN_DATA_OPTIONS' TRAIN_DATA=${TRAIN#$D/} }\
 ${FROM:+FROM=$FROM }bash \
 results/branch_seeds.sh $GAME \
 (branch: $BRANCH)"

@@ -101,6 +101,23 @@ def lq_closed_form(game: LinearQuadratic, x0: np.ndarray, times: np.ndarray):
     return x, p, value
 
 
+def test_a_constant_policys_guess_is_the_constant_control_guess():
+    """policy_guesses of a policy holding one guess's control, on that guess's mesh, is the multi-start's own
+    initial guess (rollout state, stationary costates, carried cost) for it."""
+    from training.groundtruth.bvp import _initial_guess, policy_guesses, rollouts
+
+    game = make_game("intersection", types=("a", "na"))
+    x0 = sample_states(game, "gt", 1, np.random.default_rng(5))
+    controls = guess_controls(game, (6,))
+    rolled = rollouts(game, x0[0], controls, 16)
+    system = PontryaginSystem(game, x0[0], "numpy")
+    for index in (0, 7, 20):
+        held = lambda time_to_go, x, u=controls[index]: np.broadcast_to(u, (len(x), *u.shape))
+        ((times, guess),) = policy_guesses(game, held, x0, dt=game.horizon / 15)
+        assert np.allclose(times, rolled["times"])
+        assert np.allclose(guess, _initial_guess(system, rolled, controls, index), rtol=1e-9, atol=1e-9)
+
+
 def test_searching_each_interaction_class_needs_a_game_that_declares_them():
     with pytest.raises(ValueError, match="declares none"):
         solve_equilibrium(LinearQuadratic(), np.array([0.7, -0.3, -0.4, 0.5]), skip_within_class=True,
@@ -324,6 +341,25 @@ def test_drones_search_each_side_until_it_has_a_collision_free_equilibrium():
     assert each_side.value0.sum() <= every.value0.sum() * (1 + 1e-3)
     assert not each_side.collision and not any_side.collision
     assert (solution_class(game, each_side.solution), solution_class(game, any_side.solution)) == (0, 1)
+
+
+@pytest.mark.slow
+def test_a_guess_that_reaches_a_cheaper_equilibrium_is_kept_and_a_costlier_one_is_not():
+    """The drones state above, searched on one side only (total about 1,504): given the path of the passage above
+    (about 575) as a guess, the solve keeps it (the guess's index, -1); given its own equilibrium's path, the same."""
+    game = make_game("two_drones")
+    x0 = sample_states(game, "gt", 221, np.random.default_rng(2000))[220]
+    cheaper, kept = solve_equilibrium(game, x0), solve_equilibrium(game, x0, skip_within_class=False)
+
+    def path(equilibrium):
+        times = equilibrium.solution.x
+        return times, equilibrium.solution.sol(times)
+
+    guessed = solve_equilibrium(game, x0, skip_within_class=False, guesses=[path(cheaper)])
+    assert guessed.chosen == -1 and abs(guessed.value0.sum() - cheaper.value0.sum()) < 1e-3 * cheaper.value0.sum()
+    again = solve_equilibrium(game, x0, skip_within_class=False, guesses=[path(kept)])
+    assert again.chosen >= 0 and abs(again.value0.sum() - kept.value0.sum()) < 1e-3 * kept.value0.sum()
+    assert {record.stage for record in guessed.guesses} >= {"guess coarse", "guess refined"}
 
 
 @pytest.mark.slow

@@ -27,6 +27,7 @@ def error_lines(capsys) -> list[str]:
     (["data", "--game", "nope", "--out", "{tmp}/d"], "unknown game 'nope'"),
     (["data", "--types", "a,x", "--out", "{tmp}/d"], "types must be two of"),
     (["data", "--states", "{tmp}/missing.npy", "--out", "{tmp}/d"], "missing.npy: no such file"),
+    (["data", "--guess-checkpoint", "{tmp}/missing.pt", "--out", "{tmp}/d"], "missing.pt: no such file"),
     (["evaluate", "--checkpoint", "{tmp}/missing.pt", "--test-set", "{tmp}/nothing", "--out", "{tmp}/e"],
      "manifest.json not found"),
     (["train", "--game", "intersection", "--method", "sl", "--data", "{tmp}/nothing", "--out", "{tmp}/m.pt"],

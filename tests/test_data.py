@@ -10,7 +10,7 @@ import pytest
 
 from hjgames_env.games import make_game
 from training.groundtruth.bvp import BVPSettings
-from training.groundtruth.data import generate, initial_states
+from training.groundtruth.data import DatasetError, generate, initial_states
 from training.groundtruth.dataset import Dataset
 
 from dataset_fixtures import FAST, game, states  # noqa: F401  (pytest fixtures)
@@ -96,6 +96,31 @@ def test_cli_explicit_states(tmp_path, game, states):
                  "--workers", "1", "--time-step", "0.5", "--quiet"])
     assert code == 0 and Dataset.load(out).x.shape == (1, 7, 4)
     assert os.path.exists(out / "manifest.json")
+
+
+@pytest.mark.slow
+def test_cli_guess_checkpoint_is_hashed_into_the_manifest_and_another_file_is_refused(tmp_path):
+    """`--guess-checkpoint`: the closed loop of a value policy is one more guess (the kept totals never rise), its
+    sha256 is part of the settings, and a resume with another file at the same path is refused."""
+    import json
+    import shutil
+
+    from training.cli import main
+
+    pretrained = "controllers/pretrained/intersection_a_a_{}.pt"
+    checkpoint = tmp_path / "guess.pt"
+    shutil.copy(pretrained.format("hl"), checkpoint)
+    base = ["data", "--game", "intersection", "--types", "a,a", "--n", "2", "--seed", "4", "--workers", "1",
+            "--time-step", "0.5", "--quiet"]
+    assert main(base + ["--out", str(tmp_path / "plain")]) == 0
+    assert main(base + ["--out", str(tmp_path / "guessed"), "--guess-checkpoint", str(checkpoint)]) == 0
+    plain, guessed = Dataset.load(tmp_path / "plain"), Dataset.load(tmp_path / "guessed")
+    assert np.all(guessed.value[:, 0].sum(-1) <= plain.value[:, 0].sum(-1) * (1 + 1e-6))
+    settings = json.loads((tmp_path / "guessed" / "manifest.json").read_text())["metadata"]["settings"]
+    assert settings["guess_checkpoint"] == str(checkpoint) and len(settings["guess_checkpoint_sha256"]) == 64
+    shutil.copy(pretrained.format("sl"), checkpoint)
+    with pytest.raises(DatasetError, match="holds a different dataset"):
+        main(base + ["--out", str(tmp_path / "guessed"), "--guess-checkpoint", str(checkpoint)])
 
 
 def test_workers_start_with_one_blas_thread_and_the_parent_environment_is_restored(monkeypatch):

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
+from pathlib import Path
 
 import numpy as np
 
@@ -81,6 +83,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="skip a colliding-rollout guess only once a collision-free equilibrium of its own "
                              "interaction class converged (auto: per game, on for the drones, whose side of passage "
                              "above can start only from colliding rollouts)")
+    parser.add_argument("--guess-checkpoint", type=Path, default=None,
+                        help="a value-policy checkpoint of the same game: its closed-loop rollout from each state is "
+                             "one more initial guess, kept where it reaches a cheaper equilibrium (its sha256 goes "
+                             "into the manifest)")
     parser.add_argument("--branches", action="store_true",
                         help="also keep the cheapest equilibrium of every interaction class (who passes first; "
                              "arrays branch_*), the data of branch value models (hjgames train --method branch)")
@@ -123,8 +129,16 @@ def run(args: argparse.Namespace) -> int:
     skip_colliding, skip_within_class = choice[args.skip_colliding], choice[args.skip_within_class]
     searched = {name: getattr(args, name) for name in ("class_tries", "class_solutions", "colliding_class_solutions")
                 if getattr(args, name) is not None}
+    if args.guess_checkpoint is not None:
+        if not args.guess_checkpoint.is_file():
+            raise FileNotFoundError(f"--guess-checkpoint {args.guess_checkpoint}: no such file (a checkpoint saved by "
+                                    "`hjgames train`, e.g. controllers/pretrained/two_drones_branch.pt)")
+        guessed = {"guess_checkpoint": str(args.guess_checkpoint),
+                   "guess_checkpoint_sha256": hashlib.sha256(args.guess_checkpoint.read_bytes()).hexdigest()}
+    else:
+        guessed = {}
     settings = BVPSettings(time_step=time_step, search=args.search, skip_colliding=skip_colliding,
-                           skip_within_class=skip_within_class, branches=args.branches, **searched)
+                           skip_within_class=skip_within_class, branches=args.branches, **guessed, **searched)
     dataset = make_dataset(game, states, origin, args.out, settings, held_out, shard_size=args.shard_size,
                            workers=args.workers, backend=args.backend, progress=not args.quiet,
                            address=args.address)

@@ -68,6 +68,9 @@ class BVPSettings:
     collision_step: float = 1e-3  # grid on which the collision flag is checked
     branches: bool = False  # also keep the cheapest equilibrium of every interaction class the game declares
     # (game.interaction_classes): the cheapest coarse solution of each class not yet refined is refined too
+    guess_checkpoint: str | None = None  # a value-policy checkpoint whose closed-loop rollout from each state is one
+    # more initial guess (policy_guesses), solved after the constant-control ones: the kept cost can only fall
+    guess_checkpoint_sha256: str | None = None  # its file's hash, so that a resume with another file is refused
 
     #: the value a field added to the solver later had before it existed: what a stored manifest without it means
     ABSENT: ClassVar[dict] = {"skip_within_class": False}
@@ -288,8 +291,29 @@ def resolved(game, settings: BVPSettings) -> BVPSettings:
                            else settings.skip_within_class))
 
 
-def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides) -> Equilibrium:
-    """Lowest-total-cost open-loop Nash equilibrium from ``x0 (n,)``; settings as :class:`BVPSettings` fields."""
+def policy_guesses(game, policy, states: np.ndarray, dt: float = 0.02) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Closed-loop rollouts of ``policy`` (``controls(time_to_go, x)``) from ``states (S, n)`` as BVP initial guesses:
+    per state (times (K,), y (3n + 2, K)) with y = (rollout state, stationary costates of the applied controls,
+    carried running cost), the layout of the constant-control guesses."""
+    from hjgames_env.simulator import rollout
+
+    states = np.asarray(states, dtype=np.float64)
+    result = rollout(game, policy, states, dt=dt)
+    x, applied = np.asarray(result.states), np.asarray(result.controls)  # (S, K, n), (S, K - 1, 2, m)
+    held = np.concatenate([applied, applied[:, -1:]], 1)
+    carried = [np.zeros((len(states), 2))]
+    for index in range(applied.shape[1]):
+        carried.append(carried[-1] + step(game, x[:, index], applied[:, index], dt).cost)
+    system = PontryaginSystem(game, states[0], BVPSettings.derivatives)
+    costate = system.stationary_costate(x.reshape(-1, x.shape[-1]), held.reshape(-1, *held.shape[2:]))
+    costate = costate.reshape(*x.shape[:2], -1)
+    y = np.concatenate([x, costate, np.stack(carried, 1)], -1)  # (S, K, 3n + 2)
+    return [(np.asarray(result.times, dtype=np.float64), path.T.copy()) for path in y]
+
+
+def solve_equilibrium(game, x0, settings: BVPSettings | None = None, guesses=(), **overrides) -> Equilibrium:
+    """Lowest-total-cost open-loop Nash equilibrium from ``x0 (n,)``; settings as :class:`BVPSettings` fields;
+    ``guesses``: more initial guesses, each (times (K,), y (3n + 2, K)) as :func:`policy_guesses` makes them."""
     settings = dataclasses.replace(settings or BVPSettings(), **overrides)
     start = time.perf_counter()
     system = PontryaginSystem(game, x0, settings.derivatives)
@@ -324,6 +348,8 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
     records: list[GuessRecord] = []
     best: tuple[float, int, Any] | None = None
     tried: set[int] = set()
+    ranked: list = []
+    refined: list = []
     for stage_groups, stage_tries, stage_cap in stages:
         if stage_groups is None:
             stage_groups = [[int(i)] for i in order if i not in tried]
@@ -354,10 +380,22 @@ def solve_equilibrium(game, x0, settings: BVPSettings | None = None, **overrides
         if not coarse:
             continue
         ranked = [item[:3] for item in sorted(coarse, key=lambda item: item[0])]
-        refined: list = []
+        refined = []
         best = _refine(system, controls, ranked, settings, jacobian, records, refined)
         if best is not None:
             break
+    for number, (times, guess) in enumerate(guesses):  # each solved coarse, then refined; kept where cheaper
+        coarse_result = _solve_one(system, np.asarray(times), np.asarray(guess), settings.coarse_tolerance, settings,
+                                   jacobian, cap)
+        records.append(_record(system, -1 - number, np.zeros_like(controls[0]), "guess coarse", coarse_result))
+        if coarse_result.status != 0:
+            continue
+        result = _solve_one(system, coarse_result.x, coarse_result.y, settings.tolerance, settings, jacobian)
+        records.append(_record(system, -1 - number, np.zeros_like(controls[0]), "guess refined", result))
+        if result.status == 0:
+            refined.append((records[-1].total_cost, -1 - number, result))
+            if best is None or records[-1].total_cost < best[0]:
+                best = refined[-1]
     if best is None:
         reasons = sorted({f"{r.stage}: {r.message}" for r in records})
         reason = f"no guess converged ({len(records)} solves): " + "; ".join(reasons)

@@ -75,10 +75,11 @@ def solve_states(game, states: np.ndarray, settings: BVPSettings) -> dict[str, n
     }
     if settings.branches:
         out.update(branch_arrays(game, count, steps))
+    guesses = checkpoint_guesses(game, settings.guess_checkpoint, out["x0"]) if settings.guess_checkpoint else None
     for row, x0 in enumerate(out["x0"]):
         started = time.process_time()
         try:
-            equilibrium = solve_equilibrium(game, x0, settings)
+            equilibrium = solve_equilibrium(game, x0, settings, guesses=[guesses[row]] if guesses else ())
         except Exception as error:  # noqa: BLE001 - stored, never dropped
             out["reason"][row] = f"error: {type(error).__name__}: {error}"[:400]
             continue
@@ -102,6 +103,21 @@ def solve_states(game, states: np.ndarray, settings: BVPSettings) -> dict[str, n
                 out["branch_collision"][row, label] = branch.min_margin(settings.collision_step) < 0
                 out["branch_converged"][row, label] = True
     return out
+
+
+def checkpoint_guesses(game, checkpoint: str, states: np.ndarray) -> list:
+    """:func:`~training.groundtruth.bvp.policy_guesses` of the value policy saved at ``checkpoint`` (its game must
+    be ``game``) from ``states (S, n)``."""
+    from controllers import ValuePolicy
+    from training.groundtruth.bvp import policy_guesses
+
+    policy = ValuePolicy.load(checkpoint)
+    if canonical_parameters(game_parameters(policy.game)) != canonical_parameters(game_parameters(game)):
+        raise ValueError(f"the guess checkpoint {checkpoint} plays {policy.game.name} with other parameters than the "
+                         f"data's {game.name}: give a checkpoint of the same game and types")
+    if hasattr(policy, "reset"):  # a branch model's remembered classes are forgotten between the rollouts
+        policy.reset()
+    return policy_guesses(game, policy.controls, states)
 
 
 def branch_arrays(game, count: int, steps: int) -> dict[str, np.ndarray]:
