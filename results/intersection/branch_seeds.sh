@@ -8,7 +8,9 @@
 #                                                VALIDATION_N=200, TEST_SUFFIX=, TRAIN_N=, OPTIONS=, LABEL=,
 #                                                SHIP=--ship or empty; (a,a): TYPES=a,a VALIDATION_N= TEST_SUFFIX=_v4;
 #                                                (na,a): TYPES=na,a DATA_TYPES=a,na: the (a,na) data and sets,
-#                                                players swapped, which is exact)
+#                                                players swapped, which is exact; TRAIN_DATA_OPTIONS: more
+#                                                `hjgames data` flags for the branch states, e.g. "--time-step
+#                                                0.02", which then go to TRAIN_DATA, a folder name under DATA)
 set -e
 cd "$(dirname "$0")/../.."
 H=${HJGAMES:-hjgames}
@@ -19,7 +21,8 @@ DATA_TYPES=${DATA_TYPES:-$TYPES}  # the pair whose BVP data and sets are used (s
 DATA_PAIR=${DATA_TYPES/,/_}
 SWAP=$([ "$DATA_TYPES" != "$TYPES" ] && echo --swap-players || true)
 TRAIN_N=${TRAIN_N:-}  # empty: 1,000 states in intersection_<pair>_branches, else TRAIN_N in ..._branches_<TRAIN_N>
-TRAIN=$D/intersection_${DATA_PAIR}_branches${TRAIN_N:+_$TRAIN_N}
+TRAIN_DATA_OPTIONS=${TRAIN_DATA_OPTIONS:-}
+TRAIN=$D/${TRAIN_DATA:-intersection_${DATA_PAIR}_branches${TRAIN_N:+_$TRAIN_N}}
 OPTIONS=${OPTIONS:-}
 LABEL=${LABEL:-branch-tanh-20k-seeds}
 SHIP=${SHIP---ship}  # empty: record without shipping
@@ -31,7 +34,7 @@ TEST_SUFFIX=${TEST_SUFFIX:-}
 mkdir -p "$R"
 again() { [ -f "$1.train.pt" ] && echo --resume || echo --overwrite; }  # a rerun continues an interrupted run
 data() { $H data --game intersection --types $DATA_TYPES "$@" --workers 2 --quiet; }
-data --n ${TRAIN_N:-1000} --domain gt --seed 0 --branches --out $TRAIN
+data --n ${TRAIN_N:-1000} --domain gt --seed 0 --branches $TRAIN_DATA_OPTIONS --out $TRAIN
 BRANCH="--game intersection --types $TYPES $SWAP --method branch --data $TRAIN
     --iterations 20000 --learning-rate 2e-3 --activation tanh $OPTIONS --threads 1 --quiet"
 for seed in $SEEDS; do
@@ -46,7 +49,9 @@ TESTS="--test gt=$D/intersection_${DATA_PAIR}_test_gt$TEST_SUFFIX --test xp=$D/i
 VALIDATION="--validation gt=$D/intersection_${DATA_PAIR}_validation_gt --validation xp=$D/intersection_${DATA_PAIR}_validation_xp"
 $H record --checkpoint $(for s in $SEEDS; do echo $R/branch_s$s.pt; done) --label $LABEL \
     --results results/intersection $TESTS $VALIDATION $SWAP $SHIP \
-    --command "TYPES=$TYPES DATA_TYPES=$DATA_TYPES TRAIN_N=$TRAIN_N OPTIONS='$OPTIONS' bash results/intersection/branch_seeds.sh (branch: $BRANCH)"
+    --command "TYPES=$TYPES DATA_TYPES=$DATA_TYPES TRAIN_N=$TRAIN_N OPTIONS='$OPTIONS' \
+${TRAIN_DATA_OPTIONS:+TRAIN_DATA_OPTIONS='$TRAIN_DATA_OPTIONS' TRAIN_DATA=${TRAIN#$D/} }\
+bash results/intersection/branch_seeds.sh (branch: $BRANCH)"
 for method in sl hl; do  # the shipped smooth models on the same test sets
     $H record --checkpoint controllers/pretrained/intersection_${PAIR}_$method.pt --label shipped-$method-current-tests \
         --results results/intersection $TESTS $SWAP --command "the shipped checkpoint, rescored on the current test sets"
