@@ -184,7 +184,7 @@ def test_a_manifest_from_before_a_search_change_of_its_game_is_refused(tmp_path)
         (directory / "manifest.json").write_text(json.dumps({"metadata": old}))
         np.save(directory / "states.npy", states)
         if refused:
-            with pytest.raises(DatasetError, match="holds a different dataset"):
+            with pytest.raises(DatasetError, match="settings.skip_within_class: stored False, asked True"):
                 data_module._check_or_write_manifest(directory, manifest, states, defaults)
         else:
             data_module._check_or_write_manifest(directory, manifest, states, defaults)

@@ -5,24 +5,25 @@
 >>> equilibrium.value0, equilibrium.collision          # doctest: +SKIP
 
 The two-point BVP (see :mod:`training.groundtruth.bvp_system`) is solved from constant-control rollouts on a grid of
-controls (``guess_levels`` per control dimension, the same grid for both players, all pairs). Rather than
-solving every guess, the guesses are grouped by how their rollout interacts: colliding or not (unless the game's
-:class:`~hjgames_env.games.SolverPreset` sets ``pattern_classes``), and the sign pattern of the collision
-margin's gradient at the rollout's closest approach (which player passes first, on which side; every guess is its
-own class where the preset sets ``every_guess``). Classes are visited by their cheapest rollout, and each class's
-guesses are solved cheapest first at a coarse tolerance on a small mesh until ``class_solutions`` converged, or
-``colliding_class_solutions`` while every equilibrium the class reached collides (at most ``class_tries``
-solves; the screening mesh is capped at ``coarse_max_nodes``; both per game from its preset). Unless the preset
-sets ``search_colliding``, collision-free rollouts go first and colliding ones are skipped once a
-collision-free equilibrium has converged; of their own interaction class (``game.interaction_class`` of the rollout
-and of the solution) where the preset sets ``skip_within_class``, so that a class whose constant-control rollouts all
-collide (the drones' side of passage that starts below the other) is still searched. Coarse equilibria are refined (warm start) to ``tolerance`` cheapest
-first: one that another guess already reached (same cost and path) is refined once, and one whose coarse cost
-exceeds the best refined cost by more than ``refine_margin`` plus the observed coarse-to-fine cost change is
-skipped. The converged one with the lowest total cost J_1 + J_2 is kept (the paper's Pareto choice). If none
-converges, the remaining guesses are tried, then the classes again without the mesh cap. ``search="all"``
-coarse-solves every guess instead (``benchmarks/bvp.py --against-all`` counts the states where the screened
-search keeps a costlier equilibrium). Every solve is reported; a failure carries a reason.
+controls (``guess_levels`` per control dimension, the same grid for both players, all pairs). Rather than solving every
+guess, the guesses are grouped by how their rollout interacts: colliding or not (unless the game's
+:class:`~hjgames_env.games.SolverPreset` sets ``pattern_classes``), and the sign pattern of the collision margin's
+gradient at the rollout's closest approach (which player passes first, on which side; every guess is its own class where
+the preset sets ``every_guess``). Classes are visited by their cheapest rollout, and each class's guesses are solved
+cheapest first at a coarse tolerance on a small mesh until ``class_solutions`` converged, or
+``colliding_class_solutions`` while every equilibrium the class reached collides (at most ``class_tries`` solves; the
+screening mesh is capped at ``coarse_max_nodes``; both per game from its preset). Unless the preset sets
+``search_colliding``, collision-free rollouts go first and colliding ones are skipped once a collision-free equilibrium
+has converged; of their own interaction class (``game.interaction_class`` of the rollout and of the solution) where the
+preset sets ``skip_within_class``, so that a class whose constant-control rollouts all collide (the drones' side of
+passage that starts below the other) is still searched. Coarse equilibria are refined (warm start) to ``tolerance``
+cheapest first: one that another guess already reached (same cost and path) is refined once, and one whose coarse cost
+exceeds the best refined cost by more than ``refine_margin`` plus the observed coarse-to-fine cost change is skipped.
+The converged one with the lowest total cost J_1 + J_2 is kept (the paper's Pareto choice). If none converges, the
+remaining guesses are tried, then the classes again without the mesh cap. ``search="all"`` coarse-solves every guess
+instead (``benchmarks/bvp.py --against-all`` counts the states where the screened search keeps a costlier equilibrium).
+More guesses (``guesses``: a value policy's closed loops, :func:`policy_guesses`) are solved after these, coarse then
+refined, and kept where they reach a cheaper equilibrium. Every solve is reported; a failure carries a reason.
 """
 
 from __future__ import annotations

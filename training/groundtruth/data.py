@@ -286,9 +286,10 @@ def _check_or_write_manifest(directory: Path, manifest: dict, states: np.ndarray
         same["game"] = canonical_parameters(same["game"]) if same["game"] else None
         if isinstance(same["settings"], dict):
             same["settings"] = {**json.loads(json.dumps(defaults)), **same["settings"]}
-        if same != json.loads(json.dumps({k: manifest[k] for k in same})):
-            raise DatasetError(f"{directory} holds a different dataset (game/settings/count/shard size); "
-                               "use a new --out directory")
+        asked = json.loads(json.dumps({k: manifest[k] for k in same}))
+        if same != asked:
+            raise DatasetError(f"{directory} holds a different dataset ({_differences(same, asked)}); use a new "
+                               "--out directory")
         recorded = old.get("states_sha256")
         if (recorded is not None and recorded != manifest["states_sha256"]) or not np.array_equal(
                 _read_states(directory), states):
@@ -296,6 +297,19 @@ def _check_or_write_manifest(directory: Path, manifest: dict, states: np.ndarray
         return
     write_npy(directory / "states.npy", states)  # before the manifest: a manifest always has its states
     write_json(path, {"metadata": {**manifest, "versions": versions()}})
+
+
+def _differences(stored: dict, asked: dict) -> str:
+    """The manifest fields (settings and game parameters by name) whose stored value is not the asked one."""
+    parts = []
+    for key in asked:
+        if isinstance(stored[key], dict) and isinstance(asked[key], dict):
+            names = sorted(set(stored[key]) | set(asked[key]))
+            parts += [f"{key}.{name}: stored {stored[key].get(name)!r}, asked {asked[key].get(name)!r}"
+                      for name in names if stored[key].get(name) != asked[key].get(name)]
+        elif stored[key] != asked[key]:
+            parts.append(f"{key}: stored {stored[key]!r}, asked {asked[key]!r}")
+    return "; ".join(parts)
 
 
 def _read_shard(file: Path) -> dict[str, np.ndarray]:
