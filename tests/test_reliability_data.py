@@ -168,13 +168,13 @@ def test_a_manifest_from_before_a_search_change_of_its_game_is_refused(tmp_path)
     (the drones), the folder holds a different dataset; where it is off, the same one."""
     import dataclasses
 
-    from hjgames_env.games import game_parameters, make_game
+    from hjgames_env.games import game_parameters, make_game, state_dim
     from training.groundtruth.bvp import BVPSettings, resolved
 
-    defaults = {**dataclasses.asdict(BVPSettings()), **BVPSettings.ABSENT}
+    defaults = BVPSettings.stored_defaults()
     for name, refused in (("two_drones", True), ("intersection", False)):
         game = make_game(name)
-        states = np.zeros((1, 12 if name == "two_drones" else 4))
+        states = np.zeros((1, state_dim(game)))
         settings = resolved(game, BVPSettings())
         manifest = {"game": game_parameters(game), "settings": dataclasses.asdict(settings), "count": 1,
                     "shard_size": 1, "states_sha256": None}

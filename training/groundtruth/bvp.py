@@ -76,6 +76,11 @@ class BVPSettings:
     #: the value a field added to the solver later had before it existed: what a stored manifest without it means
     ABSENT: ClassVar[dict] = {"skip_within_class": False}
 
+    @classmethod
+    def stored_defaults(cls) -> dict:
+        """What each field means where a stored manifest lacks it: the default, or its :attr:`ABSENT` value."""
+        return {**dataclasses.asdict(cls()), **cls.ABSENT}
+
     def __post_init__(self) -> None:
         if self.search not in ("classes", "all"):
             raise ValueError(f"search must be 'classes' or 'all', got {self.search!r}")

@@ -192,8 +192,7 @@ def generate(game, states: np.ndarray, directory: str | os.PathLike, settings: B
                 "states_sha256": states_hash(states),
                 "shard_states_sha256": [states_hash(states[start:stop]) for _, start, stop in ranges]}
     with exclusive_folder(directory, "generated"):
-        _check_or_write_manifest(directory, manifest, states, {**dataclasses.asdict(type(settings)()),
-                                                                  **type(settings).ABSENT})
+        _check_or_write_manifest(directory, manifest, states, type(settings).stored_defaults())
         todo = [(k, start, stop) for k, start, stop in ranges
                 if not _keep_shard(directory, k, start, stop, manifest["shard_states_sha256"][k])]
         jobs = [(manifest["game"], manifest["settings"], states[start:stop], start, str(_shard_path(directory, k)))
