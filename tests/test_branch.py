@@ -417,6 +417,32 @@ def test_collision_free_branches_drop_colliding_class_equilibria_and_label_them_
         BranchPoints(jump_dataset(count, steps), GAME, collision_free=True)
 
 
+def test_the_near_share_of_a_minibatch_comes_from_the_points_nearest_the_collision_set():
+    count, steps, size = 60, 4, 200
+    dataset = jump_dataset(count, steps)
+    uniform = BranchPoints(dataset, GAME)
+    near = BranchPoints(dataset, GAME, near_share=0.3, near_fraction=0.25)
+    for k in range(2):
+        states = uniform.heads[k][1].numpy()
+        margin = np.asarray(GAME.collision_margin(states))
+        nearest = np.sort(margin)[math.ceil(0.25 * len(states)) - 1]  # brute force: the quarter's largest margin
+        assert len(near.near[k]) == math.ceil(0.25 * len(states))
+        np.testing.assert_array_equal(np.sort(margin[near.near[k].numpy()]), np.sort(margin)[:len(near.near[k])])
+        batch = near.sample_head(k, size, torch.Generator().manual_seed(k))
+        batch_margin = np.asarray(GAME.collision_margin(batch[1].numpy()))
+        assert np.all(batch_margin[:60] <= nearest)  # round(0.3 * 200) points from the nearest quarter
+        assert np.any(batch_margin[60:] > nearest)  # the rest from all points
+        initial = near.sample_head(k, size, torch.Generator().manual_seed(k), initial=True)
+        reference = uniform.sample_head(k, size, torch.Generator().manual_seed(k), initial=True)
+        assert all(torch.equal(a, b) for a, b in zip(initial, reference))  # initial states: uniform as before
+    assert near.sample_head(0, size, torch.Generator().manual_seed(0))[1].shape == (size, 4)
+    first, second = (uniform.sample_head(0, size, torch.Generator().manual_seed(3)) for _ in range(2))
+    assert all(torch.equal(a, b) for a, b in zip(first, second))
+    for name, value in (("near_share", 1.5), ("near_share", -0.1), ("near_fraction", 0.0), ("near_fraction", 2.0)):
+        with pytest.raises(ValueError, match=name):
+            BranchSettings(**{name: value})
+
+
 def test_colliding_heads_give_each_class_a_second_head_for_its_colliding_equilibria():
     count, steps = 40, 4
     x0 = sample_states(GAME, "hj", count, np.random.default_rng(1))

@@ -26,6 +26,7 @@ LIMITS: dict[str, tuple[float, bool]] = {
     "order_weight": (0.0, True), "order_margin": (0.0, True), "initial_weight": (0.0, True),
     "absent_weight": (0.0, True), "absent_margin": (0.0, True),
     "costate_head_weight": (0.0, True), "initial_costate_head_weight": (0.0, True),
+    "near_share": (0.0, True), "near_fraction": (0.0, False),
 }
 
 
@@ -176,6 +177,10 @@ class BranchSettings(SupervisedSettings):
     absent_margin: float = 0.0  # cost units
     initial_weight: float = 0.0  # C_0: each head's supervised loss again on its class's initial states (tau = T)
     initial_batch_size: int | None = None  # points per head of the C_0 terms' minibatch (None: batch_size)
+    near_share: float = 0.0  # share of each head's trajectory minibatch drawn from its points nearest the collision
+    # set (0: every point alike), the rest from all its points
+    near_fraction: float = 0.2  # the share of each head's trajectory points, lowest collision margin first, that
+    # count as near
     control: str = "gradient"  # the control costate: "gradient" (dV_k/dx) or "costate" (a costate head per class)
     costate_head_weight: float = 1.0  # C_p of the costate heads' mean ||p_k - lambda^k|| (control "costate")
     collision_free_branches: bool = False  # a class whose equilibrium collides counts as having none (off its
@@ -211,6 +216,10 @@ class BranchSettings(SupervisedSettings):
         check_colliding_margin(self.colliding_margin, self.colliding_heads)
         check_clean_controls(self.clean_controls, self.colliding_heads)
         check_hysteresis(self.hysteresis)
+        for name in ("near_share", "near_fraction"):
+            if getattr(self, name) > 1:
+                raise ValueError(f"{name} (--{name.replace('_', '-')}) is a share of points, at most 1, got "
+                                 f"{getattr(self, name)!r}")
         if self.colliding_heads and self.collision_free_branches:
             raise ValueError("colliding_heads (--colliding-heads) gives colliding equilibria their own heads and "
                              "collision_free_branches (--collision-free-branches) drops them: choose one")

@@ -9,6 +9,9 @@ and another class o both have equilibria (T = the heads' predicted totals V_k,1 
 initial state (T*_s the BVP's selected total there): an absent class's head stays above the selection, so it cannot
 win the argmin where the feasibility network calls it feasible.
 
+Minibatches of class k's trajectory points are uniform over them, or (``near_share`` s > 0) a share s uniform over the
+``near_fraction`` of them nearest the collision set (lowest ``game.collision_margin``) and 1 - s uniform over all.
+
 HL phase (``residual_weight > 0``, after ``pretrain_iterations``): + sum_k [ C_r mean_b w_k(b) mean_i |r_k,i(b)|
 + C1 phi(V_k(x, 0) - g(x)) ] on collocation points (tau in the growing window [0, tau_max], x in
 ``collocation_domain``), r_k the HJI residual of head k and w_k = p_k / mean_b p_k, p_k = sigmoid(feasibility logit
@@ -58,9 +61,11 @@ class BranchPoints:
     """Per-class trajectory points, feasibility labels and initial-state orders as float32 tensors."""
 
     def __init__(self, dataset: Dataset, game: Game, collision_free: bool = False,
-                 colliding_heads: bool = False) -> None:
+                 colliding_heads: bool = False, near_share: float = 0.0, near_fraction: float = 0.2) -> None:
         """``collision_free``: a class whose equilibrium enters the collision set counts as having none there (off
-        its head's points, labelled infeasible); ``colliding_heads``: it counts as head k + C's instead."""
+        its head's points, labelled infeasible); ``colliding_heads``: it counts as head k + C's instead;
+        ``near_share``: that share of each head's trajectory minibatch comes from its ``near_fraction`` of points of
+        lowest ``game.collision_margin``."""
         missing = [name for name in BRANCH_ARRAYS if name not in dataset.extras]
         if missing:
             raise ValueError(f"the dataset has no branch arrays ({', '.join(missing)}): make it with "
@@ -90,11 +95,13 @@ class BranchPoints:
         steps, n = x.shape[2], x.shape[3]
         tensor = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)  # noqa: E731
         time_to_go = np.broadcast_to(game.horizon - t, (len(x), steps))
-        self.heads, self.initial = [], []
+        self.heads, self.initial, self.near, self.near_share = [], [], [], near_share
         for k in range(classes):
             rows = exists[:, k]
-            self.heads.append((tensor(time_to_go[rows].reshape(-1)), tensor(x[rows, k].reshape(-1, n)),
+            states = x[rows, k].reshape(-1, n)
+            self.heads.append((tensor(time_to_go[rows].reshape(-1)), tensor(states),
                                tensor(value[rows, k].reshape(-1, 2)), tensor(costate[rows, k].reshape(-1, 2, n))))
+            self.near.append(near_points(game, states, near_fraction) if near_share > 0 else None)
             self.initial.append((tensor(time_to_go[rows, 0]), tensor(x[rows, k, 0]), tensor(value[rows, k, 0]),
                                  tensor(costate[rows, k, 0])))
         if not any(len(head[0]) for head in self.heads):
@@ -143,7 +150,11 @@ class BranchPoints:
         points = (self.initial if initial else self.heads)[k]
         if not len(points[0]):
             return None
-        index = torch.randint(len(points[0]), (count,), generator=generator)
+        near = round(self.near_share * count) if not initial and self.near_share > 0 else 0
+        index = torch.randint(len(points[0]), (count - near,), generator=generator)
+        if near:
+            chosen = self.near[k][torch.randint(len(self.near[k]), (near,), generator=generator)]
+            index = torch.cat([chosen, index])
         return tuple(part[index] for part in points)
 
     def sample_feasibility(self, count: int, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
@@ -165,6 +176,13 @@ class BranchPoints:
             return None
         index = torch.randint(len(self.order[0]), (count,), generator=generator)
         return tuple(part[index] for part in self.order)
+
+
+def near_points(game: Game, states: np.ndarray, fraction: float) -> torch.Tensor:
+    """Indices (M,) of the ceil(fraction N) of ``states`` (N, n) of lowest ``game.collision_margin``."""
+    margin = np.asarray(game.collision_margin(states), dtype=np.float64)
+    count = min(len(states), max(1, int(np.ceil(fraction * len(states)))))
+    return torch.as_tensor(np.argsort(margin, kind="stable")[:count])
 
 
 def feasibility_weights(network: BranchValueNetwork, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
@@ -198,7 +216,8 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
     :func:`residual_terms` (HL's loop: the tau-window grows over ``growth_fraction`` of them). Head terms weighted 0
     are neither computed nor logged (the same steps: a zero-weighted term adds exact zeros to the gradients)."""
     network: BranchValueNetwork = trainer.modules["value"]
-    points = BranchPoints(dataset, game, settings.collision_free_branches, settings.colliding_heads)
+    points = BranchPoints(dataset, game, settings.collision_free_branches, settings.colliding_heads,
+                          settings.near_share, settings.near_fraction)
     supervised = supervised_weights(settings)
     heads = range(len(network.heads))
     weights = {f"{name}_{k}": weight for k in heads for name, weight in supervised.items()}
