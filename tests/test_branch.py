@@ -436,8 +436,9 @@ def test_the_near_share_of_a_minibatch_comes_from_the_points_nearest_the_collisi
         reference = uniform.sample_head(k, size, torch.Generator().manual_seed(k), initial=True)
         assert all(torch.equal(a, b) for a, b in zip(initial, reference))  # initial states: uniform as before
     assert near.sample_head(0, size, torch.Generator().manual_seed(0))[1].shape == (size, 4)
-    first, second = (uniform.sample_head(0, size, torch.Generator().manual_seed(3)) for _ in range(2))
-    assert all(torch.equal(a, b) for a, b in zip(first, second))
+    index = torch.randint(len(uniform.heads[0][0]), (size,), generator=torch.Generator().manual_seed(3))
+    drawn = uniform.sample_head(0, size, torch.Generator().manual_seed(3))  # near share 0: one uniform draw, as ever
+    assert all(torch.equal(part, whole[index]) for part, whole in zip(drawn, uniform.heads[0]))
     for name, value in (("near_share", 1.5), ("near_share", -0.1), ("near_fraction", 0.0), ("near_fraction", 2.0)):
         with pytest.raises(ValueError, match=name):
             BranchSettings(**{name: value})
