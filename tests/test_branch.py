@@ -396,6 +396,49 @@ def test_the_costate_heads_initial_term_is_weighted_c0p_by_default_c0_times_cp(t
         BranchSettings(initial_costate_head_weight=-1.0)
 
 
+def test_the_control_term_counts_only_the_costate_components_the_controls_read():
+    from training.learning.methods.branch import control_error
+
+    state = torch.as_tensor(sample_states(GAME, "gt", 64, np.random.default_rng(0)), dtype=torch.float32)
+    target = torch.zeros(64, 2, 4)  # lambda = 0: u* = (0, 0), inside the bounds [-5, 10]
+    positions = target.clone()
+    positions[:, :, [0, 2]] = torch.randn(64, 2, 2) * 100.0  # d-components: the controls do not read them
+    assert float(control_error(GAME, state, positions, target)) == 0.0
+    own = target.clone()
+    own[:, 0, 1], own[:, 1, 3] = -3.0, 4.0  # own velocity components: u_1 = 3 / 2, u_2 = -4 / 2, by hand
+    assert float(control_error(GAME, state, own, target)) == pytest.approx((1.5 + 2.0) / 2)
+    beyond = target.clone()
+    beyond[:, 0, 1] = -100.0  # u_1 = clip(50, -5, 10) = 10: the bound, then no further
+    assert float(control_error(GAME, state, beyond, target)) == pytest.approx(10.0 / 2)
+
+
+def test_the_control_head_weight_adds_the_costate_heads_control_term_on_trajectory_points(tmp_path):
+    settings = BranchSettings(iterations=2, batch_size=16, hidden=(8, 8), feasibility_hidden=(4,), log_every=1,
+                              control="costate", initial_weight=2.0, costate_head_weight=0.5, costate_weight=0.3,
+                              control_head_weight=4.0)
+    trained = fit(GAME, "branch", settings, tmp_path / "control.pt", jump_dataset(count=40), progress=False)
+    weights = {"value": 1.0, "costate": 0.3, "costate_head": 0.5, "control_head": 4.0, "initial_value": 2.0,
+               "initial_costate": 0.6, "initial_costate_head": 1.0, "feasibility": 1.0}
+    terms = {name: term for name, term in trained.last_terms.items() if name != "total"}
+    assert {name.rsplit("_", 1)[0] for name in terms} == set(weights)  # no initial-state control term
+    total = sum(weights[name.rsplit("_", 1)[0]] * term for name, term in terms.items())
+    assert trained.last_terms["total"] == pytest.approx(total, rel=1e-5)
+    reference = fit(GAME, "branch", dataclasses.replace(settings, control_head_weight=0.0), tmp_path / "off.pt",
+                    jump_dataset(count=40), progress=False)
+    assert not any(name.startswith("control_head") for name in reference.last_terms)
+    for mine, theirs in zip(trained.modules["value"].heads, reference.modules["value"].heads):
+        for name, tensor in mine.state_dict().items():  # C_u moves the costate heads, never the value heads
+            assert torch.equal(tensor, theirs.state_dict()[name])
+    moved = [not torch.equal(mine.state_dict()[name], theirs.state_dict()[name])
+             for mine, theirs in zip(trained.modules["value"].costate_heads, reference.modules["value"].costate_heads)
+             for name in mine.state_dict()]
+    assert any(moved)
+    with pytest.raises(ValueError, match="control_head_weight"):
+        BranchSettings(control_head_weight=1.0)  # the gradient control has no costate heads
+    with pytest.raises(ValueError, match="control_head_weight"):
+        BranchSettings(control="costate", control_head_weight=-1.0)
+
+
 def test_collision_free_branches_drop_colliding_class_equilibria_and_label_them_infeasible():
     from training.learning.methods.branch import BranchPoints
 

@@ -25,7 +25,7 @@ LIMITS: dict[str, tuple[float, bool]] = {
     "residual_weight": (0.0, True), "constraint_weight": (0.0, True), "feasibility_weight": (0.0, True),
     "order_weight": (0.0, True), "order_margin": (0.0, True), "initial_weight": (0.0, True),
     "absent_weight": (0.0, True), "absent_margin": (0.0, True),
-    "costate_head_weight": (0.0, True), "initial_costate_head_weight": (0.0, True),
+    "costate_head_weight": (0.0, True), "initial_costate_head_weight": (0.0, True), "control_head_weight": (0.0, True),
     "near_share": (0.0, True), "near_fraction": (0.0, False),
 }
 
@@ -183,6 +183,8 @@ class BranchSettings(SupervisedSettings):
     # count as near
     control: str = "gradient"  # the control costate: "gradient" (dV_k/dx) or "costate" (a costate head per class)
     costate_head_weight: float = 1.0  # C_p of the costate heads' mean ||p_k - lambda^k|| (control "costate")
+    control_head_weight: float = 0.0  # C_u of the costate heads' mean |u*(x, p_k) - u*(x, lambda^k)|: the controls
+    # they give against the equilibrium's, on the same points (control "costate"; 0: off)
     collision_free_branches: bool = False  # a class whose equilibrium collides counts as having none (off its
     # head's points, labelled infeasible), so no head learns the penalty's values
     colliding_heads: bool = False  # a second head per class (k + C) for its colliding equilibria, so no head
@@ -220,6 +222,9 @@ class BranchSettings(SupervisedSettings):
             if getattr(self, name) > 1:
                 raise ValueError(f"{name} (--{name.replace('_', '-')}) is a share of points, at most 1, got "
                                  f"{getattr(self, name)!r}")
+        if self.control_head_weight > 0 and self.control != "costate":
+            raise ValueError("control_head_weight (--control-head-weight) fits the costate heads' controls: it needs "
+                             "--control costate")
         if self.colliding_heads and self.collision_free_branches:
             raise ValueError("colliding_heads (--colliding-heads) gives colliding equilibria their own heads and "
                              "collision_free_branches (--collision-free-branches) drops them: choose one")

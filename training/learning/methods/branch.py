@@ -1,8 +1,10 @@
 """Branch SL: one value head per interaction class, supervised on that class's BVP trajectories, plus feasibility.
 
-Loss = sum_k [ |V_k - V^k| + C2 ||dV_k/dx - lambda^k|| (+ C_p ||p_k - lambda^k|| with ``control="costate"``, p_k
-class k's costate head) ] on points of class-k equilibria (``hjgames data --branches``) + C_0 sum_k [the same on
-class k's initial states alone (tau = T); the costate heads' part there weighted C_0p, default C_0 C_p] + C_f
+Loss = sum_k [ |V_k - V^k| + C2 ||dV_k/dx - lambda^k|| (+ C_p ||p_k - lambda^k|| + C_u |u*(x, p_k) - u*(x, lambda^k)|
+with ``control="costate"``, p_k class k's costate head, u* the game's closed-form optimal control: the controls the
+closed loop takes from p_k against the equilibrium's) ] on points of class-k equilibria (``hjgames data
+--branches``) + C_0 sum_k [the same, less the C_u term, on class k's initial states alone (tau = T); the costate
+heads' part there weighted C_0p, default C_0 C_p] + C_f
 BCE(feasibility logits, labels) + C_o mean max(0, T_s - T_o + margin) over initial states where the selected class s
 and another class o both have equilibria (T = the heads' predicted totals V_k,1 + V_k,2) + C_a mean max(0, T*_s + margin
 - T_k) over the points of the selected equilibrium's trajectories and the classes k with no equilibrium from their
@@ -185,6 +187,12 @@ def near_points(game: Game, states: np.ndarray, fraction: float) -> torch.Tensor
     return torch.as_tensor(np.argsort(margin, kind="stable")[:count])
 
 
+def control_error(game: Game, state: torch.Tensor, costate: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """mean |u*(x, p) - u*(x, lambda)| over points, players and controls: the closed-form optimal controls of a
+    predicted costate p against those of the BVP's lambda ``(B, n), (B, 2, n), (B, 2, n) -> ()``."""
+    return (game.optimal_control(state, costate) - game.optimal_control(state, target)).abs().mean()
+
+
 def feasibility_weights(network: BranchValueNetwork, time_to_go: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
     """w_k = p_k / mean_b p_k, p_k = sigmoid(feasibility logit k), no gradient: ``(B,), (B, n) -> (B, C)``."""
     with torch.no_grad():
@@ -228,6 +236,7 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
         initial_costate = settings.initial_weight * settings.costate_head_weight
     weights.update({f"costate_head_{k}": settings.costate_head_weight for k in heads})
     weights.update({f"initial_costate_head_{k}": initial_costate for k in heads})
+    weights.update({f"control_head_{k}": settings.control_head_weight for k in heads})
     weights.update(feasibility=settings.feasibility_weight, order=settings.order_weight, absent=settings.absent_weight)
     weights.update({f"residual_{k}": settings.residual_weight for k in heads})
     weights.update({f"boundary_{k}": settings.boundary_weight for k in heads})
@@ -247,9 +256,14 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
                     for name, term in supervised_losses(head, time_to_go, state, value,
                                                         costate if settings.costate_loss else None).items():
                         terms[f"{prefix}{name}_{k}"] = term
-                if network.costate_heads and weights[f"{prefix}costate_head_{k}"] > 0:
-                    error = network.costate_heads[k](time_to_go, state) - costate
-                    terms[f"{prefix}costate_head_{k}"] = torch.linalg.vector_norm(error, dim=-1).mean()
+                matched = bool(network.costate_heads) and not initial and weights[f"control_head_{k}"] > 0
+                if network.costate_heads and (weights[f"{prefix}costate_head_{k}"] > 0 or matched):
+                    predicted = network.costate_heads[k](time_to_go, state)
+                    if weights[f"{prefix}costate_head_{k}"] > 0:
+                        error = torch.linalg.vector_norm(predicted - costate, dim=-1)
+                        terms[f"{prefix}costate_head_{k}"] = error.mean()
+                    if matched:
+                        terms[f"control_head_{k}"] = control_error(game, state, predicted, costate)
         time_to_go, state, labels, known = points.sample_feasibility(settings.batch_size, trainer.generator)
         logits = network.feasibility_logits(time_to_go, state)
         bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels, reduction="none")
