@@ -17,7 +17,7 @@ from training.learning.settings import settings_from_arguments
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted(path for path in (ROOT / "results").rglob("*.sh") if path.name != "seeds_common.sh")
 #: scripts that take arguments, and the arguments to run them with
-ARGUMENTS = {"branch_seeds.sh": ["lane_change"]}
+ARGUMENTS = {"branch_seeds.sh": ["lane_change"], "branch_probe.sh": ["probe", "--learning-rate", "3e-3"]}
 
 #: appends each call's arguments NUL-terminated, then END, in one write
 END = "--end-of-recorded-command--"

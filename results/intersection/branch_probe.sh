@@ -36,6 +36,10 @@ ROWS
     exec ${PYTHON:-python} -m training.experiments.metrics_table "${rows[@]}" \
         --out results/intersection/branch_training_na_na_validation.md
 fi
+if [ $# -lt 1 ]; then
+    echo "usage: bash results/intersection/branch_probe.sh NAME [hjgames train flags...] | --table" >&2
+    exit 2
+fi
 name=$1; shift
 out=$R/$name
 mkdir -p "$out"
