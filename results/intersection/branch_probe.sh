@@ -48,7 +48,8 @@ if [ -z "$CHECKPOINT" ]; then
     $H train --game intersection --types na,na --method branch --data $D/intersection_na_na_branches \
         --iterations 20000 --learning-rate 2e-3 --activation tanh --control costate --costate-weight 0.1 \
         --hidden 80,80,80 --initial-weight 0.3 --initial-costate-head-weight 0 --threads 1 --quiet --seed 0 "$@" \
-        --out "$checkpoint" --overwrite > "$out/train.log" 2>&1
+        --out "$checkpoint" $([ -f "$checkpoint.train.pt" ] && echo --resume || echo --overwrite) \
+        > "$out/train.log" 2>&1  # a rerun continues an interrupted probe
 fi
 for set in gt xp; do
     $H evaluate --checkpoint "$checkpoint" --test-set $D/intersection_na_na_validation_$set --out "$out/s0_$set" \
