@@ -256,10 +256,11 @@ def train(game: Game, settings: BranchSettings, trainer: Trainer, dataset: Datas
                     for name, term in supervised_losses(head, time_to_go, state, value,
                                                         costate if settings.costate_loss else None).items():
                         terms[f"{prefix}{name}_{k}"] = term
-                matched = bool(network.costate_heads) and not initial and weights[f"control_head_{k}"] > 0
-                if network.costate_heads and (weights[f"{prefix}costate_head_{k}"] > 0 or matched):
+                fitted = weights[f"{prefix}costate_head_{k}"] > 0
+                matched = not initial and weights[f"control_head_{k}"] > 0  # no control term on initial states
+                if network.costate_heads and (fitted or matched):
                     predicted = network.costate_heads[k](time_to_go, state)
-                    if weights[f"{prefix}costate_head_{k}"] > 0:
+                    if fitted:
                         error = torch.linalg.vector_norm(predicted - costate, dim=-1)
                         terms[f"{prefix}costate_head_{k}"] = error.mean()
                     if matched:
